@@ -1,0 +1,48 @@
+//! The command line (clap). The only module that uses `anyhow`: library modules return typed errors and the
+//! CLI adds context once, here.
+//!
+//! Exit codes: 0 success, 1 a failure while running (a fault, an environment problem), 2 bad input (a file or
+//! a field that does not validate).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod doctor;
+
+/// Error kinds the CLI maps to exit codes.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct InputError(pub String);
+
+#[derive(Debug, Parser)]
+#[command(name = "knowdemo", version, about = "Knowledge-guided robot demonstration generation")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Check the Python stack, the venv and the prepared Panda; compare Pinocchio and Drake kinematics.
+    Doctor(doctor::Args),
+}
+
+/// Parses the command line, runs the command, maps errors to exit codes and prints them.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Doctor(args) => doctor::run(args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            if err.downcast_ref::<InputError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Demonstration records: MCAP episodes and dataset exports.

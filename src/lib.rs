@@ -1,0 +1,18 @@
+//! knowdemo: knowledge-guided robot demonstration generation.
+//!
+//! The pipeline turns structured manipulation knowledge (what a human video shows a task needs) into many
+//! diverse, verified Franka Panda demonstrations for a target workspace. Each stage takes plain data and
+//! returns plain data; only [`backend`] talks to the embedded Python bridge (`knowdemo-ffi`).
+
+pub mod backend;
+pub mod cli;
+pub mod dataset;
+pub mod knowledge;
+pub mod motion;
+pub mod operators;
+pub mod plan;
+pub mod resolve;
+pub mod sampling;
+pub mod scene;
+pub mod study;
+pub mod validate;

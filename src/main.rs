@@ -1,0 +1,5 @@
+//! The `knowdemo` command line.
+
+fn main() -> std::process::ExitCode {
+    knowdemo::cli::main()
+}

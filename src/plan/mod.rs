@@ -1,0 +1,1 @@
+//! Waypoints, planning requests, trajectory checks and time parameterisation.

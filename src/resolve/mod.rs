@@ -1,0 +1,1 @@
+//! Grounding of knowledge references against the scene index and selection of execution alternatives xi = (p, m, h).

@@ -1,0 +1,1 @@
+//! Geometric sampling: antipodal grasps on object meshes, approach cones, placements.

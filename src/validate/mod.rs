@@ -1,0 +1,1 @@
+//! Simulation requests, subtask predicate monitors and execution-label verification.
