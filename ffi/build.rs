@@ -8,7 +8,10 @@ use std::process::Command;
 fn main() {
     println!("cargo:rerun-if-env-changed=PYO3_PYTHON");
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap_or_default());
-    let root = manifest.parent().map(PathBuf::from).unwrap_or(manifest.clone());
+    let root = manifest
+        .parent()
+        .map(PathBuf::from)
+        .unwrap_or(manifest.clone());
     println!("cargo:rustc-env=KNOWDEMO_ROOT={}", root.display());
     let python = std::env::var("PYO3_PYTHON").unwrap_or_else(|_| "python3".to_string());
     let out = Command::new(&python)

@@ -1,2 +1,177 @@
 //! The backend adapter: the only module that talks to `knowdemo-ffi`. Domain modules hand it plain requests
-//! (joint arrays, poses, ids) and get plain results back.
+//! (joint arrays, poses, ids) and get plain results back (nalgebra poses, bools, distances); a Python fault
+//! becomes a [`BackendError`] carrying a short countable reason.
+
+use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
+
+pub use knowdemo_ffi::collision::{Shape, WorldObject};
+use knowdemo_ffi::{Bridge, BridgeError};
+
+/// Joint positions of the Panda's arm (radians), `panda_joint1..7`.
+pub type ArmQ = [f64; 7];
+
+/// A fault at the Python boundary, with the message and traceback the bridge captured.
+#[derive(Debug, thiserror::Error)]
+#[error(transparent)]
+pub struct BackendError {
+    #[from]
+    pub source: BridgeError,
+}
+
+impl BackendError {
+    /// A short reason for failure counts: `python:RuntimeError`, `interrupted`, `bridge:environment`, ...
+    pub fn reason(&self) -> String {
+        self.source.reason()
+    }
+
+    /// Whether the user pressed Ctrl-C.
+    pub fn is_interrupt(&self) -> bool {
+        matches!(self.source, BridgeError::Interrupted)
+    }
+}
+
+/// The robot backend: Pinocchio/coal kinematics and collision, Drake through the JSON calls.
+#[derive(Clone, Copy)]
+pub struct Backend {
+    bridge: &'static Bridge,
+}
+
+/// A 4x4 row-major matrix as an isometry.
+pub fn isometry_from_row_major(m: &[f64; 16]) -> Isometry3<f64> {
+    let mat = Matrix4::from_row_slice(m);
+    let r: Matrix3<f64> = mat.fixed_view::<3, 3>(0, 0).into_owned();
+    // Pinocchio's rotations are orthonormal to rounding: the unchecked constructor plus quaternion
+    // normalisation is exact enough and 10x cheaper than iterative re-orthonormalisation.
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    Isometry3::from_parts(
+        Translation3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)]),
+        rotation,
+    )
+}
+
+/// An isometry as a 4x4 row-major matrix.
+pub fn row_major_from_isometry(pose: &Isometry3<f64>) -> [f64; 16] {
+    let m = pose.to_homogeneous();
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[r * 4 + c] = m[(r, c)];
+        }
+    }
+    out
+}
+
+/// `[x, y, z, qw, qx, qy, qz]` of a pose.
+pub fn pose7(pose: &Isometry3<f64>) -> [f64; 7] {
+    let t = pose.translation.vector;
+    let q = pose.rotation.quaternion();
+    [t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+}
+
+impl Backend {
+    /// Starts (or reuses) the embedded interpreter on the project's venv.
+    pub fn start() -> Result<Backend, BackendError> {
+        Ok(Backend {
+            bridge: Bridge::get()?,
+        })
+    }
+
+    /// The underlying bridge (for statistics).
+    pub fn bridge(&self) -> &'static Bridge {
+        self.bridge
+    }
+
+    /// A structured call: `knowdemo_bridge.<module>.<function>(request)`.
+    pub fn call_json(
+        &self,
+        name: &'static str,
+        module: &str,
+        function: &str,
+        request: &serde_json::Value,
+    ) -> Result<serde_json::Value, BackendError> {
+        Ok(knowdemo_ffi::json::call(
+            self.bridge,
+            name,
+            module,
+            function,
+            request,
+        )?)
+    }
+
+    /// World-from-frame poses of `frames` at each arm configuration (fingers open): `result[n][f]`.
+    pub fn fk(
+        &self,
+        frames: &[&str],
+        q: &[ArmQ],
+    ) -> Result<Vec<Vec<Isometry3<f64>>>, BackendError> {
+        let flat: Vec<f64> = q.iter().flatten().copied().collect();
+        let mats = knowdemo_ffi::kinematics::fk(self.bridge, frames, &flat, 7)?;
+        let nf = frames.len().max(1);
+        Ok(mats
+            .chunks(nf)
+            .map(|c| c.iter().map(isometry_from_row_major).collect())
+            .collect())
+    }
+
+    /// Pose IK of `frame` for each target, seeded per target; returns per target the arm solution and
+    /// whether it was solved (an unsolved target is a result, not an error).
+    pub fn ik(
+        &self,
+        frame: &str,
+        targets: &[Isometry3<f64>],
+        seeds: &[ArmQ],
+    ) -> Result<Vec<(ArmQ, bool)>, BackendError> {
+        let t: Vec<[f64; 16]> = targets.iter().map(row_major_from_isometry).collect();
+        let flat: Vec<f64> = seeds.iter().flatten().copied().collect();
+        let sol = knowdemo_ffi::kinematics::ik(self.bridge, frame, &t, &flat, 7)?;
+        Ok(sol
+            .q
+            .iter()
+            .zip(sol.solved)
+            .map(|(q, ok)| {
+                let mut arm = [0.0; 7];
+                arm.copy_from_slice(&q[..7]);
+                (arm, ok)
+            })
+            .collect())
+    }
+
+    /// Replaces the collision world; returns the number of collision pairs now checked.
+    pub fn set_world(&self, objects: &[WorldObject]) -> Result<usize, BackendError> {
+        Ok(knowdemo_ffi::collision::set_world(self.bridge, objects)?.pairs)
+    }
+
+    /// Whether each arm configuration (fingers open) collides with itself or the world.
+    pub fn in_collision(&self, q: &[ArmQ]) -> Result<Vec<bool>, BackendError> {
+        let flat: Vec<f64> = q.iter().flatten().copied().collect();
+        Ok(knowdemo_ffi::collision::check(self.bridge, &flat, 7)?)
+    }
+
+    /// The minimum distance (metres) of each arm configuration to itself and the world.
+    pub fn min_distance(&self, q: &[ArmQ]) -> Result<Vec<f64>, BackendError> {
+        let flat: Vec<f64> = q.iter().flatten().copied().collect();
+        Ok(knowdemo_ffi::collision::min_distance(
+            self.bridge,
+            &flat,
+            7,
+        )?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_major_round_trip() {
+        let pose = Isometry3::new(
+            nalgebra::Vector3::new(0.1, -0.2, 0.3),
+            nalgebra::Vector3::new(0.4, 0.5, -0.6),
+        );
+        let back = isometry_from_row_major(&row_major_from_isometry(&pose));
+        assert!((back.translation.vector - pose.translation.vector).norm() < 1e-12);
+        assert!(back.rotation.angle_to(&pose.rotation) < 1e-12);
+        let p = pose7(&pose);
+        assert!((p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6] - 1.0).abs() < 1e-12);
+    }
+}

@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use pyo3::prelude::*;
 use numpy::PyArrayMethods;
+use pyo3::prelude::*;
 use pyo3::types::PyModule;
 
 pub mod collision;
@@ -149,7 +149,8 @@ fn check_venv(venv: &Path) -> Result<PathBuf, BridgeError> {
     if !venv.is_dir() {
         return Err(BridgeError::VenvMissing {
             path: venv.to_path_buf(),
-            hint: "run scripts/setup (or `make setup`) to create it, or point VIRTUAL_ENV at one".into(),
+            hint: "run scripts/setup (or `make setup`) to create it, or point VIRTUAL_ENV at one"
+                .into(),
         });
     }
     let python = venv.join("bin").join("python");
@@ -194,7 +195,8 @@ fn init_interpreter(python: &Path) -> Result<(), String> {
         let mut config = std::mem::MaybeUninit::<ffi::PyConfig>::uninit();
         ffi::PyConfig_InitPythonConfig(config.as_mut_ptr());
         let mut config = config.assume_init();
-        let status = ffi::PyConfig_SetBytesString(&mut config, &mut config.program_name, program.as_ptr());
+        let status =
+            ffi::PyConfig_SetBytesString(&mut config, &mut config.program_name, program.as_ptr());
         if ffi::PyStatus_Exception(status) != 0 {
             ffi::PyConfig_Clear(&mut config);
             return Err(status_message(&status));
@@ -266,20 +268,29 @@ impl Bridge {
             stats: Mutex::new(BTreeMap::new()),
         };
         let version = Python::attach(|py| -> Result<String, BridgeError> {
-            let sys = py.import("sys").map_err(|e| python_error(py, "startup", e))?;
-            let path = sys.getattr("path").map_err(|e| python_error(py, "startup", e))?;
+            let sys = py
+                .import("sys")
+                .map_err(|e| python_error(py, "startup", e))?;
+            let path = sys
+                .getattr("path")
+                .map_err(|e| python_error(py, "startup", e))?;
             path.call_method1("insert", (0, bridge_dir.to_string_lossy().as_ref()))
                 .map_err(|e| python_error(py, "startup", e))?;
             let version: String = sys
                 .getattr("version")
                 .and_then(|v| v.extract())
                 .map_err(|e| python_error(py, "startup", e))?;
-            py.import("knowdemo_bridge").map_err(|e| BridgeError::Import {
-                module: "knowdemo_bridge".into(),
-                venv: venv.clone(),
-                message: python_error(py, "import", e).to_string(),
-            })?;
-            Ok(version.split_whitespace().next().unwrap_or_default().to_string())
+            py.import("knowdemo_bridge")
+                .map_err(|e| BridgeError::Import {
+                    module: "knowdemo_bridge".into(),
+                    venv: venv.clone(),
+                    message: python_error(py, "import", e).to_string(),
+                })?;
+            Ok(version
+                .split_whitespace()
+                .next()
+                .unwrap_or_default()
+                .to_string())
         })?;
         bridge.env.python_version = version;
         Ok(bridge)
@@ -404,9 +415,13 @@ fn python_error(py: Python<'_>, call: &str, err: PyErr) -> BridgeError {
         .str()
         .map(|s| s.to_string())
         .unwrap_or_else(|_| "<unprintable>".into());
+    let tb = err.traceback(py);
     let traceback = py
         .import("traceback")
-        .and_then(|tb| tb.getattr("format_exception")?.call1((value,)))
+        .and_then(|m| {
+            m.getattr("format_exception")?
+                .call1((err.get_type(py), value, tb))
+        })
         .and_then(|lines| lines.extract::<Vec<String>>())
         .map(|lines| lines.concat())
         .unwrap_or_default();
@@ -419,8 +434,16 @@ fn python_error(py: Python<'_>, call: &str, err: PyErr) -> BridgeError {
 }
 
 /// Checks an array's shape against an expected one (`None` = any length on that axis).
-pub(crate) fn check_shape(call: &str, got: &[usize], expected: &[Option<usize>]) -> Result<(), BridgeError> {
-    let ok = got.len() == expected.len() && got.iter().zip(expected).all(|(g, e)| e.is_none_or(|e| e == *g));
+pub fn check_shape(
+    call: &str,
+    got: &[usize],
+    expected: &[Option<usize>],
+) -> Result<(), BridgeError> {
+    let ok = got.len() == expected.len()
+        && got
+            .iter()
+            .zip(expected)
+            .all(|(g, e)| e.is_none_or(|e| e == *g));
     if ok {
         Ok(())
     } else {
@@ -437,7 +460,7 @@ pub(crate) fn check_shape(call: &str, got: &[usize], expected: &[Option<usize>])
 }
 
 /// Extracts a float64 numpy array of the expected shape as (shape, row-major data).
-pub(crate) fn extract_f64(
+pub fn extract_f64(
     call: &str,
     obj: &Bound<'_, PyAny>,
     expected: &[Option<usize>],
@@ -465,20 +488,26 @@ pub(crate) fn extract_f64(
     let view = readonly.as_array();
     let shape = view.shape().to_vec();
     check_shape(call, &shape, expected)?;
-    Ok((shape, view.iter().copied().collect()))
+    let data = match view.as_slice() {
+        Some(contiguous) => contiguous.to_vec(),
+        None => view.iter().copied().collect(),
+    };
+    Ok((shape, data))
 }
 
 /// Extracts a bool numpy array of the expected shape.
-pub(crate) fn extract_bool(
+pub fn extract_bool(
     call: &str,
     obj: &Bound<'_, PyAny>,
     expected: &[Option<usize>],
 ) -> Result<Vec<bool>, CallError> {
-    let array = obj.cast::<numpy::PyArrayDyn<bool>>().map_err(|_| BridgeError::Shape {
-        call: call.to_string(),
-        expected: "a bool numpy array".into(),
-        got: "another type".into(),
-    })?;
+    let array = obj
+        .cast::<numpy::PyArrayDyn<bool>>()
+        .map_err(|_| BridgeError::Shape {
+            call: call.to_string(),
+            expected: "a bool numpy array".into(),
+            got: "another type".into(),
+        })?;
     let readonly = array.try_readonly().map_err(|e| BridgeError::Argument {
         call: call.to_string(),
         message: e.to_string(),
@@ -489,7 +518,7 @@ pub(crate) fn extract_bool(
 }
 
 /// A row-major (rows x cols) float64 numpy array built from a flat slice.
-pub(crate) fn array2<'py>(
+pub fn array2<'py>(
     py: Python<'py>,
     call: &str,
     data: &[f64],

@@ -63,7 +63,9 @@ impl Aabb {
 
     /// Whether the two boxes overlap by more than `tolerance` on every axis.
     pub fn overlaps(&self, other: &Aabb, tolerance: f64) -> bool {
-        (0..3).all(|i| self.min[i] + tolerance < other.max[i] && other.min[i] + tolerance < self.max[i])
+        (0..3).all(|i| {
+            self.min[i] + tolerance < other.max[i] && other.min[i] + tolerance < self.max[i]
+        })
     }
 
     /// The box of the eight corners after a rigid transform.
@@ -116,10 +118,16 @@ impl TriMesh {
                         .collect::<Result<_, _>>()
                         .map_err(|e| parse_err(line_no, format!("bad vertex: {e}")))?;
                     let [x, y, z] = coords[..] else {
-                        return Err(parse_err(line_no, "a vertex needs three coordinates".into()));
+                        return Err(parse_err(
+                            line_no,
+                            "a vertex needs three coordinates".into(),
+                        ));
                     };
                     if !(x.is_finite() && y.is_finite() && z.is_finite()) {
-                        return Err(parse_err(line_no, "a vertex coordinate is not finite".into()));
+                        return Err(parse_err(
+                            line_no,
+                            "a vertex coordinate is not finite".into(),
+                        ));
                     }
                     vertices.push(Point3::new(x, y, z));
                 }
@@ -127,18 +135,24 @@ impl TriMesh {
                     let mut idx = Vec::new();
                     for f in fields {
                         let first = f.split('/').next().unwrap_or_default();
-                        let v: i64 = first
-                            .parse()
-                            .map_err(|e| parse_err(line_no, format!("bad face index {f:?}: {e}")))?;
+                        let v: i64 = first.parse().map_err(|e| {
+                            parse_err(line_no, format!("bad face index {f:?}: {e}"))
+                        })?;
                         let n = vertices.len() as i64;
                         let resolved = if v < 0 { n + v } else { v - 1 };
                         if resolved < 0 || resolved >= n {
-                            return Err(parse_err(line_no, format!("face index {v} out of range 1..={n}")));
+                            return Err(parse_err(
+                                line_no,
+                                format!("face index {v} out of range 1..={n}"),
+                            ));
                         }
                         idx.push(resolved as u32);
                     }
                     if idx.len() < 3 {
-                        return Err(parse_err(line_no, "a face needs at least three vertices".into()));
+                        return Err(parse_err(
+                            line_no,
+                            "a face needs at least three vertices".into(),
+                        ));
                     }
                     for k in 1..idx.len() - 1 {
                         triangles.push([idx[0], idx[k], idx[k + 1]]);
@@ -190,7 +204,11 @@ mod tests {
     fn obj_quads_fan_into_triangles_and_bad_indices_are_errors() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("q.obj");
-        std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1 2/2 3/3 4/4\n").unwrap();
+        std::fs::write(
+            &p,
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1 2/2 3/3 4/4\n",
+        )
+        .unwrap();
         let m = TriMesh::load_obj(&p).unwrap();
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]]);
         let b = m.aabb().unwrap();

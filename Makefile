@@ -1,0 +1,21 @@
+# The two commands of the README, plus the pieces they are made of.
+.PHONY: setup demo test check bench
+
+setup:
+	scripts/setup
+
+# Set up, then the main job on a bundled task.
+demo: setup
+	target/release/knowdemo doctor
+
+# Set up, then every test (Rust and Python).
+test: setup
+	scripts/test
+
+# What CI runs besides the tests.
+check:
+	cargo fmt --all -- --check
+	cargo clippy --all-targets -- -D warnings
+
+bench: setup
+	scripts/bench-bridge

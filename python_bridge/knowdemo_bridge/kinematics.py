@@ -1,0 +1,94 @@
+"""Batched kinematics of the Panda with Pinocchio: forward kinematics, frame Jacobians, pose IK."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .robot import panda
+
+
+def fk(frames: list[str], q: np.ndarray) -> np.ndarray:
+    """World-from-frame poses: ``(N, F, 4, 4)`` for ``frames`` at each of the ``N`` configurations."""
+    import pinocchio as pin
+
+    robot = panda()
+    q = robot.full_q(q)
+    ids = [robot.frame_id(f) for f in frames]
+    out = np.empty((q.shape[0], len(ids), 4, 4))
+    model, data = robot.model, robot.data
+    forward, update, placements = pin.forwardKinematics, pin.updateFramePlacement, data.oMf
+    for n in range(q.shape[0]):
+        forward(model, data, q[n])
+        for k, fid in enumerate(ids):
+            update(model, data, fid)
+            out[n, k] = placements[fid].homogeneous
+    return out
+
+
+def jacobian(frame: str, q: np.ndarray) -> np.ndarray:
+    """Frame Jacobians ``(N, 6, nq)`` in the LOCAL_WORLD_ALIGNED convention (linear rows first)."""
+    import pinocchio as pin
+
+    robot = panda()
+    q = robot.full_q(q)
+    fid = robot.frame_id(frame)
+    out = np.empty((q.shape[0], 6, robot.nq))
+    for n in range(q.shape[0]):
+        pin.computeJointJacobians(robot.model, robot.data, q[n])
+        pin.updateFramePlacements(robot.model, robot.data)
+        out[n] = pin.getFrameJacobian(robot.model, robot.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    return out
+
+
+def ik(
+    frame: str,
+    targets: np.ndarray,
+    seeds: np.ndarray,
+    max_iters: int = 200,
+    tol: float = 1e-4,
+    damping: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Damped-least-squares 6-D pose IK of the arm joints within joint limits.
+
+    ``targets``: ``(N, 4, 4)`` world-from-frame poses; ``seeds``: ``(N, 7)`` or ``(N, 9)``. Returns
+    ``(q (N, 9), solved (N,) bool, error (N,))`` where error is the norm of the 6-D log error (metres and
+    radians mixed, as usual for this method). Unsolved targets are a result, not an exception.
+    """
+    import pinocchio as pin
+
+    robot = panda()
+    model, data = robot.model, robot.data
+    targets = np.asarray(targets, dtype=np.float64)
+    if targets.ndim != 3 or targets.shape[1:] != (4, 4):
+        raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
+    seeds = robot.full_q(seeds)
+    if seeds.shape[0] != targets.shape[0]:
+        raise ValueError(f"{targets.shape[0]} targets but {seeds.shape[0]} seeds")
+    fid = robot.frame_id(frame)
+    lower, upper = robot.lower, robot.upper
+    qs = np.empty_like(seeds)
+    solved = np.zeros(targets.shape[0], dtype=bool)
+    errors = np.empty(targets.shape[0])
+    eye6 = np.eye(6)
+    for n in range(targets.shape[0]):
+        target = pin.SE3(targets[n][:3, :3], targets[n][:3, 3])
+        q = np.clip(seeds[n].copy(), lower, upper)
+        err_norm = np.inf
+        for _ in range(max_iters):
+            pin.framesForwardKinematics(model, data, q)
+            current_from_target = data.oMf[fid].actInv(target)
+            err = pin.log6(current_from_target).vector
+            err_norm = float(np.linalg.norm(err))
+            if err_norm < tol:
+                solved[n] = True
+                break
+            pin.computeJointJacobians(model, data, q)
+            J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)[:, :7]
+            J = -pin.Jlog6(current_from_target.inverse()) @ J
+            dq = -J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
+            step = np.zeros(robot.nq)
+            step[:7] = dq
+            q = np.clip(pin.integrate(model, q, step), lower, upper)
+        qs[n] = q
+        errors[n] = err_norm
+    return qs, solved, errors

@@ -1,0 +1,87 @@
+"""The bridge's own surface: prepared models, kinematics, collision."""
+
+import json
+
+import numpy as np
+import pytest
+
+from knowdemo_bridge import collision, kinematics, paths, prepare
+from knowdemo_bridge.robot import panda
+
+HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+def test_prepared_model_is_up_to_date_and_drake_ready():
+    assert prepare.up_to_date()
+    urdf = paths.panda_urdf().read_text()
+    assert ".stl" not in urdf and ".dae" not in urdf
+    assert urdf.count("<transmission") == 9
+    pairs = json.loads((paths.panda_dir() / "disabled_pairs.json").read_text())
+    assert len(pairs) > 20
+    # A second run is a no-op.
+    assert prepare.prepare()["status"] == "up to date"
+
+
+def test_srdf_pairs_leave_44_self_pairs():
+    assert panda().self_pairs == 44
+
+
+def test_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(0)
+    q = HOME + rng.normal(0, 0.2, 7)
+    J = kinematics.jacobian("panda_hand_tcp", q[None])[0]
+    eps = 1e-6
+    base = kinematics.fk(["panda_hand_tcp"], q[None])[0, 0]
+    for i in range(7):
+        dq = q.copy()
+        dq[i] += eps
+        moved = kinematics.fk(["panda_hand_tcp"], dq[None])[0, 0]
+        v = (moved[:3, 3] - base[:3, 3]) / eps
+        assert np.allclose(J[:3, i], v, atol=1e-5)
+
+
+def test_ik_reports_unreachable_targets_as_unsolved():
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.5]
+    q, solved, err = kinematics.ik("panda_hand_tcp", far[None], HOME[None], max_iters=50)
+    assert not solved[0] and err[0] > 1.0
+    assert np.all(q[0] >= panda().lower - 1e-12) and np.all(q[0] <= panda().upper + 1e-12)
+
+
+def test_bad_shapes_raise_value_errors():
+    with pytest.raises(ValueError):
+        kinematics.fk(["panda_hand"], np.zeros((2, 5)))
+    with pytest.raises(ValueError):
+        collision.set_world({"objects": [{"kind": "cone"}]})
+
+
+def test_world_mesh_keeps_cavities(tmp_path):
+    # An open box (five faces) around the hand: the hand inside the cavity does not touch the walls,
+    # which a convex hull would fill.
+    import trimesh
+
+    hand = kinematics.fk(["panda_hand"], HOME[None])[0, 0][:3, 3]
+    walls = []
+    for size, offset in [
+        ([0.3, 0.3, 0.02], [0, 0, -0.15]),
+        ([0.02, 0.3, 0.3], [0.15, 0, 0]),
+        ([0.02, 0.3, 0.3], [-0.15, 0, 0]),
+        ([0.3, 0.02, 0.3], [0, 0.15, 0]),
+        ([0.3, 0.02, 0.3], [0, -0.15, 0]),
+    ]:
+        w = trimesh.creation.box(size)
+        w.apply_translation(offset)
+        walls.append(w)
+    cup = trimesh.util.concatenate(walls)
+    path = tmp_path / "cavity.obj"
+    cup.export(path)
+    collision.set_world({"objects": [{"name": "cavity", "kind": "mesh", "path": str(path),
+                                      "pose": [hand[0], hand[1], hand[2] - 0.1, 1, 0, 0, 0]}]})
+    assert not collision.check(HOME[None])[0]
+    # The same mesh's convex hull swallows the hand.
+    hull = tmp_path / "hull.obj"
+    cup.convex_hull.export(hull)
+    collision.set_world({"objects": [{"name": "hull", "kind": "mesh", "path": str(hull),
+                                      "pose": [hand[0], hand[1], hand[2] - 0.1, 1, 0, 0, 0]}]})
+    assert collision.check(HOME[None])[0]
+    collision.set_world({"objects": []})
