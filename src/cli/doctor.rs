@@ -40,21 +40,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         env.python_version,
         env.python.display()
     );
-    let report = match backend.call_json(
-        "doctor.report",
-        "doctor",
-        "report",
-        &serde_json::json!({}),
-    ) {
-        Ok(r) => r,
-        Err(e) => {
-            println!(
+    let report =
+        match backend.call_json("doctor.report", "doctor", "report", &serde_json::json!({})) {
+            Ok(r) => r,
+            Err(e) => {
+                println!(
                 "{:<22} FAIL {e}\n  fix: the venv is broken: remove .venv and run scripts/setup",
                 "bridge"
             );
-            return Ok(ExitCode::from(1));
-        }
-    };
+                return Ok(ExitCode::from(1));
+            }
+        };
     if report["prefix"].as_str() != Some(&*env.venv.to_string_lossy()) {
         failures += 1;
         println!(

@@ -1,1 +1,3 @@
 //! Waypoints, planning requests, trajectory checks and time parameterisation.
+
+pub mod freespace;

@@ -1,0 +1,488 @@
+//! Free-space motion for the Panda's arm: a direct edge when it is free, otherwise bidirectional
+//! RRT-Connect, then random shortcutting, all against a batched collision oracle (the real one is the
+//! bridge's Pinocchio/coal or Drake checker; see `crate::backend`).
+//!
+//! Dense checking: an edge from `a` to `b` is checked at `n = ceil(sum_i r_i |b_i - a_i| / max_step_m)`
+//! evenly spaced points, where `r_i` bounds the distance of any point of the robot (with a carried
+//! object) from joint `i`'s axis ([`SWEEP_RADII_M`]). So between two checked configurations no point of
+//! the robot moves more than `max_step_m` (default 5 mm): an obstacle or a link thicker than that cannot
+//! be passed through unseen.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// Arm joint positions, radians.
+pub type ArmQ = [f64; 7];
+
+/// Upper bounds (metres) on the distance of any robot point, a carried object up to 0.15 m included,
+/// from each joint's axis; they turn a joint step into a bound on Cartesian displacement.
+pub const SWEEP_RADII_M: [f64; 7] = [1.2, 1.2, 1.0, 0.85, 0.55, 0.45, 0.3];
+
+/// Answers which configurations are collision-free; batched, because every call may cross into Python.
+pub trait CollisionOracle {
+    /// The oracle's fault type (a bridge error, for the real one).
+    type Error;
+    /// `true` where the configuration is collision-free.
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, Self::Error>;
+}
+
+/// Box bounds on the arm joints, radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointBox {
+    pub lower: ArmQ,
+    pub upper: ArmQ,
+}
+
+impl JointBox {
+    /// Whether `q` lies within the bounds.
+    pub fn contains(&self, q: &ArmQ) -> bool {
+        (0..7).all(|i| q[i] >= self.lower[i] && q[i] <= self.upper[i])
+    }
+}
+
+/// Tuning of the free-space planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreeSpaceParams {
+    /// The largest Cartesian displacement of any robot point between two checked configurations.
+    pub max_step_m: f64,
+    /// The RRT extension step (joint-space Euclidean norm, radians).
+    pub extend_rad: f64,
+    /// RRT-Connect iterations before giving up.
+    pub max_iterations: usize,
+    /// Configurations the oracle may be asked about before giving up (a per-call budget).
+    pub max_checks: usize,
+    /// Shortcut attempts after a path is found.
+    pub shortcut_attempts: usize,
+}
+
+impl Default for FreeSpaceParams {
+    fn default() -> Self {
+        FreeSpaceParams {
+            max_step_m: 0.005,
+            extend_rad: 0.35,
+            max_iterations: 2000,
+            max_checks: 60_000,
+            shortcut_attempts: 60,
+        }
+    }
+}
+
+/// Why a free-space plan failed; the oracle's own faults are kept apart.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FreeSpaceError<E> {
+    #[error("the start configuration is in collision")]
+    StartInCollision,
+    #[error("the goal configuration is in collision")]
+    GoalInCollision,
+    #[error("the {which} configuration is outside the joint limits")]
+    OutOfLimits { which: &'static str },
+    #[error("no collision-free path found after {iterations} iterations and {checks} checks")]
+    NoPath { iterations: usize, checks: usize },
+    #[error("collision oracle fault: {0}")]
+    Oracle(E),
+}
+
+impl<E> FreeSpaceError<E> {
+    /// A short reason for failure counts.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            FreeSpaceError::StartInCollision => "start_in_collision",
+            FreeSpaceError::GoalInCollision => "goal_in_collision",
+            FreeSpaceError::OutOfLimits { .. } => "out_of_limits",
+            FreeSpaceError::NoPath { .. } => "no_path",
+            FreeSpaceError::Oracle(_) => "oracle_fault",
+        }
+    }
+}
+
+/// A found path: waypoints from start to goal whose every edge was densely checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FreePath {
+    pub waypoints: Vec<ArmQ>,
+    /// Configurations the oracle was asked about.
+    pub checks: usize,
+    /// RRT iterations used (0 for a direct edge).
+    pub iterations: usize,
+}
+
+/// How many checked points an edge needs so that no robot point moves more than `max_step_m` between two.
+pub fn edge_samples(a: &ArmQ, b: &ArmQ, max_step_m: f64) -> usize {
+    let sweep: f64 = (0..7).map(|i| SWEEP_RADII_M[i] * (b[i] - a[i]).abs()).sum();
+    ((sweep / max_step_m.max(1e-6)).ceil() as usize).max(1)
+}
+
+/// The checked points of an edge, excluding `a` and including `b`.
+pub fn interpolate(a: &ArmQ, b: &ArmQ, max_step_m: f64) -> Vec<ArmQ> {
+    let n = edge_samples(a, b, max_step_m);
+    (1..=n)
+        .map(|k| {
+            let s = k as f64 / n as f64;
+            std::array::from_fn(|i| a[i] + s * (b[i] - a[i]))
+        })
+        .collect()
+}
+
+fn distance(a: &ArmQ, b: &ArmQ) -> f64 {
+    (0..7).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+struct Search<'o, O: CollisionOracle> {
+    oracle: &'o mut O,
+    params: FreeSpaceParams,
+    checks: usize,
+}
+
+impl<O: CollisionOracle> Search<'_, O> {
+    fn edge_free(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
+        let points = interpolate(a, b, self.params.max_step_m);
+        // Check the far end first, then the rest in one batch: most rejected edges fail early.
+        self.checks += points.len();
+        let free = self.oracle.free(&points).map_err(FreeSpaceError::Oracle)?;
+        Ok(free.iter().all(|f| *f))
+    }
+
+    fn budget_left(&self) -> bool {
+        self.checks < self.params.max_checks
+    }
+}
+
+struct Tree {
+    nodes: Vec<ArmQ>,
+    parent: Vec<usize>,
+}
+
+impl Tree {
+    fn new(root: ArmQ) -> Tree {
+        Tree {
+            nodes: vec![root],
+            parent: vec![0],
+        }
+    }
+
+    fn nearest(&self, q: &ArmQ) -> usize {
+        let mut best = 0;
+        let mut best_d = f64::INFINITY;
+        for (i, n) in self.nodes.iter().enumerate() {
+            let d = distance(n, q);
+            if d < best_d {
+                best_d = d;
+                best = i;
+            }
+        }
+        best
+    }
+
+    fn add(&mut self, q: ArmQ, parent: usize) -> usize {
+        self.nodes.push(q);
+        self.parent.push(parent);
+        self.nodes.len() - 1
+    }
+
+    /// Node `i` back to the root.
+    fn branch(&self, mut i: usize) -> Vec<ArmQ> {
+        let mut out = Vec::new();
+        loop {
+            let Some(q) = self.nodes.get(i) else { break };
+            out.push(*q);
+            if i == 0 {
+                break;
+            }
+            i = self.parent.get(i).copied().unwrap_or(0);
+        }
+        out
+    }
+}
+
+enum Extend {
+    Trapped,
+    Advanced(usize),
+    Reached(usize),
+}
+
+fn steer(from: &ArmQ, to: &ArmQ, step: f64) -> (ArmQ, bool) {
+    let d = distance(from, to);
+    if d <= step {
+        (*to, true)
+    } else {
+        let s = step / d;
+        (
+            std::array::from_fn(|i| from[i] + s * (to[i] - from[i])),
+            false,
+        )
+    }
+}
+
+fn extend<O: CollisionOracle>(
+    search: &mut Search<'_, O>,
+    tree: &mut Tree,
+    target: &ArmQ,
+) -> Result<Extend, FreeSpaceError<O::Error>> {
+    let near = tree.nearest(target);
+    let Some(from) = tree.nodes.get(near).copied() else {
+        return Ok(Extend::Trapped);
+    };
+    let (new, reached) = steer(&from, target, search.params.extend_rad);
+    if !search.edge_free(&from, &new)? {
+        return Ok(Extend::Trapped);
+    }
+    let id = tree.add(new, near);
+    Ok(if reached {
+        Extend::Reached(id)
+    } else {
+        Extend::Advanced(id)
+    })
+}
+
+fn connect<O: CollisionOracle>(
+    search: &mut Search<'_, O>,
+    tree: &mut Tree,
+    target: &ArmQ,
+) -> Result<Option<usize>, FreeSpaceError<O::Error>> {
+    loop {
+        match extend(search, tree, target)? {
+            Extend::Trapped => return Ok(None),
+            Extend::Reached(id) => return Ok(Some(id)),
+            Extend::Advanced(_) if !search.budget_left() => return Ok(None),
+            Extend::Advanced(_) => {}
+        }
+    }
+}
+
+/// Plans a collision-free path from `start` to `goal` within `bounds`.
+///
+/// Errors: the start or goal in collision or outside the limits, no path within the iteration and check
+/// budgets, or an oracle fault (kept as [`FreeSpaceError::Oracle`]).
+pub fn plan<O: CollisionOracle>(
+    start: &ArmQ,
+    goal: &ArmQ,
+    bounds: &JointBox,
+    oracle: &mut O,
+    rng: &mut ChaCha8Rng,
+    params: &FreeSpaceParams,
+) -> Result<FreePath, FreeSpaceError<O::Error>> {
+    if !bounds.contains(start) {
+        return Err(FreeSpaceError::OutOfLimits { which: "start" });
+    }
+    if !bounds.contains(goal) {
+        return Err(FreeSpaceError::OutOfLimits { which: "goal" });
+    }
+    let mut search = Search {
+        oracle,
+        params: *params,
+        checks: 2,
+    };
+    let ends = search
+        .oracle
+        .free(&[*start, *goal])
+        .map_err(FreeSpaceError::Oracle)?;
+    if !ends.first().copied().unwrap_or(false) {
+        return Err(FreeSpaceError::StartInCollision);
+    }
+    if !ends.get(1).copied().unwrap_or(false) {
+        return Err(FreeSpaceError::GoalInCollision);
+    }
+    if search.edge_free(start, goal)? {
+        return Ok(FreePath {
+            waypoints: vec![*start, *goal],
+            checks: search.checks,
+            iterations: 0,
+        });
+    }
+    let mut a = Tree::new(*start);
+    let mut b = Tree::new(*goal);
+    let mut a_is_start = true;
+    for iteration in 1..=params.max_iterations {
+        if !search.budget_left() {
+            return Err(FreeSpaceError::NoPath {
+                iterations: iteration,
+                checks: search.checks,
+            });
+        }
+        let sample: ArmQ =
+            std::array::from_fn(|i| rng.random_range(bounds.lower[i]..=bounds.upper[i]));
+        if let Extend::Advanced(id) | Extend::Reached(id) = extend(&mut search, &mut a, &sample)? {
+            let Some(new) = a.nodes.get(id).copied() else {
+                continue;
+            };
+            if let Some(other) = connect(&mut search, &mut b, &new)? {
+                let (start_tree, start_id, goal_tree, goal_id) = if a_is_start {
+                    (&a, id, &b, other)
+                } else {
+                    (&b, other, &a, id)
+                };
+                let mut waypoints = start_tree.branch(start_id);
+                waypoints.reverse();
+                let mut tail = goal_tree.branch(goal_id);
+                // The connecting node is in both branches.
+                if tail.first() == waypoints.last() {
+                    tail.remove(0);
+                }
+                waypoints.extend(tail);
+                let waypoints = shortcut(&mut search, waypoints, rng)?;
+                return Ok(FreePath {
+                    waypoints,
+                    checks: search.checks,
+                    iterations: iteration,
+                });
+            }
+        }
+        std::mem::swap(&mut a, &mut b);
+        a_is_start = !a_is_start;
+    }
+    Err(FreeSpaceError::NoPath {
+        iterations: params.max_iterations,
+        checks: search.checks,
+    })
+}
+
+fn shortcut<O: CollisionOracle>(
+    search: &mut Search<'_, O>,
+    mut path: Vec<ArmQ>,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<ArmQ>, FreeSpaceError<O::Error>> {
+    for _ in 0..search.params.shortcut_attempts {
+        if path.len() <= 2 || !search.budget_left() {
+            break;
+        }
+        let i = rng.random_range(0..path.len() - 2);
+        let j = rng.random_range(i + 2..path.len());
+        let (Some(a), Some(b)) = (path.get(i).copied(), path.get(j).copied()) else {
+            continue;
+        };
+        if search.edge_free(&a, &b)? {
+            path.drain(i + 1..j);
+        }
+    }
+    Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// A joint-space world with a wall: configurations with |q0| < 0.2 and q1 < 0.5 are blocked.
+    struct Wall {
+        asked: usize,
+    }
+
+    impl CollisionOracle for Wall {
+        type Error = String;
+        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+            self.asked += qs.len();
+            Ok(qs
+                .iter()
+                .map(|q| !(q[0].abs() < 0.2 && q[1] < 0.5))
+                .collect())
+        }
+    }
+
+    fn bounds() -> JointBox {
+        JointBox {
+            lower: [-2.0; 7],
+            upper: [2.0; 7],
+        }
+    }
+
+    #[test]
+    fn edges_are_checked_densely_enough() {
+        let a = [0.0; 7];
+        let mut b = [0.0; 7];
+        b[0] = 0.5;
+        let pts = interpolate(&a, &b, 0.005);
+        // Joint 1 sweeps 1.2 m per radian: 0.6 m / 5 mm = 120 points.
+        assert_eq!(pts.len(), 120);
+        for w in pts.windows(2) {
+            let moved: f64 = (0..7)
+                .map(|i| SWEEP_RADII_M[i] * (w[1][i] - w[0][i]).abs())
+                .sum();
+            assert!(moved <= 0.005 + 1e-12);
+        }
+        assert_eq!(pts.last(), Some(&b));
+    }
+
+    #[test]
+    fn direct_edge_when_free_and_rrt_around_the_wall() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut oracle = Wall { asked: 0 };
+        let mut start = [0.0; 7];
+        start[0] = -1.0;
+        start[1] = 1.0;
+        let mut goal = start;
+        goal[0] = 1.0;
+        let p = plan(
+            &start,
+            &goal,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &FreeSpaceParams::default(),
+        )
+        .unwrap();
+        assert_eq!(p.waypoints.len(), 2);
+        // Now below the wall's top: the straight line crosses it.
+        start[1] = 0.0;
+        goal[1] = 0.0;
+        oracle.asked = 0;
+        let p = plan(
+            &start,
+            &goal,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &FreeSpaceParams::default(),
+        )
+        .unwrap();
+        assert!(p.iterations > 0);
+        assert_eq!(p.waypoints.first(), Some(&start));
+        assert_eq!(p.waypoints.last(), Some(&goal));
+        for w in p.waypoints.windows(2) {
+            for q in interpolate(&w[0], &w[1], 0.005) {
+                assert!(
+                    !(q[0].abs() < 0.2 && q[1] < 0.5),
+                    "path passes through the wall at {q:?}"
+                );
+            }
+        }
+        assert_eq!(p.checks, oracle.asked);
+    }
+
+    #[test]
+    fn blocked_ends_and_limits_are_reported() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut oracle = Wall { asked: 0 };
+        let inside = [0.0; 7];
+        let mut free = [0.0; 7];
+        free[0] = 1.0;
+        let params = FreeSpaceParams::default();
+        let e = plan(&inside, &free, &bounds(), &mut oracle, &mut rng, &params).unwrap_err();
+        assert_eq!(e, FreeSpaceError::StartInCollision);
+        let e = plan(&free, &inside, &bounds(), &mut oracle, &mut rng, &params).unwrap_err();
+        assert_eq!(e, FreeSpaceError::GoalInCollision);
+        let mut out = free;
+        out[3] = 5.0;
+        let e = plan(&free, &out, &bounds(), &mut oracle, &mut rng, &params).unwrap_err();
+        assert_eq!(e.reason(), "out_of_limits");
+    }
+
+    #[test]
+    fn same_seed_same_path() {
+        let mut start = [0.0; 7];
+        start[0] = -1.0;
+        let mut goal = start;
+        goal[0] = 1.0;
+        let run = |seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            plan(
+                &start,
+                &goal,
+                &bounds(),
+                &mut Wall { asked: 0 },
+                &mut rng,
+                &FreeSpaceParams::default(),
+            )
+            .unwrap()
+        };
+        assert_eq!(run(9), run(9));
+    }
+}
