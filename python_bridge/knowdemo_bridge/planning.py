@@ -1,0 +1,282 @@
+"""The planning world: Drake's SceneGraphCollisionChecker over the Panda and a scene file's entities.
+
+A world is the robot welded at the origin plus every present entity of a layout (fixed ones welded, movable
+ones free bodies, articulated joints from their URDFs). Configurations crossing from Rust are the 7 arm
+joints; the checker's full configuration adds the fingers, every articulated joint and every free body's
+pose, filled from the world's current *state*:
+
+- ``joints``: articulated joint positions by ``"entity/joint"`` (the drawer while it is pushed),
+- ``fingers``: the finger opening (m per finger),
+- ``attached``: an entity carried by the hand: its collision geometry moves with ``panda_hand`` at a fixed
+  ``hand_from_object`` and the entity's own free body is parked far away, so the carried object is checked
+  against the environment but not against the fingers holding it,
+- ``allowed``: entities (or ``entity/link``) the gripper may touch in this segment (the drawer handle while
+  it is grasped, the door panel while it is pushed).
+
+Only pairs with a robot body (or the carried object) are checked: objects resting on each other are not
+collisions. Infeasible is a result: checks return booleans.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .robot import ARM_JOINTS
+
+FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
+GRIPPER_BODIES = ["panda_hand", "panda_leftfinger", "panda_rightfinger"]
+PARK_Z = -50.0
+
+
+@dataclass
+class World:
+    diagram: object
+    plant: object
+    checker: object
+    robot: object
+    instances: dict
+    roots: dict
+    layout: dict
+    base_q: np.ndarray
+    arm_index: list
+    finger_index: list
+    joint_index: dict
+    free_index: dict  # entity id -> position start of its free body (qw qx qy qz x y z)
+    state: dict = field(default_factory=dict)
+    attached_ids: list = field(default_factory=list)
+    filtered: list = field(default_factory=list)
+
+
+_WORLDS: dict[int, World] = {}
+_NEXT_ID = [1]
+
+
+def _matrix(values):
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    m = np.asarray(values, dtype=float).reshape(4, 4)
+    u, _, vt = np.linalg.svd(m[:3, :3])
+    return RigidTransform(RotationMatrix(u @ vt), m[:3, 3])
+
+
+def _pose7(values):
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RigidTransform
+
+    p = np.asarray(values, dtype=float)
+    q = Quaternion(p[3:7] / np.linalg.norm(p[3:7]))
+    return RigidTransform(q, p[:3])
+
+
+def open_world(request: dict) -> dict:
+    """Builds a planning world for ``request = {"scene": path, "layout": Layout JSON, "edge_step": rad}``;
+    returns ``{"world": id, "positions": n, "entities": [...]}``."""
+    from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+
+    from . import scene as scene_mod
+    from .drake_robot import add_panda, apply_disabled_pairs
+
+    spec = scene_mod.load_scene(request["scene"])
+    layout = request.get("layout") or scene_mod.nominal_layout(spec)
+    poses = layout.get("world_from_entity", {})
+    builder = RobotDiagramBuilder(time_step=0.0)
+    plant, scene_graph = builder.plant(), builder.scene_graph()
+    parser = builder.parser()
+    instances, roots = {}, {}
+    for e in spec.entities:
+        if e.id not in poses:
+            continue
+        parser.SetAutoRenaming(True)
+        (inst,) = parser.AddModels(str(e.urdf))
+        plant.RenameModelInstance(inst, e.id)
+        bodies = [plant.get_body(b) for b in plant.GetBodyIndices(inst)]
+        children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(inst)}
+        (root,) = [b for b in bodies if b.index() not in children]
+        if e.fixed:
+            plant.WeldFrames(plant.world_frame(), root.body_frame(), _matrix(poses[e.id]))
+        instances[e.id], roots[e.id] = inst, root
+    robot = add_panda(plant, parser)
+    apply_disabled_pairs(plant, scene_graph, robot)
+    plant.Finalize()
+    diagram = builder.Build()
+    step = float(request.get("edge_step", 0.01))
+    checker = SceneGraphCollisionChecker(
+        model=diagram,
+        robot_model_instances=[robot],
+        edge_step_size=step,
+        env_collision_padding=0.0,
+        self_collision_padding=0.0,
+    )
+    ctx = plant.CreateDefaultContext()
+    for e in spec.entities:
+        inst = instances.get(e.id)
+        if inst is None:
+            continue
+        if not e.fixed:
+            plant.SetFreeBodyPose(ctx, roots[e.id], _matrix(poses[e.id]))
+    base_q = plant.GetPositions(ctx).copy()
+    for e in spec.entities:
+        inst = instances.get(e.id)
+        if inst is None:
+            continue
+        for name, q in layout.get("joint_positions", {}).get(e.id, {}).items():
+            base_q[plant.GetJointByName(name, inst).position_start()] = float(q)
+    arm_index = [plant.GetJointByName(n, robot).position_start() for n in ARM_JOINTS]
+    finger_index = [plant.GetJointByName(n, robot).position_start() for n in FINGER_JOINTS]
+    joint_index = {}
+    for eid, inst in instances.items():
+        for j in plant.GetJointIndices(inst):
+            joint = plant.get_joint(j)
+            if joint.num_positions() == 1:
+                joint_index[f"{eid}/{joint.name()}"] = joint.position_start()
+    free_index = {
+        eid: roots[eid].floating_positions_start() for eid in instances if roots[eid].is_floating()
+    }
+    world = World(
+        diagram, plant, checker, robot, instances, roots, layout, base_q, arm_index, finger_index,
+        joint_index, free_index,
+    )
+    wid = _NEXT_ID[0]
+    _NEXT_ID[0] += 1
+    _WORLDS[wid] = world
+    return {
+        "world": wid,
+        "positions": int(plant.num_positions()),
+        "entities": sorted(instances),
+        "joints": sorted(joint_index),
+    }
+
+
+def close_world(request: dict) -> dict:
+    _WORLDS.pop(int(request["world"]), None)
+    return {"open": len(_WORLDS)}
+
+
+def _world(wid) -> World:
+    try:
+        return _WORLDS[int(wid)]
+    except KeyError:
+        raise ValueError(f"no planning world {wid}: open one with open_world") from None
+
+
+def _bodies(world: World, names: list[str]):
+    out = []
+    for name in names:
+        eid, _, link = name.partition("/")
+        inst = world.instances.get(eid)
+        if inst is None:
+            raise ValueError(f"unknown entity {eid!r} in the planning world")
+        if link:
+            out.append(world.plant.GetBodyByName(link, inst))
+        else:
+            out.extend(world.plant.get_body(b) for b in world.plant.GetBodyIndices(inst))
+    return out
+
+
+def set_state(request: dict) -> dict:
+    """Sets the world's segment state: ``{"world", "joints": {"entity/joint": q}, "fingers": m,
+    "attached": {"entity": id, "hand_from_object": [x y z qw qx qy qz]} | null, "allowed": [names]}``."""
+    from pydrake.geometry import Box, Convex, Mesh  # noqa: F401 - shape types come from the inspector
+
+    world = _world(request["world"])
+    plant, checker = world.plant, world.checker
+    # Undo the previous segment's filters and attachments.
+    for a, b in world.filtered:
+        checker.SetCollisionFilteredBetween(a, b, False)
+    world.filtered = []
+    if world.attached_ids:
+        checker.RemoveAllAddedCollisionShapes()
+        world.attached_ids = []
+    q = world.base_q.copy()
+    for name, value in request.get("joints", {}).items():
+        if name not in world.joint_index:
+            raise ValueError(f"unknown articulated joint {name!r} (known: {sorted(world.joint_index)})")
+        q[world.joint_index[name]] = float(value)
+    fingers = float(request.get("fingers", 0.04))
+    q[world.finger_index] = fingers
+    gripper = [plant.GetBodyByName(n, world.robot) for n in GRIPPER_BODIES]
+    attached = request.get("attached")
+    if attached:
+        eid = attached["entity"]
+        if eid not in world.free_index:
+            raise ValueError(f"only a free (movable) entity can be attached, not {eid!r}")
+        hand = plant.GetBodyByName("panda_hand", world.robot)
+        X_HO = _pose7(attached["hand_from_object"])
+        inspector = world.checker.model().scene_graph().model_inspector()
+        for body in _bodies(world, [eid]):
+            X_OB = plant.CalcRelativeTransform(plant.CreateDefaultContext(), world.roots[eid].body_frame(), body.body_frame())
+            for gid in plant.GetCollisionGeometriesForBody(body):
+                shape = inspector.GetShape(gid)
+                X_BG = inspector.GetPoseInFrame(gid)
+                checker.AddCollisionShapeToBody("attached", hand, shape, X_HO @ X_OB @ X_BG)
+        world.attached_ids.append(eid)
+        # Park the real body far below the world so it collides with nothing.
+        start = world.free_index[eid]
+        q[start : start + 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, PARK_Z]
+    for name in request.get("allowed", []):
+        for body in _bodies(world, [name]):
+            for g in gripper:
+                checker.SetCollisionFilteredBetween(g, body, True)
+                world.filtered.append((g, body))
+    world.state = {"q": q}
+    return {"positions": int(q.shape[0]), "attached": world.attached_ids, "allowed": len(world.filtered)}
+
+
+def _full(world: World, arm: np.ndarray) -> np.ndarray:
+    arm = np.asarray(arm, dtype=np.float64)
+    if arm.ndim != 2 or arm.shape[1] != 7:
+        raise ValueError(f"configurations must have shape (N, 7), got {arm.shape}")
+    if not np.all(np.isfinite(arm)):
+        raise ValueError("configurations contain NaN or infinite values")
+    base = world.state.get("q", world.base_q)
+    full = np.tile(base, (arm.shape[0], 1))
+    full[:, world.arm_index] = arm
+    return full
+
+
+def check(wid: int, arm: np.ndarray, joints: np.ndarray | None = None, joint_names: list | None = None) -> np.ndarray:
+    """``(N,)`` bool, True where collision-free. ``joints`` ``(N, k)`` overrides ``joint_names`` per row
+    (an articulated joint that moves with the gripper during an interaction)."""
+    world = _world(wid)
+    full = _full(world, arm)
+    if joints is not None and joint_names:
+        joints = np.asarray(joints, dtype=np.float64).reshape(full.shape[0], len(joint_names))
+        for k, name in enumerate(joint_names):
+            full[:, world.joint_index[name]] = joints[:, k]
+    configs = [full[n] for n in range(full.shape[0])]
+    return np.asarray(world.checker.CheckConfigsCollisionFree(configs, parallelize=False), dtype=bool)
+
+
+def colliding(request: dict) -> dict:
+    """The robot-involved pairs in collision at one arm configuration (for failure reasons)."""
+    world = _world(request["world"])
+    full = _full(world, np.asarray([request["q"]]))[0]
+    checker = world.checker
+    ctx = checker.UpdatePositions(full)
+    del ctx
+    clearance = checker.CalcRobotClearance(full, 0.01)
+    names = []
+    plant = world.plant
+    for k in range(clearance.size()):
+        if clearance.distances()[k] <= 0.0:
+            a = plant.get_body(clearance.robot_indices()[k])
+            other = clearance.other_indices()[k]
+            b = plant.get_body(other)
+            model = plant.GetModelInstanceName(b.model_instance())
+            names.append([a.name(), f"{model}/{b.name()}"])
+    return {"pairs": sorted({tuple(n) for n in names})}
+
+
+def min_clearance(request: dict) -> dict:
+    """The smallest robot clearance (m, <= ``influence``) over arm configurations ``q``."""
+    world = _world(request["world"])
+    full = _full(world, np.asarray(request["q"], dtype=float))
+    influence = float(request.get("influence", 0.1))
+    best = influence
+    for n in range(full.shape[0]):
+        c = world.checker.CalcRobotClearance(full[n], influence)
+        if c.size():
+            best = min(best, float(np.min(c.distances())))
+    return {"min_clearance_m": best}
