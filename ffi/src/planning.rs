@@ -27,7 +27,11 @@ pub fn check(
         if values.len() != n * names.len() {
             return Err(BridgeError::Argument {
                 call: CALL.into(),
-                message: format!("{} joint values for {n} configurations of {} joints", values.len(), names.len()),
+                message: format!(
+                    "{} joint values for {n} configurations of {} joints",
+                    values.len(),
+                    names.len()
+                ),
             });
         }
     }

@@ -132,7 +132,7 @@ def open_world(request: dict) -> dict:
             if joint.num_positions() == 1:
                 joint_index[f"{eid}/{joint.name()}"] = joint.position_start()
     free_index = {
-        eid: roots[eid].floating_positions_start() for eid in instances if roots[eid].is_floating()
+        eid: roots[eid].floating_positions_start() for eid in instances if roots[eid].is_floating_base_body()
     }
     world = World(
         diagram, plant, checker, robot, instances, roots, layout, base_q, arm_index, finger_index,
