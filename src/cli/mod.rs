@@ -8,7 +8,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod check;
 mod doctor;
+mod schema;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -26,6 +28,10 @@ struct Cli {
 enum Command {
     /// Check the Python stack, the venv and the prepared Panda; compare Pinocchio and Drake kinematics.
     Doctor(doctor::Args),
+    /// Validate a task folder's knowledge.json and its motion tracks; print a summary (exit 2 on errors).
+    Check(check::Args),
+    /// Print the JSON Schema of the knowledge file (or of a pose track with --track).
+    Schema(schema::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -33,6 +39,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Doctor(args) => doctor::run(args),
+        Command::Check(args) => check::run(args),
+        Command::Schema(args) => schema::run(args),
     };
     match result {
         Ok(code) => code,
