@@ -76,10 +76,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let d = last.pose.translation.vector - first.pose.translation.vector;
         let angle = (first.pose.rotation.inverse() * last.pose.rotation).angle();
         println!(
-            "  {c}; net translation ({:.3}, {:.3}, {:.3}) m, rotation {:.3} rad",
-            d.x, d.y, d.z, angle
+            "  {c}; net translation ({}, {}, {}) m, rotation {} rad",
+            fixed3(d.x),
+            fixed3(d.y),
+            fixed3(d.z),
+            fixed3(angle)
         );
     }
     println!("\nvalid: {}", file.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Three decimals without a sign on zero (`-0.000` reads as noise in a summary).
+fn fixed3(x: f64) -> String {
+    let r = (x * 1000.0).round() / 1000.0 + 0.0;
+    format!("{r:.3}")
 }

@@ -92,6 +92,7 @@ pub fn relation_name(r: SpatialRelation) -> &'static str {
         SpatialRelation::In => "in",
         SpatialRelation::On => "on",
         SpatialRelation::Above => "above",
+        SpatialRelation::Below => "below",
         SpatialRelation::Near => "near",
     }
 }

@@ -279,6 +279,8 @@ pub enum SpatialRelation {
     In,
     On,
     Above,
+    /// Underneath the reference (e.g. a cup beneath an extended drawer).
+    Below,
     Near,
 }
 
