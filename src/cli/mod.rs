@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod doctor;
+mod scene;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -16,7 +17,11 @@ mod doctor;
 pub struct InputError(pub String);
 
 #[derive(Debug, Parser)]
-#[command(name = "knowdemo", version, about = "Knowledge-guided robot demonstration generation")]
+#[command(
+    name = "knowdemo",
+    version,
+    about = "Knowledge-guided robot demonstration generation"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -26,6 +31,8 @@ struct Cli {
 enum Command {
     /// Check the Python stack, the venv and the prepared Panda; compare Pinocchio and Drake kinematics.
     Doctor(doctor::Args),
+    /// Print a scene's index and an initial state x0; render it from the task camera.
+    Scene(scene::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -33,6 +40,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Doctor(args) => doctor::run(args),
+        Command::Scene(args) => scene::run(args),
     };
     match result {
         Ok(code) => code,

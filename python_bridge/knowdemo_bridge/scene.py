@@ -1,0 +1,447 @@
+"""The digital twin in Drake: a MultibodyPlant + SceneGraph of the robot and a scene file's entities.
+
+The same scene file (``models/tasks/<task>/scene.json``, docs/scene-format.md) that the Rust ``SceneIndex``
+reads is parsed here: every entity's asset URDF goes through Drake's ``Parser`` (model instance named after the
+entity id), fixed entities are welded at their poses, movable objects are free bodies, articulated joints come
+from the URDF; each part with a region gets a ``FixedOffsetFrame`` named ``part:<name>`` on its link. A layout
+(the Rust ``Layout::to_json`` format: ``world_from_entity`` as row-major 4x4 lists, ``joint_positions`` by
+entity) sets the state; without one the scene file's nominal state is used.
+
+Calls offered to Rust through the JSON API (``knowdemo_ffi::json::call``): :func:`part_poses`,
+:func:`check_rest`, :func:`render`. Poses cross as row-major 4x4 lists in the world frame (the robot base).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+
+ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
+FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
+
+#: Penetrations shallower than this (m) are resting contact, not reported.
+PENETRATION_REPORT_M = 1e-4
+
+#: Point-contact stiffness is set so that resting objects sink about this much (m); Drake's default, 1 mm,
+#: lets a box settle 1 mm into the table.
+PENETRATION_ALLOWANCE_M = 1e-4
+
+
+class SceneFileError(ValueError):
+    """A scene file the bridge cannot use (the Rust index reports these with JSON paths first)."""
+
+
+# ---------------------------------------------------------------------------------------------------------
+# reading the scene file
+
+
+def _pose(p: dict):
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    return RigidTransform(RollPitchYaw(*p.get("rpy", [0.0, 0.0, 0.0])), p.get("xyz", [0.0, 0.0, 0.0]))
+
+
+def _matrix(values) -> "RigidTransform":  # noqa: F821
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    m = np.asarray(values, dtype=float).reshape(4, 4)
+    # re-orthonormalise (the matrix crossed as decimal numbers)
+    u, _, vt = np.linalg.svd(m[:3, :3])
+    r = u @ vt
+    return RigidTransform(RotationMatrix(r), m[:3, 3])
+
+
+def _to_list(X) -> list[float]:
+    return [float(x) for x in X.GetAsMatrix4().reshape(-1)]
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)):
+    """The camera pose (Drake convention: +x right, +y down, +z forward) looking from eye at target."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return RigidTransform(RotationMatrix(np.column_stack([x, y, z])), eye)
+
+
+@dataclass
+class EntitySpec:
+    id: str
+    urdf: Path
+    parts_file: Path
+    fixed: bool
+    pose: object  # RigidTransform
+    joints: dict
+
+
+@dataclass
+class SceneSpec:
+    path: Path
+    entities: list
+    camera: dict
+    robot: dict | None
+    raw: dict = field(repr=False, default_factory=dict)
+
+    def entity(self, id: str) -> EntitySpec:
+        for e in self.entities:
+            if e.id == id:
+                return e
+        raise SceneFileError(f"{self.path}: no entity {id!r}")
+
+
+def load_scene(path) -> SceneSpec:
+    """Reads a scene file (the Rust index validates it; this reads what Drake needs)."""
+    path = Path(path).resolve()
+    raw = json.loads(path.read_text())
+    entities = []
+    for i, e in enumerate(raw.get("entities", [])):
+        urdf = (path.parent / e["asset"]).resolve()
+        if not urdf.is_file():
+            raise SceneFileError(f"{path}: entities[{i}].asset: unknown asset: no file {urdf}")
+        entities.append(
+            EntitySpec(
+                id=e["id"],
+                urdf=urdf,
+                parts_file=urdf.with_name(urdf.stem + ".parts.json"),
+                fixed=bool(e.get("fixed", False)),
+                pose=_pose(e.get("pose", {})),
+                joints=dict(e.get("joints", {})),
+            )
+        )
+    robot = raw.get("robot")
+    if robot is not None:
+        robot = dict(robot)
+        robot["urdf"] = str((path.parent / robot["urdf"]).resolve())
+    return SceneSpec(path=path, entities=entities, camera=raw.get("camera", {}), robot=robot, raw=raw)
+
+
+def nominal_layout(spec: SceneSpec) -> dict:
+    """The scene file's own state, in the Rust ``Layout::to_json`` format (every entity present)."""
+    return {
+        "seed": None,
+        "world_from_entity": {e.id: _to_list(e.pose) for e in spec.entities},
+        "joint_positions": {e.id: dict(e.joints) for e in spec.entities if e.joints},
+    }
+
+
+def camera_from_spec(spec: SceneSpec) -> dict:
+    """The scene file's camera in the request format (``world_from_camera`` as a row-major 4x4 list)."""
+    c = spec.camera
+    intr = c["intrinsics"]
+    if "world_from_camera" in c:
+        X = _pose(c["world_from_camera"])
+    else:
+        la = c["look_at"]
+        X = look_at(la["eye"], la["target"], la.get("up", (0.0, 0.0, 1.0)))
+    out = {k: intr[k] for k in ("width", "height", "fx", "fy", "cx", "cy")}
+    out["name"] = c.get("name", "task_camera")
+    out["world_from_camera"] = _to_list(X)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# building the plant
+
+
+def robot_urdf(spec: SceneSpec | None = None) -> Path:
+    """The prepared Panda: ``knowdemo_bridge.paths`` when present, else the scene file's ``robot.urdf``, else
+    ``models/prepared/panda/panda.urdf``."""
+    try:
+        from . import paths  # the lead's module (scripts/setup)
+
+        p = Path(paths.panda_urdf())
+        if p.is_file():
+            return p
+    except ImportError:
+        pass
+    if spec is not None and spec.robot and Path(spec.robot["urdf"]).is_file():
+        return Path(spec.robot["urdf"])
+    return PROJECT_ROOT / "models" / "prepared" / "panda" / "panda.urdf"
+
+
+def robot_available(spec: SceneSpec | None = None) -> bool:
+    return robot_urdf(spec).is_file()
+
+
+def _add_robot(plant, scene_graph, spec):
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+
+    urdf = robot_urdf(spec)
+    if not urdf.is_file():
+        raise FileNotFoundError(f"the prepared Panda URDF is missing: {urdf} (fix: run scripts/setup)")
+    (instance,) = Parser(plant).AddModels(str(urdf))
+    base = (spec.robot or {}).get("base_link", "panda_link0")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base, instance), RigidTransform())
+    pairs_file = urdf.parent / "disabled_pairs.json"
+    if pairs_file.is_file():
+        manager = scene_graph.collision_filter_manager()
+        for a, b in json.loads(pairs_file.read_text()):
+            ga = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(a, instance))
+            gb = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(b, instance))
+            if ga and gb:
+                manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(ga), GeometrySet(gb)))
+    return instance
+
+
+@dataclass
+class Built:
+    spec: SceneSpec
+    diagram: object
+    plant: object
+    scene_graph: object
+    context: object
+    plant_context: object
+    instances: dict  # entity id -> ModelInstanceIndex
+    roots: dict  # entity id -> root Body
+    part_frames: dict  # "entity/part" -> Frame
+    robot: object | None  # ModelInstanceIndex
+    layout: dict
+
+    def query_object(self):
+        sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
+        return self.scene_graph.get_query_output_port().Eval(sg_context)
+
+
+def build(scene_path, layout: dict | None = None, robot: bool = False, renderer: bool = False, time_step: float = 1e-3) -> Built:
+    """The diagram of the scene (present entities of ``layout``; all entities for the nominal layout), with
+    the Panda welded at the origin when ``robot``; a VTK renderer named ``vtk`` when ``renderer``."""
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+    from pydrake.multibody.tree import FixedOffsetFrame
+    from pydrake.systems.framework import DiagramBuilder
+
+    spec = load_scene(scene_path)
+    layout = layout or nominal_layout(spec)
+    poses = layout.get("world_from_entity", {})
+    builder = DiagramBuilder()
+    config = MultibodyPlantConfig(
+        time_step=time_step, discrete_contact_approximation="sap", contact_model="point", penetration_allowance=PENETRATION_ALLOWANCE_M
+    )
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    if renderer:
+        from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
+
+        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    instances, roots, frames = {}, {}, {}
+    for e in spec.entities:
+        if e.id not in poses:
+            continue
+        (inst,) = Parser(plant, e.id).AddModels(str(e.urdf))
+        bodies = [plant.get_body(b) for b in plant.GetBodyIndices(inst)]
+        children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(inst)}
+        (root,) = [b for b in bodies if b.index() not in children]
+        if e.fixed:
+            plant.WeldFrames(plant.world_frame(), root.body_frame(), _matrix(poses[e.id]))
+        instances[e.id], roots[e.id] = inst, root
+        sidecar = json.loads(e.parts_file.read_text())
+        for name, part in sorted(sidecar.get("parts", {}).items()):
+            link_frame = plant.GetBodyByName(part["link"], inst).body_frame()
+            region = part.get("region")
+            if region is None:
+                frames[f"{e.id}/{name}"] = link_frame
+                continue
+            X_LR = _pose(region.get("frame", {})) if region.get("frame") else RigidTransform()
+            frames[f"{e.id}/{name}"] = plant.AddFrame(FixedOffsetFrame(f"part:{name}", link_frame, X_LR))
+    robot_instance = _add_robot(plant, scene_graph, spec) if robot else None
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    built = Built(spec, diagram, plant, scene_graph, context, plant_context, instances, roots, frames, robot_instance, layout)
+    set_layout(built, layout)
+    return built
+
+
+def _set_joint(joint, ctx, q: float) -> None:
+    if hasattr(joint, "set_translation"):
+        joint.set_translation(ctx, q)
+    else:
+        joint.set_angle(ctx, q)
+
+
+def set_layout(built: Built, layout: dict) -> None:
+    """Sets free-body poses, articulated joint positions and the robot's home configuration."""
+    plant, ctx = built.plant, built.plant_context
+    poses = layout.get("world_from_entity", {})
+    joints = layout.get("joint_positions", {})
+    for e in built.spec.entities:
+        inst = built.instances.get(e.id)
+        if inst is None:
+            continue
+        if not e.fixed:
+            plant.SetFreeBodyPose(ctx, built.roots[e.id], _matrix(poses[e.id]))
+        for name, q in joints.get(e.id, {}).items():
+            _set_joint(plant.GetJointByName(name, inst), ctx, float(q))
+    if built.robot is not None:
+        r = built.spec.robot or {}
+        home = r.get("home") or [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
+        for name, q in zip(ARM_JOINTS, home):
+            _set_joint(plant.GetJointByName(name, built.robot), ctx, float(q))
+        for name in FINGER_JOINTS:
+            if plant.HasJointNamed(name, built.robot):
+                _set_joint(plant.GetJointByName(name, built.robot), ctx, float(r.get("fingers", 0.04)))
+
+
+def _geometry_label(built: Built, gid) -> str:
+    inspector = built.scene_graph.model_inspector()
+    body = built.plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+    model = built.plant.GetModelInstanceName(body.model_instance()).split("::")[0]
+    return f"{model}/{body.name()}/{inspector.GetName(gid).split('::')[-1]}"
+
+
+def penetrations(built: Built) -> list[dict]:
+    """Contact pairs penetrating deeper than :data:`PENETRATION_REPORT_M`, deepest first."""
+    out = []
+    for p in built.query_object().ComputePointPairPenetration():
+        if p.depth > PENETRATION_REPORT_M:
+            out.append({"a": _geometry_label(built, p.id_A), "b": _geometry_label(built, p.id_B), "depth_m": float(p.depth)})
+    return sorted(out, key=lambda d: -d["depth_m"])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the JSON calls
+
+
+def _built_from(request: dict, renderer: bool = False) -> Built:
+    return build(request["scene"], request.get("layout"), bool(request.get("robot", False)), renderer)
+
+
+def part_poses(request: dict) -> dict:
+    """``{"links": {"entity/link": 4x4}, "parts": {"entity/part": 4x4}, "robot": bool}`` at the layout."""
+    built = _built_from(request)
+    plant, ctx = built.plant, built.plant_context
+    links = {}
+    for eid, inst in built.instances.items():
+        for b in plant.GetBodyIndices(inst):
+            body = plant.get_body(b)
+            links[f"{eid}/{body.name()}"] = _to_list(plant.EvalBodyPoseInWorld(ctx, body))
+    parts = {name: _to_list(frame.CalcPoseInWorld(ctx)) for name, frame in built.part_frames.items()}
+    return {"links": links, "parts": parts, "robot": built.robot is not None}
+
+
+def _body_corners(built: Built, body) -> np.ndarray:
+    """The 8 corners (body frame) of the bounding box of a body's collision geometry (origin if none)."""
+    from pydrake.geometry import Box, Convex, Mesh
+
+    inspector = built.scene_graph.model_inspector()
+    pts = []
+    for gid in built.plant.GetCollisionGeometriesForBody(body):
+        shape = inspector.GetShape(gid)
+        X_BG = inspector.GetPoseInFrame(gid)
+        if isinstance(shape, Box):
+            h = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+            local = np.array([[sx * h[0], sy * h[1], sz * h[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        elif isinstance(shape, (Mesh, Convex)):
+            hull = shape.GetConvexHull()
+            local = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+        else:
+            local = np.zeros((1, 3))
+        pts.append((X_BG.GetAsMatrix4() @ np.vstack([local.T, np.ones(len(local))]))[:3].T)
+    if not pts:
+        return np.zeros((1, 3))
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
+def check_rest(request: dict) -> dict:
+    """Penetrations at t = 0 and, over ``duration_s`` (default 1 s) of simulation with nothing commanded
+    (the robot locked at home), the largest displacement of each entity's bodies (bounding-box corners, m)
+    and the largest change of each articulated joint."""
+    from pydrake.systems.analysis import Simulator
+
+    built = _built_from(request)
+    plant, ctx = built.plant, built.plant_context
+    duration = float(request.get("duration_s", 1.0))
+    pen = penetrations(built)
+    if built.robot is not None:
+        for j in plant.GetJointIndices(built.robot):
+            joint = plant.get_joint(j)
+            if joint.num_positions() == 1:
+                joint.Lock(ctx)
+    tracked = []
+    for eid, inst in built.instances.items():
+        for b in plant.GetBodyIndices(inst):
+            body = plant.get_body(b)
+            corners = _body_corners(built, body)
+            X0 = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()
+            tracked.append((eid, body, corners, (X0[:3, :3] @ corners.T).T + X0[:3, 3]))
+    joints = []
+    for eid, inst in built.instances.items():
+        for j in plant.GetJointIndices(inst):
+            joint = plant.get_joint(j)
+            if joint.num_positions() == 1 and joint.type_name() in ("prismatic", "revolute"):
+                joints.append((f"{eid}/{joint.name()}", joint, float(joint.GetOnePosition(ctx))))
+    disp = {eid: 0.0 for eid in built.instances}
+    motion = {name: 0.0 for name, _, _ in joints}
+    simulator = Simulator(built.diagram, built.context)
+    simulator.Initialize()
+    steps = max(1, int(round(duration / 0.02)))
+    for k in range(1, steps + 1):
+        simulator.AdvanceTo(duration * k / steps)
+        for eid, body, corners, start in tracked:
+            X = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()
+            now = (X[:3, :3] @ corners.T).T + X[:3, 3]
+            disp[eid] = max(disp[eid], float(np.linalg.norm(now - start, axis=1).max()))
+        for name, joint, q0 in joints:
+            motion[name] = max(motion[name], abs(float(joint.GetOnePosition(ctx)) - q0))
+    return {
+        "duration_s": duration,
+        "robot": built.robot is not None,
+        "penetrations": pen,
+        "max_displacement_m": disp,
+        "max_joint_motion": motion,
+    }
+
+
+def write_png(path: Path, rgb: np.ndarray) -> None:
+    """Writes an (H, W, 3) uint8 array as an 8-bit RGB PNG (zlib only, no imaging library)."""
+    h, w, _ = rgb.shape
+    raw = b"".join(b"\x00" + rgb[y].tobytes() for y in range(h))
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+    png += chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(png)
+
+
+def render_rgb(built: Built, camera: dict) -> np.ndarray:
+    """Renders the built scene (needs ``renderer=True``) from a camera in the request format; (H, W, 3) uint8."""
+    from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore
+    from pydrake.math import RigidTransform
+    from pydrake.systems.sensors import CameraInfo
+
+    info = CameraInfo(int(camera["width"]), int(camera["height"]), float(camera["fx"]), float(camera["fy"]), float(camera["cx"]), float(camera["cy"]))
+    core = RenderCameraCore("vtk", info, ClippingRange(0.01, 10.0), RigidTransform())
+    cam = ColorRenderCamera(core, False)
+    X_WC = _matrix(camera["world_from_camera"])
+    image = built.query_object().RenderColorImage(cam, built.scene_graph.world_frame_id(), X_WC)
+    return np.array(image.data, copy=True)[:, :, :3]
+
+
+def render(request: dict) -> dict:
+    """Renders the layout from ``camera`` (default: the scene file's) to the PNG ``output``."""
+    built = _built_from(request, renderer=True)
+    camera = request.get("camera") or camera_from_spec(built.spec)
+    rgb = render_rgb(built, camera)
+    out = Path(request["output"])
+    write_png(out, rgb)
+    return {"path": str(out), "width": int(rgb.shape[1]), "height": int(rgb.shape[0]), "robot": built.robot is not None}

@@ -1,0 +1,393 @@
+//! Regions of parts: contact patches, containment volumes and support regions, each a simple shape in its
+//! own frame (`link_from_region`), with membership tests. Lengths in metres, in the region frame unless a
+//! function says otherwise.
+
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use serde_json::Value;
+
+use super::error::Issue;
+use super::json;
+use crate::geometry::Aabb;
+
+/// What a region is for.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum RegionKind {
+    /// A surface the gripper may touch (handle, front panel, door panel, cup rim, cup body).
+    ContactPatch,
+    /// A volume things go into (drawer interior, microwave interior, cup cavity).
+    ContainmentVolume,
+    /// An upward surface things are placed on (plates, cabinet top, drawer bottom, table top).
+    SupportRegion,
+}
+
+impl RegionKind {
+    /// The name used in files (`contact_patch`, ...).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RegionKind::ContactPatch => "contact_patch",
+            RegionKind::ContainmentVolume => "containment_volume",
+            RegionKind::SupportRegion => "support_region",
+        }
+    }
+
+    fn parse(s: &str) -> Option<RegionKind> {
+        match s {
+            "contact_patch" => Some(RegionKind::ContactPatch),
+            "containment_volume" => Some(RegionKind::ContainmentVolume),
+            "support_region" => Some(RegionKind::SupportRegion),
+            _ => None,
+        }
+    }
+}
+
+/// A region's shape in the region frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// A solid box centred on the origin, edge lengths `size`.
+    Box { size: Vector3<f64> },
+    /// A solid cylinder about +z from z = 0 to z = `height`.
+    Cylinder { radius: f64, height: f64 },
+    /// A solid sphere centred on the origin.
+    Sphere { radius: f64 },
+    /// A planar rectangle in the xy plane centred on the origin; normal +z.
+    Rectangle { size_x: f64, size_y: f64 },
+    /// A planar disc in the xy plane; normal +z.
+    Disc { radius: f64 },
+    /// A planar ring in the xy plane; normal +z.
+    Annulus {
+        inner_radius: f64,
+        outer_radius: f64,
+    },
+    /// The lateral surface of a cylinder about +z from z = 0 to z = `height`; normals point away from the axis.
+    CylinderSide { radius: f64, height: f64 },
+}
+
+impl Shape {
+    /// Whether the shape encloses a volume (box, cylinder, sphere).
+    pub fn is_volume(&self) -> bool {
+        matches!(
+            self,
+            Shape::Box { .. } | Shape::Cylinder { .. } | Shape::Sphere { .. }
+        )
+    }
+
+    /// Whether the shape is a planar surface with normal +z (rectangle, disc, annulus).
+    pub fn is_planar(&self) -> bool {
+        matches!(
+            self,
+            Shape::Rectangle { .. } | Shape::Disc { .. } | Shape::Annulus { .. }
+        )
+    }
+
+    /// The shape's name in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Shape::Box { .. } => "box",
+            Shape::Cylinder { .. } => "cylinder",
+            Shape::Sphere { .. } => "sphere",
+            Shape::Rectangle { .. } => "rectangle",
+            Shape::Disc { .. } => "disc",
+            Shape::Annulus { .. } => "annulus",
+            Shape::CylinderSide { .. } => "cylinder_side",
+        }
+    }
+
+    /// Whether a point (region frame) lies in the shape, or within `tolerance` of it (a surface shape
+    /// counts points within `tolerance` of the surface).
+    pub fn contains(&self, p: &Point3<f64>, tolerance: f64) -> bool {
+        let t = tolerance;
+        let r_xy = (p.x * p.x + p.y * p.y).sqrt();
+        match *self {
+            Shape::Box { size } => (0..3).all(|i| p[i].abs() <= size[i] / 2.0 + t),
+            Shape::Cylinder { radius, height } => {
+                r_xy <= radius + t && p.z >= -t && p.z <= height + t
+            }
+            Shape::Sphere { radius } => p.coords.norm() <= radius + t,
+            Shape::Rectangle { size_x, size_y } => {
+                p.z.abs() <= t && p.x.abs() <= size_x / 2.0 + t && p.y.abs() <= size_y / 2.0 + t
+            }
+            Shape::Disc { radius } => p.z.abs() <= t && r_xy <= radius + t,
+            Shape::Annulus {
+                inner_radius,
+                outer_radius,
+            } => p.z.abs() <= t && r_xy >= inner_radius - t && r_xy <= outer_radius + t,
+            Shape::CylinderSide { radius, height } => {
+                (r_xy - radius).abs() <= t && p.z >= -t && p.z <= height + t
+            }
+        }
+    }
+
+    /// For a planar shape: whether the point's projection on the plane lies inside the shape's outline.
+    /// `None` for a non-planar shape.
+    pub fn footprint_contains(&self, p: &Point3<f64>) -> Option<bool> {
+        let flat = Point3::new(p.x, p.y, 0.0);
+        self.is_planar().then(|| self.contains(&flat, 0.0))
+    }
+
+    /// The bounding box in the region frame.
+    pub fn aabb(&self) -> Aabb {
+        let b = |x: f64, y: f64, z0: f64, z1: f64| Aabb {
+            min: Point3::new(-x, -y, z0),
+            max: Point3::new(x, y, z1),
+        };
+        match *self {
+            Shape::Box { size } => b(size.x / 2.0, size.y / 2.0, -size.z / 2.0, size.z / 2.0),
+            Shape::Cylinder { radius, height } | Shape::CylinderSide { radius, height } => {
+                b(radius, radius, 0.0, height)
+            }
+            Shape::Sphere { radius } => b(radius, radius, -radius, radius),
+            Shape::Rectangle { size_x, size_y } => b(size_x / 2.0, size_y / 2.0, 0.0, 0.0),
+            Shape::Disc { radius } => b(radius, radius, 0.0, 0.0),
+            Shape::Annulus { outer_radius, .. } => b(outer_radius, outer_radius, 0.0, 0.0),
+        }
+    }
+}
+
+/// A part's region: what it is for, where it is on its link, its shape and, for handles and patches, an
+/// axis and an outward normal (both in the region frame).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Region {
+    pub kind: RegionKind,
+    /// The region frame in the frame of the link that carries it.
+    pub link_from_region: Isometry3<f64>,
+    pub shape: Shape,
+    /// A handle's axis (the bar's direction), region frame.
+    pub axis: Option<Unit<Vector3<f64>>>,
+    /// The outward normal of a patch, region frame (planar shapes: +z unless given).
+    pub normal: Option<Unit<Vector3<f64>>>,
+}
+
+impl Region {
+    /// Whether a point given in the region frame is a member (see [`Shape::contains`]).
+    pub fn contains_local(&self, p: &Point3<f64>, tolerance: f64) -> bool {
+        self.shape.contains(p, tolerance)
+    }
+
+    /// The bounding box of the region in the link frame.
+    pub fn link_aabb(&self) -> Aabb {
+        self.shape.aabb().transformed(&self.link_from_region)
+    }
+
+    /// The outward normal in the region frame: the given one, or +z for planar shapes.
+    pub fn normal_local(&self) -> Option<Unit<Vector3<f64>>> {
+        self.normal
+            .or_else(|| self.shape.is_planar().then(Vector3::z_axis))
+    }
+}
+
+fn positive(v: &Value, path: &str, name: &str, issues: &mut Vec<Issue>) -> Option<f64> {
+    let x = json::number(
+        json::field(v, path, name, issues)?,
+        &json::key(path, name),
+        issues,
+    )?;
+    if x > 0.0 {
+        Some(x)
+    } else {
+        issues.push(Issue::new(
+            json::key(path, name),
+            format!("must be positive, found {x}"),
+        ));
+        None
+    }
+}
+
+fn parse_shape(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<Shape> {
+    let Some(obj) = v.as_object() else {
+        issues.push(Issue::new(
+            path,
+            format!(
+                "expected an object such as {{\"box\": {{...}}}}, found {}",
+                json::kind(v)
+            ),
+        ));
+        return None;
+    };
+    let mut entries = obj.iter();
+    let (Some((name, body)), None) = (entries.next(), entries.next()) else {
+        issues.push(Issue::new(path, "a shape has exactly one key: box, cylinder, sphere, rectangle, disc, annulus or cylinder_side"));
+        return None;
+    };
+    let p = json::key(path, name);
+    match name.as_str() {
+        "box" => {
+            let size = json::numbers::<3>(
+                json::field(body, &p, "size", issues)?,
+                &json::key(&p, "size"),
+                issues,
+            )?;
+            if size.iter().any(|s| *s < 0.0) {
+                issues.push(Issue::new(
+                    json::key(&p, "size"),
+                    "sizes must not be negative",
+                ));
+                return None;
+            }
+            Some(Shape::Box {
+                size: Vector3::from(size),
+            })
+        }
+        "cylinder" | "cylinder_side" => {
+            let radius = positive(body, &p, "radius", issues);
+            let height = positive(body, &p, "height", issues);
+            let (radius, height) = (radius?, height?);
+            Some(if name == "cylinder" {
+                Shape::Cylinder { radius, height }
+            } else {
+                Shape::CylinderSide { radius, height }
+            })
+        }
+        "sphere" => Some(Shape::Sphere {
+            radius: positive(body, &p, "radius", issues)?,
+        }),
+        "rectangle" => {
+            let [size_x, size_y] = json::numbers::<2>(
+                json::field(body, &p, "size", issues)?,
+                &json::key(&p, "size"),
+                issues,
+            )?;
+            if size_x <= 0.0 || size_y <= 0.0 {
+                issues.push(Issue::new(json::key(&p, "size"), "sizes must be positive"));
+                return None;
+            }
+            Some(Shape::Rectangle { size_x, size_y })
+        }
+        "disc" => Some(Shape::Disc {
+            radius: positive(body, &p, "radius", issues)?,
+        }),
+        "annulus" => {
+            let inner = positive(body, &p, "inner_radius", issues);
+            let outer = positive(body, &p, "outer_radius", issues);
+            let (inner_radius, outer_radius) = (inner?, outer?);
+            if inner_radius >= outer_radius {
+                issues.push(Issue::new(
+                    p,
+                    "inner_radius must be smaller than outer_radius",
+                ));
+                return None;
+            }
+            Some(Shape::Annulus {
+                inner_radius,
+                outer_radius,
+            })
+        }
+        other => {
+            issues.push(Issue::new(
+                p,
+                format!("unknown shape {other:?} (box, cylinder, sphere, rectangle, disc, annulus, cylinder_side)"),
+            ));
+            None
+        }
+    }
+}
+
+/// Reads a region object of a parts sidecar (`parts.<name>.region`).
+pub(crate) fn parse_region(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<Region> {
+    let kind_name = json::string(v, path, "kind", issues);
+    let kind = kind_name.as_deref().and_then(|k| {
+        let parsed = RegionKind::parse(k);
+        if parsed.is_none() {
+            issues.push(Issue::new(
+                json::key(path, "kind"),
+                format!(
+                    "unknown region kind {k:?} (contact_patch, containment_volume, support_region)"
+                ),
+            ));
+        }
+        parsed
+    });
+    let link_from_region = match v.get("frame") {
+        Some(f) => json::pose(f, &json::key(path, "frame"), issues),
+        None => Some(Isometry3::identity()),
+    };
+    let shape = json::field(v, path, "shape", issues)
+        .and_then(|s| parse_shape(s, &json::key(path, "shape"), issues));
+    let axis = v
+        .get("axis")
+        .map(|a| json::direction(a, &json::key(path, "axis"), issues));
+    let normal = v
+        .get("normal")
+        .map(|a| json::direction(a, &json::key(path, "normal"), issues));
+    let (kind, link_from_region, shape) = (kind?, link_from_region?, shape?);
+    if kind == RegionKind::ContainmentVolume && !shape.is_volume() {
+        issues.push(Issue::new(
+            json::key(path, "shape"),
+            format!(
+                "a containment volume needs a box, cylinder or sphere, not a {}",
+                shape.name()
+            ),
+        ));
+        return None;
+    }
+    if kind == RegionKind::SupportRegion && !shape.is_planar() {
+        issues.push(Issue::new(
+            json::key(path, "shape"),
+            format!(
+                "a support region needs a rectangle, disc or annulus, not a {}",
+                shape.name()
+            ),
+        ));
+        return None;
+    }
+    Some(Region {
+        kind,
+        link_from_region,
+        shape,
+        axis: axis.flatten(),
+        normal: normal.flatten(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn membership_of_each_shape() {
+        let annulus = Shape::Annulus {
+            inner_radius: 0.03,
+            outer_radius: 0.035,
+        };
+        assert!(annulus.contains(&Point3::new(0.032, 0.0, 0.0), 1e-3));
+        assert!(!annulus.contains(&Point3::new(0.01, 0.0, 0.0), 1e-3));
+        assert!(!annulus.contains(&Point3::new(0.032, 0.0, 0.01), 1e-3));
+        let cyl = Shape::Cylinder {
+            radius: 0.03,
+            height: 0.08,
+        };
+        assert!(cyl.contains(&Point3::new(0.0, 0.02, 0.05), 0.0));
+        assert!(!cyl.contains(&Point3::new(0.0, 0.02, 0.09), 0.0));
+        let side = Shape::CylinderSide {
+            radius: 0.035,
+            height: 0.08,
+        };
+        assert!(side.contains(&Point3::new(0.0, -0.035, 0.04), 1e-4));
+        assert!(!side.contains(&Point3::new(0.0, 0.0, 0.04), 1e-4));
+        let rect = Shape::Rectangle {
+            size_x: 0.2,
+            size_y: 0.1,
+        };
+        assert_eq!(
+            rect.footprint_contains(&Point3::new(0.09, 0.04, 0.3)),
+            Some(true)
+        );
+        assert_eq!(
+            rect.footprint_contains(&Point3::new(0.11, 0.0, 0.0)),
+            Some(false)
+        );
+        assert_eq!(cyl.footprint_contains(&Point3::origin()), None);
+    }
+
+    #[test]
+    fn containment_needs_a_volume() {
+        let v: Value = serde_json::json!({"kind": "containment_volume", "shape": {"rectangle": {"size": [1, 1]}}});
+        let mut issues = Vec::new();
+        assert!(parse_region(&v, "parts.x.region", &mut issues).is_none());
+        assert_eq!(issues.len(), 1);
+        assert_eq!(issues[0].path, "parts.x.region.shape");
+    }
+}
