@@ -29,6 +29,7 @@ OUT = ROOT / "models" / "assets"
 
 FRICTION_OBJECT = (0.7, 0.6)  # (static, dynamic)
 FRICTION_FURNITURE = (0.6, 0.5)
+HYDRO_MODULUS_PA = 1e7  # hydroelastic modulus of the free objects (stiff rubber)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -202,8 +203,11 @@ def write_obj(path: Path, mesh: trimesh.Trimesh, files: dict, normals: str | Non
 
 
 class Link:
-    def __init__(self, name: str, mass: float, friction=FRICTION_OBJECT):
+    def __init__(self, name: str, mass: float, friction=FRICTION_OBJECT, hydro="compliant"):
         self.name = name
+        # Drake hydroelastic contact: objects compliant, furniture rigid (flat faces on flat faces then
+        # press over an area instead of at one point, so resting objects do not rock).
+        self.hydro = hydro
         self.mass = mass
         self.friction = friction
         self.collisions = []  # (name, kind, data, mesh)
@@ -275,6 +279,11 @@ class Link:
             out.append("      <drake:proximity_properties>")
             out.append(f'        <drake:mu_static value="{fmt(mu_s)}"/>')
             out.append(f'        <drake:mu_dynamic value="{fmt(mu_d)}"/>')
+            if self.hydro == "compliant":
+                out.append("        <drake:compliant_hydroelastic/>")
+                out.append(f'        <drake:hydroelastic_modulus value="{HYDRO_MODULUS_PA:.0e}"/>')
+            else:
+                out.append("        <drake:rigid_hydroelastic/>")
             out.append("      </drake:proximity_properties>")
             out.append("    </collision>")
         out.append("  </link>")
@@ -343,7 +352,7 @@ HALF_PI = math.pi / 2
 
 
 def table(files):
-    top = Link("table", 20.0, FRICTION_FURNITURE)
+    top = Link("table", 20.0, FRICTION_FURNITURE, "rigid")
     top.box("table_top", (-0.6, -0.8, -0.04), (0.6, 0.8, 0.0), WOOD)
     for sx in (-1, 1):
         for sy in (-1, 1):
@@ -359,13 +368,13 @@ def table(files):
 
 
 def drawer_cabinet(files):
-    body = Link("body", 8.0, FRICTION_FURNITURE)
+    body = Link("body", 8.0, FRICTION_FURNITURE, "rigid")
     body.box("body_lower", (-0.15, -0.18, 0.0), (0.15, 0.18, 0.155), CAB)
     body.box("body_side_left", (-0.15, 0.16, 0.155), (0.15, 0.18, 0.285), CAB)
     body.box("body_side_right", (-0.15, -0.18, 0.155), (0.15, -0.16, 0.285), CAB)
     body.box("body_back", (-0.15, -0.16, 0.155), (-0.135, 0.16, 0.285), CAB)
     body.box("body_top", (-0.15, -0.18, 0.285), (0.15, 0.18, 0.30), CAB)
-    drawer = Link("drawer", 1.0, FRICTION_FURNITURE)
+    drawer = Link("drawer", 1.0, FRICTION_FURNITURE, "rigid")
     drawer.box("drawer_front", (0.132, -0.158, 0.157), (0.150, 0.158, 0.283), DRAWER)
     drawer.box("drawer_bottom", (-0.13, -0.155, 0.157), (0.132, 0.155, 0.167), DRAWER)
     drawer.box("drawer_side_left", (-0.13, 0.145, 0.167), (0.132, 0.155, 0.27), DRAWER)
@@ -422,13 +431,13 @@ def drawer_cabinet(files):
 
 
 def microwave(files):
-    body = Link("body", 9.0, FRICTION_FURNITURE)
+    body = Link("body", 9.0, FRICTION_FURNITURE, "rigid")
     body.box("body_bottom", (-0.16, -0.2, 0.0), (0.16, 0.2, 0.015), MW)
     body.box("body_top", (-0.16, -0.2, 0.245), (0.16, 0.2, 0.26), MW)
     body.box("body_side_left", (-0.16, 0.185, 0.015), (0.16, 0.2, 0.245), MW)
     body.box("body_side_right", (-0.16, -0.2, 0.015), (0.16, -0.185, 0.245), MW)
     body.box("body_back", (-0.16, -0.185, 0.015), (-0.145, 0.185, 0.245), MW)
-    door = Link("door", 1.0, FRICTION_FURNITURE)
+    door = Link("door", 1.0, FRICTION_FURNITURE, "rigid")
     door.box("door_panel", (0.002, -0.40, 0.003), (0.022, 0.0, 0.257), GLASS)
     door.box("handle_post_low", (0.022, -0.374, 0.07), (0.035, -0.366, 0.08), SILVER)
     door.box("handle_post_high", (0.022, -0.374, 0.18), (0.035, -0.366, 0.19), SILVER)

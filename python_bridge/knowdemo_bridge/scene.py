@@ -230,7 +230,7 @@ def build(scene_path, layout: dict | None = None, robot: bool = False, renderer:
     poses = layout.get("world_from_entity", {})
     builder = DiagramBuilder()
     config = MultibodyPlantConfig(
-        time_step=time_step, discrete_contact_approximation="sap", contact_model="point", penetration_allowance=PENETRATION_ALLOWANCE_M
+        time_step=time_step, discrete_contact_approximation="sap", contact_model="hydroelastic_with_fallback", penetration_allowance=PENETRATION_ALLOWANCE_M
     )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     if renderer:

@@ -714,6 +714,10 @@ fn sphere_mesh(radius: f64, rings: u32, sides: u32) -> TriMesh {
 
 type Parts = (String, String, BTreeMap<String, Part>);
 
+fn fmt_point(p: &Point3<f64>) -> String {
+    format!("[{:.4}, {:.4}, {:.4}]", p.x, p.y, p.z)
+}
+
 fn parse_parts(v: &Value, links: &BTreeMap<String, Link>, issues: &mut Vec<Issue>) -> Parts {
     match v.get("format").and_then(Value::as_str) {
         Some(PARTS_FORMAT) => {}
@@ -821,12 +825,12 @@ fn parse_parts(v: &Value, links: &BTreeMap<String, Link>, issues: &mut Vec<Issue
                         issues.push(Issue::new(
                             json::key(&path, "region"),
                             format!(
-                                "the region (link-frame box {:?} .. {:?}) lies outside its link {link_name:?} \
-                                 (collision box {:?} .. {:?}, tolerance {REGION_TOLERANCE_M} m)",
-                                rb.min.coords.as_slice(),
-                                rb.max.coords.as_slice(),
-                                b.min.coords.as_slice(),
-                                b.max.coords.as_slice()
+                                "the region (link-frame box {} .. {}) lies outside its link {link_name:?} \
+                                 (collision box {} .. {}, tolerance {REGION_TOLERANCE_M} m)",
+                                fmt_point(&rb.min),
+                                fmt_point(&rb.max),
+                                fmt_point(&b.min),
+                                fmt_point(&b.max)
                             ),
                         ));
                     }

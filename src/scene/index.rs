@@ -329,9 +329,19 @@ impl SceneIndex {
         let camera =
             json::field(v, "", "camera", issues).and_then(|c| parse_camera(c, "camera", issues));
         let entities = Self::parse_entities(dir, v, issues);
+        let declared: BTreeSet<String> = v
+            .get("entities")
+            .and_then(Value::as_array)
+            .map(|items| {
+                items
+                    .iter()
+                    .filter_map(|e| e.get("id")?.as_str().map(str::to_string))
+                    .collect()
+            })
+            .unwrap_or_default();
         let variation = v
             .get("variation")
-            .map(|var| Self::parse_variation(var, &entities, issues))
+            .map(|var| Self::parse_variation(var, &entities, &declared, issues))
             .unwrap_or(Variation {
                 max_attempts: DEFAULT_MAX_ATTEMPTS,
                 ..Variation::default()
@@ -431,7 +441,8 @@ impl SceneIndex {
                         Some(a)
                     }
                     Err(e) => {
-                        issues.push(Issue::new(apath, format!("bad asset: {e}")));
+                        let nested = e.to_string().replace("\n  ", "\n    ");
+                        issues.push(Issue::new(apath, format!("bad asset: {nested}")));
                         None
                     }
                 }
@@ -518,17 +529,26 @@ impl SceneIndex {
         out
     }
 
-    fn parse_variation(v: &Value, entities: &[Entity], issues: &mut Vec<Issue>) -> Variation {
+    fn parse_variation(
+        v: &Value,
+        entities: &[Entity],
+        declared: &BTreeSet<String>,
+        issues: &mut Vec<Issue>,
+    ) -> Variation {
         let mut out = Variation {
             max_attempts: DEFAULT_MAX_ATTEMPTS,
             ..Variation::default()
         };
         let entity = |id: &str| entities.iter().find(|e| e.id == id);
+        // An entity that is declared but failed to load already has an issue of its own.
+        let missing = |id: &str| entity(id).is_none() && !declared.contains(id);
         if let Some(poses) = v.get("poses").and_then(Value::as_object) {
             for (id, spec) in poses {
                 let p = json::key("variation.poses", id);
                 if entity(id).is_none() {
-                    issues.push(Issue::new(&p, format!("no entity {id:?}")));
+                    if missing(id) {
+                        issues.push(Issue::new(&p, format!("no entity {id:?}")));
+                    }
                     continue;
                 }
                 let mut pv = PoseVariation::default();
@@ -563,7 +583,9 @@ impl SceneIndex {
             for (id, spec) in joints {
                 let p = json::key("variation.joints", id);
                 let Some(e) = entity(id) else {
-                    issues.push(Issue::new(&p, format!("no entity {id:?}")));
+                    if missing(id) {
+                        issues.push(Issue::new(&p, format!("no entity {id:?}")));
+                    }
                     continue;
                 };
                 let Some(obj) = spec.as_object() else {
@@ -618,7 +640,7 @@ impl SceneIndex {
                     }
                 };
                 for (k, n) in names.iter().enumerate() {
-                    if entity(n).is_none() {
+                    if missing(n) {
                         issues.push(Issue::new(
                             json::index(&json::key(&p, "entities"), k),
                             format!("no entity {n:?}"),

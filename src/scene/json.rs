@@ -9,7 +9,11 @@ use serde_json::Value;
 
 use super::error::{Issue, SceneError};
 
+/// The parsed marker of a non-finite token (a NUL cannot appear unescaped in JSON text, so no real string
+/// collides with it by accident).
 const NONFINITE: &str = "\u{0}nonfinite:";
+/// The same marker as written into the patched JSON text.
+const NONFINITE_ESCAPED: &str = "\\u0000nonfinite:";
 
 /// Parses JSON text; `NaN`, `Infinity` and `-Infinity` outside strings become marker strings that
 /// [`number`] reports as "not a finite number" at their JSON path.
@@ -62,7 +66,7 @@ fn mark_nonfinite(text: &str) -> String {
             .find(|t| boundary && rest.starts_with(t));
         if let Some(t) = token {
             out.push('"');
-            out.push_str(NONFINITE);
+            out.push_str(NONFINITE_ESCAPED);
             out.push_str(t);
             out.push('"');
             rest = &rest[t.len()..];

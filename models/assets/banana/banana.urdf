@@ -16,6 +16,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="banana_1">
@@ -23,6 +25,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="banana_2">
@@ -30,6 +34,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="banana_3">
@@ -37,6 +43,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="banana_4">
@@ -44,6 +52,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="banana_5">
@@ -51,6 +61,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
   </link>

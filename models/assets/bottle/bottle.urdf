@@ -16,6 +16,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="bottle_neck">
@@ -23,6 +25,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
   </link>

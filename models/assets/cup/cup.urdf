@@ -16,6 +16,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_00">
@@ -23,6 +25,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_01">
@@ -30,6 +34,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_02">
@@ -37,6 +43,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_03">
@@ -44,6 +52,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_04">
@@ -51,6 +61,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_05">
@@ -58,6 +70,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_06">
@@ -65,6 +79,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_07">
@@ -72,6 +88,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_08">
@@ -79,6 +97,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_09">
@@ -86,6 +106,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_10">
@@ -93,6 +115,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_11">
@@ -100,6 +124,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_12">
@@ -107,6 +133,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_13">
@@ -114,6 +142,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_14">
@@ -121,6 +151,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="cup_wall_15">
@@ -128,6 +160,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
   </link>

@@ -17,6 +17,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="body_side_left">
@@ -25,6 +26,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="body_side_right">
@@ -33,6 +35,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="body_back">
@@ -41,6 +44,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="body_top">
@@ -49,6 +53,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
   </link>
@@ -72,6 +77,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="drawer_bottom">
@@ -80,6 +86,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="drawer_side_left">
@@ -88,6 +95,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="drawer_side_right">
@@ -96,6 +104,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="drawer_back">
@@ -104,6 +113,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="handle_post_left">
@@ -112,6 +122,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="handle_post_right">
@@ -120,6 +131,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
     <collision name="handle_bar">
@@ -128,6 +140,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
   </link>

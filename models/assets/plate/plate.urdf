@@ -16,6 +16,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_00">
@@ -23,6 +25,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_01">
@@ -30,6 +34,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_02">
@@ -37,6 +43,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_03">
@@ -44,6 +52,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_04">
@@ -51,6 +61,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_05">
@@ -58,6 +70,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_06">
@@ -65,6 +79,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_07">
@@ -72,6 +88,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_08">
@@ -79,6 +97,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_09">
@@ -86,6 +106,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_10">
@@ -93,6 +115,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_11">
@@ -100,6 +124,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_12">
@@ -107,6 +133,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_13">
@@ -114,6 +142,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_14">
@@ -121,6 +151,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
     <collision name="plate_lip_15">
@@ -128,6 +160,8 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
       </drake:proximity_properties>
     </collision>
   </link>

@@ -21,6 +21,7 @@
       <drake:proximity_properties>
         <drake:mu_static value="0.6"/>
         <drake:mu_dynamic value="0.5"/>
+        <drake:rigid_hydroelastic/>
       </drake:proximity_properties>
     </collision>
   </link>

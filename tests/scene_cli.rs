@@ -1,0 +1,169 @@
+//! `knowdemo scene` on crafted scene files: the hand-written user asset loads without code changes, and each
+//! kind of bad input is a clear error naming the scene file and the field, exit code 2.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use knowdemo::scene::{RegionKind, SceneIndex};
+use nalgebra::Point3;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/scenes")
+        .join(name)
+}
+
+/// Runs `knowdemo scene FILE` and returns (exit code, stdout, stderr).
+fn run(file: &Path, extra: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_knowdemo"))
+        .arg("scene")
+        .arg(file)
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn assert_bad(name: &str, field: &str, words: &str) {
+    let file = data(name);
+    let (code, stdout, stderr) = run(&file, &[]);
+    assert_eq!(code, 2, "{name}: stderr {stderr}");
+    assert!(
+        stdout.is_empty(),
+        "{name}: nothing half-written on stdout: {stdout}"
+    );
+    assert!(
+        stderr.contains(&format!("{name}:")),
+        "{name}: names the file: {stderr}"
+    );
+    assert!(
+        stderr.contains(field),
+        "{name}: names the field {field}: {stderr}"
+    );
+    assert!(stderr.contains(words), "{name}: says {words:?}: {stderr}");
+}
+
+#[test]
+fn unknown_asset_is_exit_2_at_its_field() {
+    assert_bad(
+        "unknown_asset.json",
+        "entities[3].asset",
+        "unknown asset: no file",
+    );
+}
+
+#[test]
+fn joint_without_limits_is_exit_2_naming_the_joint() {
+    assert_bad(
+        "joint_without_limits.json",
+        "entities[4].asset",
+        "joint[slide].limit",
+    );
+    assert_bad(
+        "joint_without_limits.json",
+        "entities[4].asset",
+        "no position limits",
+    );
+}
+
+#[test]
+fn overlapping_entities_are_exit_2_naming_both() {
+    assert_bad(
+        "overlap.json",
+        "entities[3].pose",
+        "entity \"cup\" overlaps entity \"cabinet\"",
+    );
+}
+
+#[test]
+fn region_outside_its_part_is_exit_2() {
+    assert_bad(
+        "region_outside.json",
+        "entities[1].asset",
+        "parts.inside.region: the region",
+    );
+    assert_bad(
+        "region_outside.json",
+        "entities[1].asset",
+        "lies outside its link \"bin\"",
+    );
+}
+
+#[test]
+fn nan_pose_is_exit_2_at_the_number() {
+    assert_bad(
+        "nan_pose.json",
+        "entities[3].pose.xyz[1]",
+        "NaN is not a finite number",
+    );
+}
+
+#[test]
+fn every_problem_is_reported_at_once() {
+    let (code, _, stderr) = run(&data("many_problems.json"), &[]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("3 problem(s)"), "{stderr}");
+    for field in [
+        "entities[1].asset",
+        "entities[3].pose.xyz[1]",
+        "variation.joints.cabinet.drawer_joint",
+    ] {
+        assert!(stderr.contains(field), "{field}: {stderr}");
+    }
+}
+
+#[test]
+fn a_hand_written_asset_drops_in() {
+    let index = SceneIndex::load(&data("user_asset.json")).unwrap();
+    let bin = index.entity("bin").unwrap();
+    assert_eq!(bin.object_type(), "bin");
+    assert!(!bin.fixed);
+    let l = index.nominal_layout();
+    let inside = index.world_from_part(l, "bin", "inside").unwrap() * Point3::origin();
+    assert!(index.point_in_volume(l, "bin", "inside", &inside).unwrap());
+    let labels: Vec<String> = index
+        .regions(RegionKind::SupportRegion)
+        .iter()
+        .map(|r| r.label())
+        .collect();
+    assert!(labels.contains(&"bin/floor".to_string()), "{labels:?}");
+    assert_eq!(
+        index
+            .part_collision_meshes(l, "bin", "front_wall")
+            .unwrap()
+            .len(),
+        1
+    );
+    assert_eq!(
+        index.part_collision_meshes(l, "bin", "body").unwrap().len(),
+        5
+    );
+    let (code, stdout, stderr) = run(&data("user_asset.json"), &["--seed", "3"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("part inside (link bin, parent body"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("x0 (seed 3):"), "{stdout}");
+}
+
+#[test]
+fn the_json_layout_is_the_same_for_the_same_seed() {
+    let task = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/tasks/two_fruit_placement");
+    let (c1, a, _) = run(&task, &["--seed", "11", "--json"]);
+    let (c2, b, _) = run(&task, &["--seed", "11", "--json"]);
+    let (_, c, _) = run(&task, &["--seed", "12", "--json"]);
+    assert_eq!((c1, c2), (0, 0));
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    let v: serde_json::Value = serde_json::from_str(&a).unwrap();
+    assert_eq!(v["seed"], 11);
+    assert_eq!(
+        v["world_from_entity"]["orange"].as_array().unwrap().len(),
+        16
+    );
+}
