@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 mod check;
 mod doctor;
 mod schema;
+mod scene;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +37,8 @@ enum Command {
     Check(check::Args),
     /// Print the JSON Schema of the knowledge file (or of a pose track with --track).
     Schema(schema::Args),
+    /// Print a scene's index and an initial state x0; render it from the task camera.
+    Scene(scene::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -45,6 +48,7 @@ pub fn main() -> ExitCode {
         Command::Doctor(args) => doctor::run(args),
         Command::Check(args) => check::run(args),
         Command::Schema(args) => schema::run(args),
+        Command::Scene(args) => scene::run(args),
     };
     match result {
         Ok(code) => code,
