@@ -17,6 +17,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::bvh::{RayHit, TriangleBvh};
+use super::filter::GraspFilter;
 use super::gripper::GripperModel;
 use super::{RejectReason, SamplingStats};
 use crate::geometry::TriMesh;
@@ -188,6 +189,40 @@ impl AntipodalSampler {
         rng: &mut ChaCha8Rng,
         n_surface_samples: usize,
     ) -> (Vec<Grasp>, SamplingStats) {
+        self.sample_impl(rng, n_surface_samples, None)
+    }
+
+    /// Like [`sample`](Self::sample) followed by [`filter_grasps`](super::filter::filter_grasps), but with
+    /// the filter pushed into the sampler: pairs outside the contact constraint are dropped before any pose
+    /// is built (counted once per pair as `region`), and the `rotations` poses of a pair are spread over
+    /// the arc of rotations whose approach lies in the filter's cone (a pair with no such rotation counts
+    /// once as `approach_cone`) instead of over the full circle. Every returned grasp passes
+    /// `filter.check(grasp, world_from_object)`. Same seed, same output.
+    pub fn sample_filtered(
+        &self,
+        rng: &mut ChaCha8Rng,
+        n_surface_samples: usize,
+        world_from_object: &Isometry3<f64>,
+        filter: &GraspFilter<'_>,
+    ) -> (Vec<Grasp>, SamplingStats) {
+        self.sample_impl(rng, n_surface_samples, Some((world_from_object, filter)))
+    }
+
+    fn sample_impl(
+        &self,
+        rng: &mut ChaCha8Rng,
+        n_surface_samples: usize,
+        filter: Option<(&Isometry3<f64>, &GraspFilter<'_>)>,
+    ) -> (Vec<Grasp>, SamplingStats) {
+        // The cone's axis in the object frame.
+        let cone_object = filter.and_then(|(world_from_object, f)| {
+            f.cone.map(|c| {
+                (
+                    world_from_object.rotation.inverse() * c.direction.into_inner(),
+                    c.half_angle_rad,
+                )
+            })
+        });
         let mut grasps = Vec::new();
         let mut stats = SamplingStats::default();
         let mut hits: Vec<RayHit> = Vec::with_capacity(16);
@@ -240,7 +275,21 @@ impl AntipodalSampler {
                         width: hit.t,
                         quality: cos1.min(cos2),
                     };
-                    self.emit_rotations(&pair, rng, &mut grasps, &mut stats);
+                    let arc = match (filter, cone_object) {
+                        (Some((_, f)), _) if !f.contact.admits_contacts(&[p1, p2], hit.t) => {
+                            stats.reject(RejectReason::Region);
+                            continue;
+                        }
+                        (_, Some((d, alpha))) => match admissible_arc(&axis, &d, alpha) {
+                            Some(arc) => arc,
+                            None => {
+                                stats.reject(RejectReason::ApproachCone);
+                                continue;
+                            }
+                        },
+                        _ => Arc::Full,
+                    };
+                    self.emit_rotations(&pair, arc, filter, rng, &mut grasps, &mut stats);
                 }
                 if !any_exit {
                     stats.reject(RejectReason::NoOpposingContact);
@@ -256,6 +305,8 @@ impl AntipodalSampler {
     fn emit_rotations(
         &self,
         pair: &Pair,
+        arc: Arc,
+        filter: Option<(&Isometry3<f64>, &GraspFilter<'_>)>,
         rng: &mut ChaCha8Rng,
         out: &mut Vec<Grasp>,
         stats: &mut SamplingStats,
@@ -263,8 +314,12 @@ impl AntipodalSampler {
         let y = pair.axis.into_inner();
         let (b1, b2) = orthonormal_basis(&y);
         let n = self.params.rotations;
-        let step = TAU / f64::from(n);
-        let start = rng.random::<f64>() * step;
+        let (first, span) = match arc {
+            Arc::Full => (0.0, TAU),
+            Arc::Between { start, span } => (start, span),
+        };
+        let step = span / f64::from(n);
+        let start = first + rng.random::<f64>() * step;
         let mid = nalgebra::center(&pair.p1, &pair.p2);
         for k in 0..n {
             let theta = start + step * f64::from(k);
@@ -279,7 +334,7 @@ impl AntipodalSampler {
                 stats.reject(RejectReason::ObjectCollision);
                 continue;
             }
-            out.push(Grasp {
+            let grasp = Grasp {
                 object_from_gripper: pose,
                 contacts: [pair.p1, pair.p2],
                 normals: [pair.n1, pair.n2],
@@ -287,7 +342,14 @@ impl AntipodalSampler {
                 approach: Unit::new_unchecked(z),
                 axis: pair.axis,
                 quality: pair.quality,
-            });
+            };
+            if let Some((world_from_object, f)) = filter {
+                if let Some(reason) = f.check(&grasp, world_from_object) {
+                    stats.reject(reason);
+                    continue;
+                }
+            }
+            out.push(grasp);
         }
     }
 
@@ -308,6 +370,47 @@ impl AntipodalSampler {
                 .any(|b| self.bvh.overlaps_obb(b))
         })
     }
+}
+
+/// The rotations about the grasp axis to spread poses over.
+#[derive(Debug, Clone, Copy)]
+enum Arc {
+    Full,
+    /// Angles `start ..= start + span`, radians, measured from the first basis vector about the axis.
+    Between {
+        start: f64,
+        span: f64,
+    },
+}
+
+/// The rotations `theta` about unit `axis` for which the approach `z(theta) = cos(theta) b1 + sin(theta) b2`
+/// satisfies `z . d >= cos(alpha)` (d unit): `None` if there are none. The arc is shrunk by 1e-9 rad at
+/// each end so that rounding cannot put a pose outside the cone.
+fn admissible_arc(axis: &Vector3<f64>, d: &Vector3<f64>, alpha: f64) -> Option<Arc> {
+    let (b1, b2) = orthonormal_basis(axis);
+    let (p, q) = (b1.dot(d), b2.dot(d));
+    let amplitude = p.hypot(q);
+    let c = alpha.cos();
+    // z . d = amplitude * cos(theta - phi).
+    if amplitude < 1e-12 {
+        return (c <= 0.0).then_some(Arc::Full);
+    }
+    let ratio = c / amplitude;
+    if ratio > 1.0 {
+        return None;
+    }
+    if ratio <= -1.0 {
+        return Some(Arc::Full);
+    }
+    let phi = q.atan2(p);
+    let half = ratio.acos() - 1e-9;
+    if half <= 0.0 {
+        return None;
+    }
+    Some(Arc::Between {
+        start: phi - half,
+        span: 2.0 * half,
+    })
 }
 
 struct Pair {
@@ -440,6 +543,84 @@ mod tests {
                 .boxes_at(&g.object_from_gripper, g.width_m);
             assert!(boxes.iter().all(|b| !checked.bvh().overlaps_obb(b)));
         }
+    }
+
+    #[test]
+    fn admissible_arc_is_exactly_the_set_of_rotations_inside_the_cone() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut some, mut none) = (0, 0);
+        for _ in 0..500 {
+            let axis = cone_direction(&Vector3::z(), 3.0, &mut rng).into_inner();
+            let d = cone_direction(&Vector3::x(), 3.0, &mut rng).into_inner();
+            let alpha = rng.random::<f64>() * 2.0;
+            let (b1, b2) = orthonormal_basis(&axis);
+            let inside = |theta: f64| (b1 * theta.cos() + b2 * theta.sin()).dot(&d) >= alpha.cos();
+            let arc = admissible_arc(&axis, &d, alpha);
+            // Check a fine grid of rotations against the arc.
+            for k in 0..720 {
+                let theta = TAU * f64::from(k) / 720.0;
+                let in_arc = match arc {
+                    None => false,
+                    Some(Arc::Full) => true,
+                    Some(Arc::Between { start, span }) => (theta - start).rem_euclid(TAU) <= span,
+                };
+                // Away from the arc's ends (1e-6 rad), membership must agree with the cone test.
+                let near_end = match arc {
+                    Some(Arc::Between { start, span }) => {
+                        let a = (theta - start).rem_euclid(TAU);
+                        a.min(TAU - a) < 1e-6 || (a - span).abs() < 1e-6
+                    }
+                    _ => false,
+                };
+                if !near_end {
+                    assert_eq!(in_arc, inside(theta), "theta {theta} arc {arc:?}");
+                }
+            }
+            match arc {
+                None => none += 1,
+                Some(_) => some += 1,
+            }
+        }
+        assert!(some > 50 && none > 50, "{some} {none}");
+    }
+
+    #[test]
+    fn sample_filtered_returns_only_grasps_the_filter_passes_and_more_of_them() {
+        use crate::sampling::filter::{slab, ContactConstraint};
+        use crate::sampling::ApproachCone;
+        let shape = CupShape::default();
+        let mesh = hollow_cup(&shape);
+        let sampler =
+            AntipodalSampler::new(&mesh, GripperModel::panda(), AntipodalParams::default())
+                .unwrap();
+        let world_from_object = Isometry3::translation(0.5, 0.1, 0.0);
+        let obstacles = [slab((-1.0, 2.0), (-1.0, 1.0), 0.0, 0.05)];
+        let aabb = mesh.aabb().unwrap();
+        let filter = GraspFilter::new(*sampler.gripper())
+            .with_contact(ContactConstraint::cup_rim(&aabb, 0.012, 0.006))
+            .with_cone(ApproachCone::from_gravity(0.4).unwrap())
+            .with_obstacles(&obstacles);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let (inside, stats) = sampler.sample_filtered(&mut rng, 1000, &world_from_object, &filter);
+        assert!(!inside.is_empty(), "{stats}");
+        for g in &inside {
+            assert_eq!(filter.check(g, &world_from_object), None);
+        }
+        let (raw, _) = sampler.sample(&mut ChaCha8Rng::seed_from_u64(8), 1000);
+        let (after, _) = crate::sampling::filter_grasps(&raw, &world_from_object, &filter);
+        assert!(
+            inside.len() > 3 * after.len(),
+            "{} vs {}",
+            inside.len(),
+            after.len()
+        );
+        let again = sampler.sample_filtered(
+            &mut ChaCha8Rng::seed_from_u64(8),
+            1000,
+            &world_from_object,
+            &filter,
+        );
+        assert_eq!(again, (inside, stats));
     }
 
     #[test]

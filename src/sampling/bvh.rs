@@ -180,6 +180,7 @@ impl TriangleBvh {
             [bb.max.x, bb.max.y, bb.max.z],
         );
         let to_local = obb.axes.transpose();
+        let abs_local = to_local.abs();
         let mut stack = [0u32; 64];
         let mut sp = 1usize;
         while sp > 0 {
@@ -188,6 +189,22 @@ impl TriangleBvh {
                 continue;
             };
             if (0..3).any(|k| node.min[k] > bmax[k] || node.max[k] < bmin[k]) {
+                continue;
+            }
+            // The box's own face axes separate many nodes its loose world bounds do not.
+            let half = Vector3::new(
+                0.5 * (node.max[0] - node.min[0]),
+                0.5 * (node.max[1] - node.min[1]),
+                0.5 * (node.max[2] - node.min[2]),
+            );
+            let center = Vector3::new(
+                0.5 * (node.max[0] + node.min[0]),
+                0.5 * (node.max[1] + node.min[1]),
+                0.5 * (node.max[2] + node.min[2]),
+            );
+            let d = to_local * (center - obb.center.coords);
+            let reach = abs_local * half + obb.half_extents;
+            if (0..3).any(|k| d[k].abs() > reach[k]) {
                 continue;
             }
             if node.count > 0 {

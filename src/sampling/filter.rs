@@ -134,12 +134,17 @@ impl ContactConstraint {
 
     /// Whether the grasp's contacts and width satisfy the constraint.
     pub fn admits(&self, grasp: &Grasp) -> bool {
+        self.admits_contacts(&grasp.contacts, grasp.width_m)
+    }
+
+    /// Whether two contacts (object frame) `width_m` apart satisfy the constraint.
+    pub fn admits_contacts(&self, contacts: &[Point3<f64>; 2], width_m: f64) -> bool {
         if let Some((lo, hi)) = self.width_range_m {
-            if grasp.width_m < lo || grasp.width_m > hi {
+            if width_m < lo || width_m > hi {
                 return false;
             }
         }
-        grasp.contacts.iter().all(|p| self.region.contains(p))
+        contacts.iter().all(|p| self.region.contains(p))
     }
 }
 

@@ -64,7 +64,8 @@ impl GripperModel {
         self.max_aperture_m - self.aperture_margin_m
     }
 
-    /// The hand and the two fingers for a finger opening `width_m`, in the TCP frame.
+    /// The two fingers and the hand (in that order: the small boxes first, as they are the cheaper and the
+    /// likelier to collide near the object) for a finger opening `width_m`, in the TCP frame.
     pub fn boxes_in_tcp(&self, width_m: f64) -> [Obb; 3] {
         let reach = self.finger_thickness_m - self.contact_clearance_m;
         let finger_y = 0.5 * width_m + self.contact_clearance_m + 0.5 * reach;
@@ -76,11 +77,6 @@ impl GripperModel {
         let finger_z = -0.5 * self.finger_length_m;
         [
             Obb {
-                center: Point3::from(self.hand_center_tcp),
-                axes: Matrix3::identity(),
-                half_extents: self.hand_half_extents,
-            },
-            Obb {
                 center: Point3::new(0.0, finger_y, finger_z),
                 axes: Matrix3::identity(),
                 half_extents: finger_half,
@@ -89,6 +85,11 @@ impl GripperModel {
                 center: Point3::new(0.0, -finger_y, finger_z),
                 axes: Matrix3::identity(),
                 half_extents: finger_half,
+            },
+            Obb {
+                center: Point3::from(self.hand_center_tcp),
+                axes: Matrix3::identity(),
+                half_extents: self.hand_half_extents,
             },
         ]
     }
@@ -132,7 +133,7 @@ mod tests {
     #[test]
     fn finger_boxes_sit_outside_the_contacts_and_end_at_the_tcp() {
         let g = GripperModel::panda();
-        let [hand, f1, f2] = g.boxes_in_tcp(0.04);
+        let [f1, f2, hand] = g.boxes_in_tcp(0.04);
         // Inner faces just outside the contacts at y = +-0.02.
         assert!((f1.center.y - f1.half_extents.y - 0.023).abs() < 1e-12);
         assert!((f2.center.y + f2.half_extents.y + 0.023).abs() < 1e-12);

@@ -13,6 +13,10 @@
 //!   keeps pairs within the aperture whose normals lie in the friction cone of the grasp axis, and turns
 //!   each pair into `rotations` gripper poses about the axis ([`Grasp::object_from_gripper`], TCP
 //!   convention); poses whose hand or fingers would cut the object itself are dropped.
+//!   [`AntipodalSampler::sample_filtered`]`(&mut rng, n, &world_from_object, &GraspFilter)` pushes a filter
+//!   into the sampler: pairs outside the contact region are dropped before poses are built, and the
+//!   rotations of a pair are spread over the arc whose approaches lie in the cone (many more kept grasps
+//!   per surface sample than `sample` + `filter_grasps`, every one passing the filter).
 //! - [`filter`]: [`filter_grasps`]`(grasps, &world_from_object, &GraspFilter)` keeps grasps whose contacts
 //!   lie in the strategy's [`ContactConstraint`] (`rim`, `body`, `handle` presets), whose approach lies in
 //!   the [`ApproachCone`] (world frame), and whose gripper boxes, at the grasp and along the pre-grasp
