@@ -1,1 +1,11 @@
 //! Waypoints, planning requests, trajectory checks and time parameterisation.
+//!
+//! - [`limits`]: the Panda's joint limits as data, scaling, clamp-or-reject of start states.
+//! - [`trajectory`]: timed joint trajectories ([`trajectory::JointTrajectory`]) and their JSON/CSV forms.
+//! - [`timing`]: time parameterisation (toppra through a backend, ruckig in Rust).
+//! - [`check`]: the independent trajectory checker every timed trajectory goes through.
+
+pub mod check;
+pub mod limits;
+pub mod timing;
+pub mod trajectory;

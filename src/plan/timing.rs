@@ -1,0 +1,1 @@
+//! Time parameterisation (placeholder).
