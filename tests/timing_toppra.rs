@@ -1,0 +1,131 @@
+//! toppra through the real bridge: a 50-waypoint random-but-smooth path within the Panda's limits is timed,
+//! passes the independent checker (jerk included, at 10 ms sampling) and ends exactly at the last waypoint.
+
+use knowdemo::backend::TimingBackend;
+use knowdemo::plan::check::{check_trajectory, CheckOptions};
+use knowdemo::plan::limits::{JointLimits, JointVector, LimitScaling, ARM_DOF};
+use knowdemo::plan::timing::{parameterize_toppra, ToppraOptions};
+use knowdemo::plan::trajectory::{GripperCommand, SegmentKind};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// `n` waypoints of a sum of two sinusoids per joint around the middle of its range, using at most 60 % of
+/// the half-range: smooth, and within the position limits.
+fn smooth_path(seed: u64, n: usize, limits: &JointLimits) -> Vec<JointVector> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let params: Vec<[f64; 4]> = (0..ARM_DOF)
+        .map(|_| {
+            [
+                rng.random_range(0.3..1.2),
+                rng.random_range(0.0..std::f64::consts::TAU),
+                rng.random_range(1.5..2.5),
+                rng.random_range(0.0..std::f64::consts::TAU),
+            ]
+        })
+        .collect();
+    (0..n)
+        .map(|i| {
+            let s = i as f64 / (n - 1) as f64;
+            let mut q = [0.0; ARM_DOF];
+            for (j, v) in q.iter_mut().enumerate() {
+                let mid = 0.5 * (limits.position_min[j] + limits.position_max[j]);
+                let half = 0.5 * (limits.position_max[j] - limits.position_min[j]);
+                let [f1, p1, f2, p2] = params[j];
+                let wave = 0.7 * (std::f64::consts::TAU * f1 * s + p1).sin()
+                    + 0.3 * (std::f64::consts::TAU * f2 * s + p2).sin();
+                *v = mid + 0.6 * half * wave;
+            }
+            q
+        })
+        .collect()
+}
+
+#[test]
+fn toppra_times_a_50_waypoint_path_within_all_limits() {
+    let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
+    let limits = JointLimits::panda();
+    for seed in 0..3 {
+        let path = smooth_path(seed, 50, &limits);
+        assert!(path.iter().all(|q| limits.contains(q)));
+        let options = ToppraOptions {
+            segment: Some(SegmentKind::Transfer),
+            gripper: GripperCommand::Close,
+            ..ToppraOptions::default()
+        };
+        let timed = parameterize_toppra(&backend, &path, &limits, &options)
+            .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let traj = &timed.trajectory;
+        // The independent checker, run again here on the returned trajectory.
+        let report = check_trajectory(traj, &limits, &CheckOptions::default());
+        assert!(report.is_ok(), "seed {seed}: {report}");
+        assert!(
+            timed.time_scale >= 1.0 && timed.time_scale < 1.1,
+            "{}",
+            timed.time_scale
+        );
+        // Near time-optimal: some velocity or acceleration limit is nearly reached.
+        assert!(
+            report.utilisation.velocity > 0.95 || report.utilisation.acceleration > 0.95,
+            "{:?}",
+            report.utilisation
+        );
+        let first = traj.first().unwrap();
+        let last = traj.last().unwrap();
+        for j in 0..ARM_DOF {
+            assert!((first.q[j] - path[0][j]).abs() < 1e-9);
+            assert_eq!(last.q[j], path[49][j], "ends exactly at the last waypoint");
+            assert_eq!(last.qd[j], 0.0);
+            assert!(first.qd[j].abs() < 1e-9, "starts at rest");
+        }
+        for (i, s) in traj.samples.iter().enumerate() {
+            assert!((s.time_s - i as f64 * 0.01).abs() < 1e-9);
+            assert_eq!(s.segment, Some(SegmentKind::Transfer));
+            assert_eq!(s.gripper, GripperCommand::Close);
+        }
+        // The path passes near every waypoint: each waypoint has a sample within 0.05 rad (max-norm).
+        for (k, w) in path.iter().enumerate() {
+            let nearest = traj
+                .samples
+                .iter()
+                .map(|s| {
+                    (0..ARM_DOF)
+                        .map(|j| (s.q[j] - w[j]).abs())
+                        .fold(0.0, f64::max)
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                nearest < 0.05,
+                "seed {seed}: waypoint {k} missed by {nearest} rad"
+            );
+        }
+    }
+}
+
+#[test]
+fn toppra_at_half_speed_takes_longer_and_respects_the_scaled_limits() {
+    let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
+    let full = JointLimits::panda();
+    let half = full.scaled(LimitScaling::uniform(0.5)).unwrap();
+    let path = smooth_path(7, 50, &full);
+    let options = ToppraOptions {
+        gridpoints: Some(200),
+        ..ToppraOptions::default()
+    };
+    let fast = parameterize_toppra(&backend, &path, &full, &options).unwrap();
+    let slow = parameterize_toppra(&backend, &path, &half, &options).unwrap();
+    assert!(slow.trajectory.duration_s() > 1.3 * fast.trajectory.duration_s());
+    let report = check_trajectory(&slow.trajectory, &half, &CheckOptions::default());
+    assert!(report.is_ok(), "{report}");
+    assert!(report.utilisation.velocity > 0.9 || report.utilisation.acceleration > 0.9);
+}
+
+#[test]
+fn a_single_waypoint_is_a_single_sample_at_rest() {
+    let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
+    let limits = JointLimits::panda();
+    let q = smooth_path(1, 2, &limits)[0];
+    let timed = parameterize_toppra(&backend, &[q, q], &limits, &ToppraOptions::default()).unwrap();
+    assert_eq!(timed.trajectory.len(), 1);
+    assert_eq!(timed.trajectory.samples[0].q, q);
+    assert_eq!(timed.trajectory.samples[0].qd, [0.0; ARM_DOF]);
+}
