@@ -71,10 +71,10 @@ fn toppra_times_a_50_waypoint_path_within_all_limits() {
         );
         let first = traj.first().unwrap();
         let last = traj.last().unwrap();
-        for j in 0..ARM_DOF {
-            assert!((first.q[j] - path[0][j]).abs() < 1e-9);
-            assert_eq!(last.q[j], path[49][j], "ends exactly at the last waypoint");
-            assert_eq!(last.qd[j], 0.0);
+        assert_eq!(last.q, path[49], "ends exactly at the last waypoint");
+        assert_eq!(last.qd, [0.0; ARM_DOF]);
+        for (j, start) in path[0].iter().enumerate() {
+            assert!((first.q[j] - start).abs() < 1e-9);
             assert!(first.qd[j].abs() < 1e-9, "starts at rest");
         }
         for (i, s) in traj.samples.iter().enumerate() {

@@ -12,6 +12,7 @@ requests (wrong shapes, non-finite or non-positive values) raise ``ValueError``:
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -53,10 +54,13 @@ def toppra(request: dict) -> dict:
     with at least 100 points) and ``time_scale`` (>= 1: the toppra result is slowed down uniformly by this
     factor before sampling, default 1).
 
-    Returns ``{status, message, t, q, qd, qdd, duration, gridpoints}``: ``status`` is ``"ok"`` or
+    Returns ``{status, message, t, q, qd, qdd, duration, gridpoints, timings}``: ``status`` is ``"ok"`` or
     ``"infeasible"``; samples are at ``t = i * dt`` for ``i = 0..ceil(duration / dt)``; samples after the end
-    of motion hold the last waypoint at rest, so the last sample is exactly the last waypoint.
+    of motion hold the last waypoint at rest, so the last sample is exactly the last waypoint. ``timings``
+    (successful calls) holds the seconds spent setting up (``setup_s``, the first call includes importing
+    toppra), solving (``solve_s``) and sampling (``sample_s``).
     """
+    start = time.perf_counter()
     import toppra as ta  # imported here so that importing this module stays cheap
     import toppra.algorithm as algo
     import toppra.constraint as constraint
@@ -97,7 +101,9 @@ def toppra(request: dict) -> dict:
     ]
     grid = np.linspace(0.0, ss[-1], n_grid) if n_grid else None
     instance = algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    timings = {"setup_s": time.perf_counter() - start}
     instance.compute_parameterization(0.0, 0.0)
+    timings["solve_s"] = time.perf_counter() - start - timings["setup_s"]
     data = instance.problem_data
     used_grid = len(instance.gridpoints)
     if data.return_code != algo.ParameterizationReturnCode.Ok or data.sd_vec is None:
@@ -131,4 +137,7 @@ def toppra(request: dict) -> dict:
     q[~moving] = waypoints[-1]
     qd[~moving] = 0.0
     qdd[~moving] = 0.0
-    return _result("ok", "", t, q, qd, qdd, duration, used_grid)
+    timings["sample_s"] = time.perf_counter() - start - timings["setup_s"] - timings["solve_s"]
+    out = _result("ok", "", t, q, qd, qdd, duration, used_grid)
+    out["timings"] = timings
+    return out

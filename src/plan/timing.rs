@@ -11,6 +11,10 @@
 //!   straight joint-space lines between waypoints. toppra enforces its limits only at its grid points and
 //!   can exceed them by about 0.5 % in between (STACK.md); the result is therefore checked, and while only
 //!   speed limits are exceeded the whole motion is slowed down uniformly (`time_scale`) and checked again.
+//!   Jerk: each acceleration step of toppra's result is at most `2 a_max`; the checker's finite-difference
+//!   jerk is that step over `dt`, so with the Panda's jerk limits (500 `a_max`) toppra's result passes the
+//!   jerk check at `dt >= 0.004 s` (10 ms by default) but not at 1 kHz: there, turn `check.jerk` off and
+//!   leave jerk to the controller, or use ruckig.
 //! - **ruckig** ([`ruckig_segment`], [`ruckig_rest_to_rest`], [`ruckig_stop`]): rest-to-rest free-space
 //!   transitions between interactions, and wherever jerk limits matter: joining or stopping from a moving
 //!   state (smoothing the stops between segments). Ruckig is time-optimal and synchronised over all 7
@@ -18,6 +22,8 @@
 //!   every joint on its own profile, so the joint-space path between the two states is not prescribed.
 //!
 //! Units: seconds, radians, rad/s, rad/s², rad/s³.
+
+use std::collections::BTreeMap;
 
 use rsruckig::prelude::{
     ControlInterface, DurationDiscretization, InputParameter, Ruckig, RuckigResult,
@@ -90,6 +96,9 @@ pub struct ToppraResponse {
     /// Grid points toppra used.
     #[serde(default)]
     pub gridpoints: usize,
+    /// Seconds spent inside Python: `setup_s`, `solve_s`, `sample_s` (empty when not reported).
+    #[serde(default)]
+    pub timings: BTreeMap<String, f64>,
 }
 
 /// A fault of the solver backend (the bridge failed, not the problem): a short `reason` fit for counting
@@ -212,6 +221,8 @@ pub struct TimedPath {
     pub time_scale: f64,
     /// toppra calls made.
     pub solver_calls: usize,
+    /// Seconds spent inside toppra's Python function over all calls (from the response's `timings`).
+    pub solver_s: f64,
     /// The checker's (passing) report.
     pub report: CheckReport,
 }
@@ -319,7 +330,7 @@ fn end_exactly_at(
         .zip(goal)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
-    if !(off <= END_TOLERANCE_RAD) {
+    if off.is_nan() || off > END_TOLERANCE_RAD {
         return Err(TimingError::MalformedResponse {
             message: format!("the last sample is {off} rad from the last waypoint"),
         });
@@ -395,9 +406,11 @@ pub fn parameterize_toppra(
         time_scale: 1.0,
     };
     let mut calls = 0;
+    let mut solver_s = 0.0;
     loop {
         let response = solver.toppra(&request).map_err(TimingError::Solver)?;
         calls += 1;
+        solver_s += response.timings.values().sum::<f64>();
         let mut trajectory = trajectory_from_response(&response, options.gripper, options.segment)?;
         end_exactly_at(&mut trajectory, waypoints)?;
         let report = check_trajectory(&trajectory, limits, &options.check);
@@ -406,6 +419,7 @@ pub fn parameterize_toppra(
                 trajectory,
                 time_scale: request.time_scale,
                 solver_calls: calls,
+                solver_s,
                 report,
             });
         }
@@ -664,8 +678,38 @@ mod tests {
         );
         // The sample before the end is already close to the target (ruckig lands on it, not a jump).
         let before = &traj.samples[traj.len() - 2];
-        for j in 0..ARM_DOF {
-            assert!((before.q[j] - READY[j]).abs() < 1e-3);
+        for (a, b) in before.q.iter().zip(&READY) {
+            assert!((a - b).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn random_segments_pass_the_checker_under_jerk_limits() {
+        use rand::{Rng, SeedableRng};
+        let limits = panda();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut random_q = |rng: &mut rand_chacha::ChaCha8Rng| {
+            let mut q = [0.0; ARM_DOF];
+            for (j, v) in q.iter_mut().enumerate() {
+                *v = rng.random_range(limits.position_min[j]..=limits.position_max[j]);
+            }
+            q
+        };
+        for k in 0..200 {
+            let a = random_q(&mut rng);
+            let b = random_q(&mut rng);
+            let scaling = LimitScaling::uniform(rng.random_range(0.1..=1.0));
+            let scaled = limits.scaled(scaling).unwrap();
+            let dt = if k % 2 == 0 { 0.01 } else { 0.001 };
+            let options = RuckigOptions {
+                dt,
+                ..RuckigOptions::default()
+            };
+            let traj = ruckig_rest_to_rest(&a, &b, &scaled, &options)
+                .unwrap_or_else(|e| panic!("segment {k}: {e}"));
+            assert_eq!(traj.last().unwrap().q, b);
+            let report = check_trajectory(&traj, &scaled, &CheckOptions::default());
+            assert!(report.is_ok(), "segment {k}: {report}");
         }
     }
 
@@ -778,6 +822,7 @@ mod tests {
                 qdd: vec![],
                 duration: big_t,
                 gridpoints: 0,
+                timings: BTreeMap::new(),
             };
             if self.status == ToppraStatus::Infeasible {
                 resp.message = "fake infeasible".into();
@@ -896,6 +941,7 @@ mod tests {
             qdd: vec![vec![0.0; 7]; 2],
             duration: 0.01,
             gridpoints: 2,
+            timings: BTreeMap::new(),
         };
         let err = trajectory_from_response(&resp, GripperCommand::Open, None).unwrap_err();
         assert!(err.to_string().contains("q[1] has 6 values"), "{err}");
