@@ -97,8 +97,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..ToppraOptions::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let (mut ms, mut calls, mut scales, mut durations, mut failed) =
-            (vec![], 0, vec![], vec![], 0);
+        let (mut ms, mut py_ms, mut calls, mut scales, mut durations, mut failed) =
+            (vec![], vec![], 0, vec![], vec![], 0);
         for _ in 0..paths {
             let path = smooth_path(&mut rng, 50, &limits);
             let start = Instant::now();

@@ -688,7 +688,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let limits = panda();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let mut random_q = |rng: &mut rand_chacha::ChaCha8Rng| {
+        let random_q = |rng: &mut rand_chacha::ChaCha8Rng| {
             let mut q = [0.0; ARM_DOF];
             for (j, v) in q.iter_mut().enumerate() {
                 *v = rng.random_range(limits.position_min[j]..=limits.position_max[j]);
