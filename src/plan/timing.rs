@@ -20,6 +20,8 @@
 //!   state (smoothing the stops between segments). Ruckig is time-optimal and synchronised over all 7
 //!   joints under velocity, acceleration and jerk limits (and keeps within position limits), but it moves
 //!   every joint on its own profile, so the joint-space path between the two states is not prescribed.
+//! - **joining** ([`join_segments`]): parts timed either way are concatenated; where one part does not
+//!   start in the state the previous one ends in, a ruckig transit is inserted, and the whole is checked.
 //!
 //! Units: seconds, radians, rad/s, rad/s², rad/s³.
 
@@ -641,6 +643,66 @@ pub fn ruckig_stop(
     checked(sampled, limits, &options.check)
 }
 
+/// How close (rad, rad/s) the end of one part and the start of the next must be to join without a
+/// transition.
+pub const JOIN_TOLERANCE: f64 = 1e-9;
+
+fn state_of(sample: &TrajectorySample) -> JointState {
+    JointState {
+        q: sample.q,
+        qd: sample.qd,
+        qdd: sample.qdd,
+    }
+}
+
+fn states_meet(a: &TrajectorySample, b: &TrajectorySample) -> bool {
+    let close = |x: &JointVector, y: &JointVector| {
+        x.iter()
+            .zip(y)
+            .all(|(p, q)| (p - q).abs() <= JOIN_TOLERANCE)
+    };
+    close(&a.q, &b.q) && close(&a.qd, &b.qd)
+}
+
+/// Joins timed parts (toppra interaction segments, ruckig transits, holds) into one trajectory. Where a
+/// part does not start in the state the previous one ends in (positions or velocities differ by more than
+/// [`JOIN_TOLERANCE`]), a jerk-limited ruckig transition ([`ruckig_segment`], labelled
+/// [`SegmentKind::Transit`], carrying the previous part's last gripper command) is inserted. The joined
+/// trajectory is checked as a whole (a junction can break the jerk limit even when each part passes).
+///
+/// Errors: [`TimingError::NoWaypoints`] when there is no sample at all, the errors of [`ruckig_segment`],
+/// and [`TimingError::CheckFailed`] for the joined trajectory.
+pub fn join_segments(
+    parts: &[JointTrajectory],
+    limits: &JointLimits,
+    options: &RuckigOptions,
+) -> Result<JointTrajectory, TimingError> {
+    let mut joined = JointTrajectory::default();
+    for part in parts.iter().filter(|p| !p.is_empty()) {
+        if let (Some(end), Some(start)) = (joined.last(), part.first()) {
+            if !states_meet(end, start) {
+                let transition_options = RuckigOptions {
+                    gripper: end.gripper,
+                    segment: Some(SegmentKind::Transit),
+                    ..*options
+                };
+                let transition = ruckig_segment(
+                    &state_of(end),
+                    &state_of(start),
+                    limits,
+                    &transition_options,
+                )?;
+                joined.append(&transition);
+            }
+        }
+        joined.append(part);
+    }
+    if joined.is_empty() {
+        return Err(TimingError::NoWaypoints);
+    }
+    checked(joined, limits, &options.check)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -711,6 +773,80 @@ mod tests {
             let report = check_trajectory(&traj, &scaled, &CheckOptions::default());
             assert!(report.is_ok(), "segment {k}: {report}");
         }
+    }
+
+    #[test]
+    fn join_inserts_a_transit_only_where_parts_do_not_meet() {
+        let limits = panda();
+        const OTHER: JointVector = [-0.8, 0.6, 0.9, -2.0, -0.5, 1.0, 1.5];
+        let with = |segment, gripper| RuckigOptions {
+            segment: Some(segment),
+            gripper,
+            ..RuckigOptions::default()
+        };
+        let push = ruckig_rest_to_rest(
+            &HOME,
+            &READY,
+            &limits,
+            &with(SegmentKind::Push, GripperCommand::Close),
+        )
+        .unwrap();
+        let lift = ruckig_rest_to_rest(
+            &OTHER,
+            &HOME,
+            &limits,
+            &with(SegmentKind::Lift, GripperCommand::Open),
+        )
+        .unwrap();
+        let back = ruckig_rest_to_rest(
+            &HOME,
+            &READY,
+            &limits,
+            &with(SegmentKind::Withdraw, GripperCommand::Open),
+        )
+        .unwrap();
+        let joined = join_segments(
+            &[push.clone(), lift.clone(), back.clone()],
+            &limits,
+            &RuckigOptions::default(),
+        )
+        .unwrap();
+        let report = check_trajectory(&joined, &limits, &CheckOptions::default());
+        assert!(report.is_ok(), "{report}");
+        let transit: Vec<_> = joined
+            .samples
+            .iter()
+            .filter(|s| s.segment == Some(SegmentKind::Transit))
+            .collect();
+        assert!(!transit.is_empty());
+        // The transit carries the gripper command of the part before it, and links READY to OTHER.
+        assert!(transit.iter().all(|s| s.gripper == GripperCommand::Close));
+        assert_eq!(transit.last().unwrap().q, OTHER);
+        // Order of labels: push, transit, lift, withdraw; no transit between lift and withdraw.
+        let mut order: Vec<SegmentKind> = vec![];
+        for s in &joined.samples {
+            let k = s.segment.unwrap();
+            if order.last() != Some(&k) {
+                order.push(k);
+            }
+        }
+        assert_eq!(
+            order,
+            [
+                SegmentKind::Push,
+                SegmentKind::Transit,
+                SegmentKind::Lift,
+                SegmentKind::Withdraw
+            ]
+        );
+        let transit_s = (transit.len()) as f64 * 0.01;
+        let expected = push.duration_s() + lift.duration_s() + back.duration_s() + transit_s;
+        assert!((joined.duration_s() - expected).abs() < 1e-9);
+        assert_eq!(joined.last().unwrap().q, READY);
+        assert!(matches!(
+            join_segments(&[], &limits, &RuckigOptions::default()),
+            Err(TimingError::NoWaypoints)
+        ));
     }
 
     #[test]
