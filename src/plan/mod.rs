@@ -1,4 +1,15 @@
 //! Waypoints, planning requests, trajectory checks and time parameterisation.
+//!
+//! - [`request`]: what the planner receives for one candidate (the operators' steps).
+//! - [`freespace`]: RRT-Connect free-space motion with densely checked edges.
+//! - [`limits`]: the Panda's joint limits as data, scaling, clamp-or-reject of start states.
+//! - [`trajectory`]: timed joint trajectories ([`trajectory::JointTrajectory`]) and their JSON/CSV forms.
+//! - [`timing`]: time parameterisation (toppra through a backend, ruckig in Rust).
+//! - [`check`]: the independent trajectory checker every timed trajectory goes through.
 
+pub mod check;
 pub mod freespace;
+pub mod limits;
 pub mod request;
+pub mod timing;
+pub mod trajectory;
