@@ -73,9 +73,14 @@ pub struct TransportStep {
     pub lift_m: f64,
     /// How far the gripper retreats after release (m, opposite its approach axis).
     pub withdraw_m: f64,
-    /// Entities the carried object may touch while being placed (its support).
+    /// Entities the carried object may touch while being grasped and placed (its supports at the start
+    /// and at the goal).
     #[serde(default)]
     pub support: Vec<String>,
+    /// An orientation condition held while carried: the object's z axis stays within this angle of the
+    /// world's z axis (upright cups), checked at every planned configuration.
+    #[serde(default)]
+    pub upright_tolerance_rad: Option<f64>,
 }
 
 /// How an articulation is driven.
