@@ -2,6 +2,7 @@
 //! (joint arrays, poses, ids) and get plain results back (nalgebra poses, bools, distances); a Python fault
 //! becomes a [`BackendError`] carrying a short countable reason.
 
+pub mod planning;
 pub mod scene;
 
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};

@@ -127,3 +127,37 @@ pub fn ik(
         Ok::<_, CallError>(IkSolutions { q, solved, error })
     })
 }
+
+/// Sequential IK along a path of poses, each solve seeded by the previous solution (the first by `seed`,
+/// 7 or 9 values).
+pub fn ik_sequence(
+    bridge: &Bridge,
+    frame: &str,
+    targets: &[Mat4],
+    seed: &[f64],
+) -> Result<IkSolutions, BridgeError> {
+    const CALL: &str = "kinematics.ik_sequence";
+    check_dof(CALL, seed, seed.len())?;
+    let n = targets.len();
+    let flat: Vec<f64> = targets.iter().flatten().copied().collect();
+    bridge.call(CALL, |py| {
+        use numpy::PyArrayMethods;
+        let m = crate::import_bridge_module(py, "kinematics")?;
+        let t = numpy::PyArray1::from_slice(py, &flat).reshape([n, 4, 4])?;
+        let s = numpy::PyArray1::from_slice(py, seed);
+        let out = m.getattr("ik_sequence")?.call1((frame, t, s))?;
+        let (q, solved, error): (Bound<PyAny>, Bound<PyAny>, Bound<PyAny>) = out.extract()?;
+        let (_, q) = extract_f64(CALL, &q, &[Some(n), Some(NQ)])?;
+        let solved = extract_bool(CALL, &solved, &[Some(n)])?;
+        let (_, error) = extract_f64(CALL, &error, &[Some(n)])?;
+        let q = q
+            .chunks_exact(NQ)
+            .map(|c| {
+                let mut a = [0.0; NQ];
+                a.copy_from_slice(c);
+                a
+            })
+            .collect();
+        Ok::<_, CallError>(IkSolutions { q, solved, error })
+    })
+}

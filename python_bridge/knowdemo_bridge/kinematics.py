@@ -92,3 +92,28 @@ def ik(
         qs[n] = q
         errors[n] = err_norm
     return qs, solved, errors
+
+
+def ik_sequence(
+    frame: str,
+    targets: np.ndarray,
+    seed: np.ndarray,
+    max_iters: int = 100,
+    tol: float = 1e-4,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sequential IK along a path of poses: each solve starts from the previous solution (the first from
+    ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``; after the
+    first unsolved target the rest are still attempted from the last solution."""
+    targets = np.asarray(targets, dtype=np.float64)
+    if targets.ndim != 3 or targets.shape[1:] != (4, 4):
+        raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
+    robot = panda()
+    current = robot.full_q(np.asarray(seed, dtype=np.float64).reshape(1, -1))
+    qs = np.empty((targets.shape[0], robot.nq))
+    solved = np.zeros(targets.shape[0], dtype=bool)
+    errors = np.empty(targets.shape[0])
+    for n in range(targets.shape[0]):
+        q, ok, err = ik(frame, targets[n : n + 1], current, max_iters=max_iters, tol=tol)
+        qs[n], solved[n], errors[n] = q[0], ok[0], err[0]
+        current = q
+    return qs, solved, errors

@@ -11,7 +11,9 @@ pose, filled from the world's current *state*:
   ``hand_from_object`` and the entity's own free body is parked far away, so the carried object is checked
   against the environment but not against the fingers holding it,
 - ``allowed``: entities (or ``entity/link``) the gripper may touch in this segment (the drawer handle while
-  it is grasped, the door panel while it is pushed).
+  it is grasped, the door panel while it is pushed),
+- ``touching``: entities the hand and what it carries may touch up to ``TOUCH_M`` deep (a carried object
+  resting on its support at the start of a lift and the end of a placement).
 
 Only pairs with a robot body (or the carried object) are checked: objects resting on each other are not
 collisions. Infeasible is a result: checks return booleans.
@@ -28,6 +30,8 @@ from .robot import ARM_JOINTS
 FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 GRIPPER_BODIES = ["panda_hand", "panda_leftfinger", "panda_rightfinger"]
 PARK_Z = -50.0
+#: How deep (m) a carried object may touch its support while leaving or reaching it.
+TOUCH_M = 0.005
 
 
 @dataclass
@@ -47,6 +51,7 @@ class World:
     state: dict = field(default_factory=dict)
     attached_ids: list = field(default_factory=list)
     filtered: list = field(default_factory=list)
+    padded: list = field(default_factory=list)
 
 
 _WORLDS: dict[int, World] = {}
@@ -71,58 +76,68 @@ def _pose7(values):
 
 
 def open_world(request: dict) -> dict:
-    """Builds a planning world for ``request = {"scene": path, "layout": Layout JSON, "edge_step": rad}``;
-    returns ``{"world": id, "positions": n, "entities": [...]}``."""
-    from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
-
+    """Builds (or reuses) the planning world of ``request["scene"]`` and sets ``request["layout"]`` (the
+    Rust ``Layout`` JSON; the scene's nominal state when absent). Every entity is a floating body in the
+    planning plant, so a new layout only changes positions, never the plant; entities absent from the
+    layout are parked far below the world. Returns ``{"world": id, "positions": n, "entities": [...],
+    "joints": [...]}``."""
     from . import scene as scene_mod
-    from .drake_robot import add_panda, apply_disabled_pairs
 
     spec = scene_mod.load_scene(request["scene"])
+    key = (str(spec.path), float(request.get("edge_step", 0.01)))
+    wid = _BY_SCENE.get(key)
+    if wid is None:
+        wid = _build_world(spec, key[1])
+        _BY_SCENE[key] = wid
+    world = _WORLDS[wid]
     layout = request.get("layout") or scene_mod.nominal_layout(spec)
-    poses = layout.get("world_from_entity", {})
+    _set_layout(world, spec, layout)
+    return {
+        "world": wid,
+        "positions": int(world.plant.num_positions()),
+        "entities": sorted(world.instances),
+        "joints": sorted(world.joint_index),
+    }
+
+
+_BY_SCENE: dict = {}
+
+
+def _build_world(spec, edge_step: float) -> int:
+    from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+
+    from .drake_robot import add_panda, apply_disabled_pairs
+
     builder = RobotDiagramBuilder(time_step=0.0)
     plant, scene_graph = builder.plant(), builder.scene_graph()
     parser = builder.parser()
+    parser.SetAutoRenaming(True)
     instances, roots = {}, {}
     for e in spec.entities:
-        if e.id not in poses:
-            continue
-        parser.SetAutoRenaming(True)
         (inst,) = parser.AddModels(str(e.urdf))
         plant.RenameModelInstance(inst, e.id)
         bodies = [plant.get_body(b) for b in plant.GetBodyIndices(inst)]
         children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(inst)}
         (root,) = [b for b in bodies if b.index() not in children]
-        if e.fixed:
-            plant.WeldFrames(plant.world_frame(), root.body_frame(), _matrix(poses[e.id]))
         instances[e.id], roots[e.id] = inst, root
     robot = add_panda(plant, parser)
     apply_disabled_pairs(plant, scene_graph, robot)
     plant.Finalize()
     diagram = builder.Build()
-    step = float(request.get("edge_step", 0.01))
     checker = SceneGraphCollisionChecker(
         model=diagram,
         robot_model_instances=[robot],
-        edge_step_size=step,
+        edge_step_size=edge_step,
         env_collision_padding=0.0,
         self_collision_padding=0.0,
     )
-    ctx = plant.CreateDefaultContext()
-    for e in spec.entities:
-        inst = instances.get(e.id)
-        if inst is None:
-            continue
-        if not e.fixed:
-            plant.SetFreeBodyPose(ctx, roots[e.id], _matrix(poses[e.id]))
-    base_q = plant.GetPositions(ctx).copy()
-    for e in spec.entities:
-        inst = instances.get(e.id)
-        if inst is None:
-            continue
-        for name, q in layout.get("joint_positions", {}).get(e.id, {}).items():
-            base_q[plant.GetJointByName(name, inst).position_start()] = float(q)
+    # The checker owns the diagram now: use its plant.
+    plant = checker.plant()
+    # The base link sits on the table and never moves: it is not checked against the environment.
+    base = plant.GetBodyByName("panda_link0", robot)
+    for inst in instances.values():
+        for b in plant.GetBodyIndices(inst):
+            checker.SetCollisionFilteredBetween(base, plant.get_body(b), True)
     arm_index = [plant.GetJointByName(n, robot).position_start() for n in ARM_JOINTS]
     finger_index = [plant.GetJointByName(n, robot).position_start() for n in FINGER_JOINTS]
     joint_index = {}
@@ -131,22 +146,45 @@ def open_world(request: dict) -> dict:
             joint = plant.get_joint(j)
             if joint.num_positions() == 1:
                 joint_index[f"{eid}/{joint.name()}"] = joint.position_start()
-    free_index = {
-        eid: roots[eid].floating_positions_start() for eid in instances if roots[eid].is_floating_base_body()
-    }
+    free_index = {eid: plant.get_body(roots[eid].index()).floating_positions_start() for eid in instances}
     world = World(
-        diagram, plant, checker, robot, instances, roots, layout, base_q, arm_index, finger_index,
-        joint_index, free_index,
+        checker.model(), plant, checker, robot, instances, roots, {}, np.zeros(plant.num_positions()),
+        arm_index, finger_index, joint_index, free_index,
     )
     wid = _NEXT_ID[0]
     _NEXT_ID[0] += 1
     _WORLDS[wid] = world
-    return {
-        "world": wid,
-        "positions": int(plant.num_positions()),
-        "entities": sorted(instances),
-        "joints": sorted(joint_index),
-    }
+    return wid
+
+
+def _park(q: np.ndarray, start: int) -> None:
+    q[start : start + 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, PARK_Z]
+
+
+def _set_free(q: np.ndarray, start: int, X) -> None:
+    quat = X.rotation().ToQuaternion()
+    q[start : start + 4] = [quat.w(), quat.x(), quat.y(), quat.z()]
+    q[start + 4 : start + 7] = X.translation()
+
+
+def _set_layout(world: World, spec, layout: dict) -> None:
+    q = np.zeros(world.plant.num_positions())
+    poses = layout.get("world_from_entity", {})
+    for eid, start in world.free_index.items():
+        if eid in poses:
+            _set_free(q, start, _matrix(poses[eid]))
+        else:
+            _park(q, start)
+    for eid, joints in layout.get("joint_positions", {}).items():
+        for name, value in joints.items():
+            key = f"{eid}/{name}"
+            if key not in world.joint_index:
+                raise ValueError(f"layout joint {key!r} is not in the scene")
+            q[world.joint_index[key]] = float(value)
+    q[world.finger_index] = 0.04
+    world.layout = layout
+    world.base_q = q
+    world.state = {"q": q.copy()}
 
 
 def close_world(request: dict) -> dict:
@@ -186,6 +224,9 @@ def set_state(request: dict) -> dict:
     for a, b in world.filtered:
         checker.SetCollisionFilteredBetween(a, b, False)
     world.filtered = []
+    for a, b in world.padded:
+        checker.SetPaddingBetween(a, b, 0.0)
+    world.padded = []
     if world.attached_ids:
         checker.RemoveAllAddedCollisionShapes()
         world.attached_ids = []
@@ -194,6 +235,10 @@ def set_state(request: dict) -> dict:
         if name not in world.joint_index:
             raise ValueError(f"unknown articulated joint {name!r} (known: {sorted(world.joint_index)})")
         q[world.joint_index[name]] = float(value)
+    for eid, pose in request.get("poses", {}).items():
+        if eid not in world.free_index:
+            raise ValueError(f"unknown entity {eid!r} in poses")
+        _set_free(q, world.free_index[eid], _pose7(pose))
     fingers = float(request.get("fingers", 0.04))
     q[world.finger_index] = fingers
     gripper = [plant.GetBodyByName(n, world.robot) for n in GRIPPER_BODIES]
@@ -213,13 +258,19 @@ def set_state(request: dict) -> dict:
                 checker.AddCollisionShapeToBody("attached", hand, shape, X_HO @ X_OB @ X_BG)
         world.attached_ids.append(eid)
         # Park the real body far below the world so it collides with nothing.
-        start = world.free_index[eid]
-        q[start : start + 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, PARK_Z]
+        _park(q, world.free_index[eid])
     for name in request.get("allowed", []):
         for body in _bodies(world, [name]):
             for g in gripper:
                 checker.SetCollisionFilteredBetween(g, body, True)
                 world.filtered.append((g, body))
+    # Resting contact: the hand (with what it carries) may touch these within TOUCH_M (a carried object
+    # leaving or reaching its support), without filtering the pair altogether.
+    hand_body = plant.GetBodyByName("panda_hand", world.robot)
+    for name in request.get("touching", []):
+        for body in _bodies(world, [name]):
+            checker.SetPaddingBetween(hand_body, body, -TOUCH_M)
+            world.padded.append((hand_body, body))
     world.state = {"q": q}
     return {"positions": int(q.shape[0]), "attached": world.attached_ids, "allowed": len(world.filtered)}
 

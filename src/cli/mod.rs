@@ -10,8 +10,8 @@ use clap::{Parser, Subcommand};
 
 mod check;
 mod doctor;
-mod schema;
 mod scene;
+mod schema;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]

@@ -11,5 +11,6 @@ pub mod check;
 pub mod freespace;
 pub mod limits;
 pub mod request;
+pub mod task;
 pub mod timing;
 pub mod trajectory;

@@ -1,0 +1,912 @@
+//! Complete-task planning: one [`PlanRequest`] (a candidate's operator steps) becomes a sequence of
+//! checked joint-space segments and then one timed, checked trajectory.
+//!
+//! Per transport step: transit (free space) to the pre-grasp, approach to the grasp (sequential IK, the
+//! fingers may touch the object), close, lift (the object attached to the hand, its support allowed),
+//! transfer (eq. 2 waypoints by sequential IK, else a joint-space line, else RRT-Connect, all with the
+//! object attached and its orientation condition checked), place, release, withdraw. Per articulation step:
+//! transit to the approach pose, approach, (close on the handle), follow the gripper path by sequential IK
+//! while the joint moves with it (the part's links allowed), (open), withdraw. Every edge between two
+//! configurations is checked densely ([`freespace::interpolate`]); joint limits hold by construction (IK
+//! and sampling stay within them) and are checked again on the timed trajectory.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand_chacha::ChaCha8Rng;
+
+use super::freespace::{self, ArmQ, CollisionOracle, FreeSpaceError, FreeSpaceParams, JointBox};
+use super::limits::JointLimits;
+use super::request::{ArticulateStep, ArticulationMode, PlanRequest, Step, TransportStep};
+use super::timing::{self, RuckigOptions, ToppraOptions, ToppraSolver};
+use super::trajectory::{GripperCommand, JointTrajectory, SegmentKind, TrajectorySample};
+
+/// The TCP frame relative to `panda_hand` (m, along the hand's z axis).
+pub const HAND_TO_TCP_M: f64 = 0.1034;
+/// Finger opening (m per finger) when open.
+pub const FINGERS_OPEN_M: f64 = 0.04;
+
+/// The planning world's state during one segment.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct WorldState {
+    /// Articulated joint positions by `entity/joint`.
+    pub joints: BTreeMap<String, f64>,
+    /// Movable entities' poses that differ from the layout (objects already placed).
+    pub poses: BTreeMap<String, Isometry3<f64>>,
+    /// Finger opening, m per finger.
+    pub fingers_m: f64,
+    /// The carried entity and its pose in the `panda_hand` frame.
+    pub attached: Option<(String, Isometry3<f64>)>,
+    /// Entities or `entity/link`s the gripper may touch.
+    pub allowed: Vec<String>,
+    /// Entities the hand and the carried object may touch a few millimetres deep (supports).
+    pub touching: Vec<String>,
+}
+
+/// What the complete-task planner needs from the robot backend.
+pub trait TaskBackend: ToppraSolver {
+    /// A fault of the backend (a bridge error).
+    type Error: std::fmt::Display;
+    /// Opens the planning world for a request (scene + layout).
+    fn open(&mut self, request: &PlanRequest) -> Result<(), Self::Error>;
+    /// Sets the segment state of the open world.
+    fn set_state(&mut self, state: &WorldState) -> Result<(), Self::Error>;
+    /// `true` where collision-free under the current state.
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, Self::Error>;
+    /// As [`TaskBackend::free`], with the joint `joint` (`entity/joint`) at `values[i]` for `qs[i]`.
+    fn free_moving(
+        &mut self,
+        qs: &[ArmQ],
+        joint: &str,
+        values: &[f64],
+    ) -> Result<Vec<bool>, Self::Error>;
+    /// World-from-TCP poses.
+    fn tcp(&mut self, qs: &[ArmQ]) -> Result<Vec<Isometry3<f64>>, Self::Error>;
+    /// Sequential IK of the TCP, each solve seeded by the previous.
+    fn ik_sequence(
+        &mut self,
+        targets: &[Isometry3<f64>],
+        seed: &ArmQ,
+    ) -> Result<Vec<(ArmQ, bool)>, Self::Error>;
+    /// IK of one TCP target from several seeds.
+    fn ik_seeds(
+        &mut self,
+        target: &Isometry3<f64>,
+        seeds: &[ArmQ],
+    ) -> Result<Vec<(ArmQ, bool)>, Self::Error>;
+    /// The colliding pairs at `q` under the current state, for failure details (`None` if unknown).
+    fn explain(&mut self, _q: &ArmQ) -> Option<String> {
+        None
+    }
+}
+
+/// Options of complete-task planning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskPlanOptions {
+    pub free_space: FreeSpaceParams,
+    /// Cartesian interpolation of interaction segments: translation step (m) and rotation step (rad).
+    pub cartesian_step_m: f64,
+    pub cartesian_step_rad: f64,
+    /// The largest joint change between two sequential IK solutions before the path counts as broken.
+    pub max_ik_jump_rad: f64,
+    /// The pre-grasp / pre-contact distance along the TCP's -z (m).
+    pub pregrasp_m: f64,
+    /// Placement clearance above the goal pose while planning (m).
+    pub place_clearance_m: f64,
+    /// Seconds the gripper takes to close or open.
+    pub gripper_s: f64,
+    /// Velocity/acceleration/jerk scaling of the Panda's limits.
+    pub speed: f64,
+    /// Sampling period of the timed trajectory (s).
+    pub dt: f64,
+}
+
+impl Default for TaskPlanOptions {
+    fn default() -> Self {
+        TaskPlanOptions {
+            free_space: FreeSpaceParams::default(),
+            cartesian_step_m: 0.01,
+            cartesian_step_rad: 0.08,
+            max_ik_jump_rad: 0.3,
+            pregrasp_m: 0.10,
+            place_clearance_m: 0.004,
+            gripper_s: 0.6,
+            speed: 0.5,
+            dt: 0.01,
+        }
+    }
+}
+
+/// A planned (untimed) segment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedSegment {
+    pub subtask: String,
+    pub kind: SegmentKind,
+    /// Joint waypoints; consecutive ones were checked densely. A hold has one waypoint.
+    pub path: Vec<ArmQ>,
+    pub gripper: GripperCommand,
+    /// The entity carried during the segment.
+    pub attached: Option<String>,
+    /// An articulated joint moving with the gripper: `(entity/joint, value per waypoint)`.
+    pub moving_joint: Option<(String, Vec<f64>)>,
+}
+
+/// A complete-task plan: segments and the timed trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskPlan {
+    pub segments: Vec<PlannedSegment>,
+    pub trajectory: JointTrajectory,
+    /// Configurations the collision checker was asked about.
+    pub checks: usize,
+    /// Seconds per stage (`ik`, `collision`, `free_space`, `timing`).
+    pub time_s: BTreeMap<String, f64>,
+}
+
+/// Why a candidate's plan failed: the segment and the reason, for the run's failure counts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{subtask}: {segment} failed: {reason}{}", detail.as_ref().map(|d| format!(" ({d})")).unwrap_or_default())]
+pub struct PlanFailure {
+    pub subtask: String,
+    pub segment: &'static str,
+    pub reason: String,
+    pub detail: Option<String>,
+}
+
+impl PlanFailure {
+    /// `segment:reason`, the key failures are counted by.
+    pub fn key(&self) -> String {
+        format!("{}:{}", self.segment, self.reason)
+    }
+}
+
+fn fail(subtask: &str, segment: &'static str, reason: &str) -> PlanFailure {
+    PlanFailure {
+        subtask: subtask.into(),
+        segment,
+        reason: reason.into(),
+        detail: None,
+    }
+}
+
+/// Rejects (or clamps within 1e-6) a start state outside the joint limits.
+fn start_state(request: &PlanRequest, limits: &JointLimits) -> Result<ArmQ, PlanFailure> {
+    limits
+        .clamp_start(&request.start_q)
+        .map_err(|e| PlanFailure {
+            subtask: "start".into(),
+            segment: "start",
+            reason: "out_of_limits".into(),
+            detail: Some(e.to_string()),
+        })
+}
+
+/// Poses from `a` to `b` at most `step_m` / `step_rad` apart (excluding `a`, including `b`).
+pub fn cartesian_line(
+    a: &Isometry3<f64>,
+    b: &Isometry3<f64>,
+    step_m: f64,
+    step_rad: f64,
+) -> Vec<Isometry3<f64>> {
+    let dist = (b.translation.vector - a.translation.vector).norm();
+    let angle = a.rotation.angle_to(&b.rotation);
+    let n = ((dist / step_m.max(1e-6))
+        .ceil()
+        .max((angle / step_rad.max(1e-6)).ceil()) as usize)
+        .max(1);
+    (1..=n)
+        .map(|k| {
+            let s = k as f64 / n as f64;
+            let t = a.translation.vector.lerp(&b.translation.vector, s);
+            let r = a
+                .rotation
+                .try_slerp(&b.rotation, s, 1e-9)
+                .unwrap_or(b.rotation);
+            Isometry3::from_parts(Translation3::from(t), r)
+        })
+        .collect()
+}
+
+/// The pose moved by `offset_m` along its own -z (backing away from an approach).
+pub fn backed_off(pose: &Isometry3<f64>, offset_m: f64) -> Isometry3<f64> {
+    let axis = pose.rotation * Vector3::z();
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector - axis * offset_m),
+        pose.rotation,
+    )
+}
+
+fn lifted(pose: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.0, dz)),
+        pose.rotation,
+    )
+}
+
+struct Oracle<'b, B: TaskBackend> {
+    backend: &'b mut B,
+    checks: usize,
+    collision_s: f64,
+}
+
+impl<B: TaskBackend> CollisionOracle for Oracle<'_, B> {
+    type Error = String;
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+        let t = Instant::now();
+        self.checks += qs.len();
+        let r = self.backend.free(qs).map_err(|e| e.to_string());
+        self.collision_s += t.elapsed().as_secs_f64();
+        r
+    }
+}
+
+struct Planner<'b, B: TaskBackend> {
+    backend: &'b mut B,
+    options: TaskPlanOptions,
+    bounds: JointBox,
+    state: WorldState,
+    q: ArmQ,
+    segments: Vec<PlannedSegment>,
+    checks: usize,
+    time_s: BTreeMap<String, f64>,
+    last_collision: Option<ArmQ>,
+}
+
+impl<B: TaskBackend> Planner<'_, B> {
+    /// A collision failure with the colliding pairs of the first colliding configuration as detail.
+    fn collision(&mut self, subtask: &str, segment: &'static str) -> PlanFailure {
+        let detail = self.last_collision.and_then(|q| self.backend.explain(&q));
+        PlanFailure {
+            subtask: subtask.into(),
+            segment,
+            reason: "collision".into(),
+            detail,
+        }
+    }
+
+    fn add_time(&mut self, stage: &str, t: Instant) {
+        *self.time_s.entry(stage.into()).or_default() += t.elapsed().as_secs_f64();
+    }
+
+    fn fault(
+        &self,
+        subtask: &str,
+        segment: &'static str,
+        e: impl std::fmt::Display,
+    ) -> PlanFailure {
+        PlanFailure {
+            subtask: subtask.into(),
+            segment,
+            reason: "backend_fault".into(),
+            detail: Some(e.to_string()),
+        }
+    }
+
+    fn set_state(&mut self, subtask: &str, segment: &'static str) -> Result<(), PlanFailure> {
+        let t = Instant::now();
+        let r = self
+            .backend
+            .set_state(&self.state)
+            .map_err(|e| self.fault(subtask, segment, e));
+        self.add_time("collision", t);
+        r
+    }
+
+    /// Checks every densely interpolated configuration of a path (and of a moving joint, if any).
+    fn path_free(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        path: &[ArmQ],
+        moving: Option<(&str, &[f64])>,
+    ) -> Result<bool, PlanFailure> {
+        let mut qs = Vec::new();
+        let mut values = Vec::new();
+        for (k, w) in path.windows(2).enumerate() {
+            let pts = freespace::interpolate(&w[0], &w[1], self.options.free_space.max_step_m);
+            if let Some((_, vals)) = moving {
+                let (a, b) = (
+                    vals.get(k).copied().unwrap_or(0.0),
+                    vals.get(k + 1).copied().unwrap_or(0.0),
+                );
+                let n = pts.len() as f64;
+                values.extend((1..=pts.len()).map(|i| a + (b - a) * i as f64 / n));
+            }
+            qs.extend(pts);
+        }
+        if qs.is_empty() {
+            return Ok(true);
+        }
+        let t = Instant::now();
+        self.checks += qs.len();
+        let r = match moving {
+            Some((joint, _)) => self.backend.free_moving(&qs, joint, &values),
+            None => self.backend.free(&qs),
+        }
+        .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("collision", t);
+        self.last_collision = r.iter().position(|f| !*f).and_then(|i| qs.get(i).copied());
+        Ok(self.last_collision.is_none())
+    }
+
+    /// Sequential IK along Cartesian targets from the current configuration; checks continuity.
+    fn follow(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        targets: &[Isometry3<f64>],
+    ) -> Result<Vec<ArmQ>, PlanFailure> {
+        let t = Instant::now();
+        let sols = self
+            .backend
+            .ik_sequence(targets, &self.q)
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        let mut path = vec![self.q];
+        for (q, ok) in sols {
+            if !ok {
+                return Err(fail(subtask, segment, "ik"));
+            }
+            let prev = path.last().copied().unwrap_or(q);
+            let jump = (0..7).map(|i| (q[i] - prev[i]).abs()).fold(0.0, f64::max);
+            if jump > self.options.max_ik_jump_rad {
+                return Err(fail(subtask, segment, "ik_discontinuity"));
+            }
+            path.push(q);
+        }
+        Ok(path)
+    }
+
+    fn push(
+        &mut self,
+        subtask: &str,
+        kind: SegmentKind,
+        path: Vec<ArmQ>,
+        gripper: GripperCommand,
+        moving: Option<(String, Vec<f64>)>,
+    ) {
+        if let Some(last) = path.last() {
+            self.q = *last;
+        }
+        self.segments.push(PlannedSegment {
+            subtask: subtask.into(),
+            kind,
+            path,
+            gripper,
+            attached: self.state.attached.as_ref().map(|a| a.0.clone()),
+            moving_joint: moving,
+        });
+    }
+
+    fn hold(&mut self, subtask: &str, gripper: GripperCommand) {
+        let q = self.q;
+        self.push(subtask, SegmentKind::Hold, vec![q], gripper, None);
+    }
+
+    /// A Cartesian segment: sequential IK, then dense collision checks.
+    fn cartesian(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        kind: SegmentKind,
+        goal: &Isometry3<f64>,
+        gripper: GripperCommand,
+    ) -> Result<(), PlanFailure> {
+        let t = Instant::now();
+        let start = self
+            .backend
+            .tcp(&[self.q])
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        let Some(start) = start.first().copied() else {
+            return Err(fail(subtask, segment, "fk"));
+        };
+        let targets = cartesian_line(
+            &start,
+            goal,
+            self.options.cartesian_step_m,
+            self.options.cartesian_step_rad,
+        );
+        let path = self.follow(subtask, segment, &targets)?;
+        if !self.path_free(subtask, segment, &path, None)? {
+            return Err(self.collision(subtask, segment));
+        }
+        self.push(subtask, kind, path, gripper, None);
+        Ok(())
+    }
+
+    /// IK for a free-space goal: collision-free solutions from several seeds, the closest to `self.q`.
+    fn goal_q(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        target: &Isometry3<f64>,
+    ) -> Result<ArmQ, PlanFailure> {
+        let mut seeds = vec![self.q, crate::plan::task::HOME];
+        let mid: ArmQ =
+            std::array::from_fn(|i| 0.5 * (self.bounds.lower[i] + self.bounds.upper[i]));
+        seeds.push(mid);
+        for k in 0..4 {
+            let s = (k as f64 + 1.0) * 0.35;
+            seeds.push(std::array::from_fn(|i| {
+                (self.q[i] + if i % 2 == k % 2 { s } else { -s })
+                    .clamp(self.bounds.lower[i], self.bounds.upper[i])
+            }));
+        }
+        let t = Instant::now();
+        let sols = self
+            .backend
+            .ik_seeds(target, &seeds)
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        let mut solved: Vec<ArmQ> = sols.into_iter().filter(|s| s.1).map(|s| s.0).collect();
+        if solved.is_empty() {
+            return Err(fail(subtask, segment, "ik"));
+        }
+        let t = Instant::now();
+        let free = self
+            .backend
+            .free(&solved)
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("collision", t);
+        self.checks += solved.len();
+        let q0 = self.q;
+        let dist = |q: &ArmQ| (0..7).map(|i| (q[i] - q0[i]).powi(2)).sum::<f64>();
+        let mut ok: Vec<ArmQ> = solved
+            .drain(..)
+            .zip(free)
+            .filter(|(_, f)| *f)
+            .map(|(q, _)| q)
+            .collect();
+        ok.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
+        ok.first()
+            .copied()
+            .ok_or_else(|| fail(subtask, segment, "goal_in_collision"))
+    }
+
+    /// Free-space motion to `goal` (RRT-Connect when the direct edge is blocked).
+    fn transit(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        kind: SegmentKind,
+        goal: &ArmQ,
+        gripper: GripperCommand,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(), PlanFailure> {
+        let t = Instant::now();
+        let params = self.options.free_space;
+        let start = self.q;
+        let bounds = self.bounds;
+        let mut oracle = Oracle {
+            backend: &mut *self.backend,
+            checks: 0,
+            collision_s: 0.0,
+        };
+        let result = freespace::plan(&start, goal, &bounds, &mut oracle, rng, &params);
+        let (checks, coll) = (oracle.checks, oracle.collision_s);
+        self.checks += checks;
+        *self.time_s.entry("collision".into()).or_default() += coll;
+        *self.time_s.entry("free_space".into()).or_default() += t.elapsed().as_secs_f64() - coll;
+        match result {
+            Ok(p) => {
+                self.push(subtask, kind, p.waypoints, gripper, None);
+                Ok(())
+            }
+            Err(FreeSpaceError::Oracle(e)) => Err(self.fault(subtask, segment, e)),
+            Err(e) => Err(fail(subtask, segment, e.reason())),
+        }
+    }
+
+    fn upright_ok(
+        &mut self,
+        subtask: &str,
+        path: &[ArmQ],
+        tcp_from_object: &Isometry3<f64>,
+        tol: f64,
+    ) -> Result<bool, PlanFailure> {
+        let mut qs = Vec::new();
+        for w in path.windows(2) {
+            qs.extend(freespace::interpolate(&w[0], &w[1], 0.02));
+        }
+        if qs.is_empty() {
+            return Ok(true);
+        }
+        let t = Instant::now();
+        let poses = self
+            .backend
+            .tcp(&qs)
+            .map_err(|e| self.fault(subtask, "transfer", e))?;
+        self.add_time("ik", t);
+        Ok(poses.iter().all(|p| {
+            let z = (p * tcp_from_object).rotation * Vector3::z();
+            z.z >= tol.cos()
+        }))
+    }
+
+    fn transport(&mut self, step: &TransportStep, rng: &mut ChaCha8Rng) -> Result<(), PlanFailure> {
+        let sub = step.subtask.as_str();
+        let o = &self.options;
+        let (pregrasp_m, clearance) = (o.pregrasp_m, o.place_clearance_m);
+        let grasp = step.world_from_object_start * step.object_from_gripper;
+        let pregrasp = backed_off(&grasp, pregrasp_m);
+        let open = GripperCommand::Open;
+        let width = (step.grasp_width_m - 0.01).max(0.0);
+        let closed = GripperCommand::Width { width_m: width };
+        // Transit to the pre-grasp.
+        self.state.fingers_m = FINGERS_OPEN_M;
+        self.state.attached = None;
+        self.state.allowed = vec![];
+        self.set_state(sub, "transit")?;
+        let q_pre = self.goal_q(sub, "pregrasp", &pregrasp)?;
+        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        // Approach: the fingers may touch the object.
+        self.state.allowed = vec![step.object.clone()];
+        self.set_state(sub, "grasp")?;
+        self.cartesian(sub, "grasp", SegmentKind::Grasp, &grasp, open)?;
+        self.hold(sub, GripperCommand::Close);
+        // Attach: the object moves with the hand; its supports may touch it while lifting.
+        let hand_from_tcp = Isometry3::translation(0.0, 0.0, HAND_TO_TCP_M);
+        let tcp_from_object = step.object_from_gripper.inverse();
+        self.state.fingers_m = (step.grasp_width_m / 2.0).clamp(0.0, FINGERS_OPEN_M);
+        self.state.attached = Some((step.object.clone(), hand_from_tcp * tcp_from_object));
+        self.state.allowed = vec![];
+        self.state.touching = step.support.clone();
+        self.set_state(sub, "lift")?;
+        let lift = lifted(&grasp, step.lift_m);
+        self.cartesian(sub, "lift", SegmentKind::Lift, &lift, closed)?;
+        // Transfer without supports touching.
+        self.state.touching = vec![];
+        self.set_state(sub, "transfer")?;
+        let place = lifted(
+            &(step.world_from_object_goal * step.object_from_gripper),
+            clearance,
+        );
+        let preplace = lifted(&place, step.lift_m);
+        let mut targets: Vec<Isometry3<f64>> = Vec::new();
+        let mut from = lift;
+        for w in &step.world_from_object_waypoints {
+            let tcp = w * step.object_from_gripper;
+            targets.extend(cartesian_line(&from, &tcp, 0.02, 0.1));
+            from = tcp;
+        }
+        targets.extend(cartesian_line(&from, &preplace, 0.02, 0.1));
+        let tol = step.upright_tolerance_rad;
+        let mut transferred = false;
+        if let Ok(path) = self.follow(sub, "transfer", &targets) {
+            let upright = match tol {
+                Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
+                None => true,
+            };
+            if upright && self.path_free(sub, "transfer", &path, None)? {
+                self.push(sub, SegmentKind::Transfer, path, closed, None);
+                transferred = true;
+            }
+        }
+        if !transferred {
+            let q_goal = self.goal_q(sub, "transfer", &preplace)?;
+            self.transit(sub, "transfer", SegmentKind::Transfer, &q_goal, closed, rng)?;
+            if let (Some(t), Some(seg)) = (tol, self.segments.last().cloned()) {
+                if !self.upright_ok(sub, &seg.path, &tcp_from_object, t)? {
+                    return Err(fail(sub, "transfer", "orientation"));
+                }
+            }
+        }
+        // Place onto the support.
+        self.state.touching = step.support.clone();
+        self.set_state(sub, "place")?;
+        self.cartesian(sub, "place", SegmentKind::Place, &place, closed)?;
+        self.hold(sub, GripperCommand::Open);
+        // Release: the object stays at its goal; withdraw along the approach axis.
+        self.state.attached = None;
+        self.state.fingers_m = FINGERS_OPEN_M;
+        self.state
+            .poses
+            .insert(step.object.clone(), step.world_from_object_goal);
+        self.state.touching = vec![];
+        self.state.allowed = vec![step.object.clone()];
+        self.set_state(sub, "withdraw")?;
+        let withdraw = backed_off(&place, step.withdraw_m);
+        self.cartesian(sub, "withdraw", SegmentKind::Withdraw, &withdraw, open)?;
+        self.state.allowed = vec![];
+        Ok(())
+    }
+
+    fn articulate(
+        &mut self,
+        step: &ArticulateStep,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(), PlanFailure> {
+        let sub = step.subtask.as_str();
+        let joint = format!("{}/{}", step.entity, step.joint);
+        let Some((_, contact)) = step.gripper_path.first().copied() else {
+            return Err(fail(sub, "approach", "empty_gripper_path"));
+        };
+        let fingers = step.fingers_m.clamp(0.0, FINGERS_OPEN_M);
+        let grip = GripperCommand::Width {
+            width_m: 2.0 * fingers,
+        };
+        self.state.attached = None;
+        self.state.fingers_m = fingers;
+        self.state.allowed = vec![];
+        self.state.joints.insert(joint.clone(), step.joint_start);
+        self.set_state(sub, "transit")?;
+        let approach = backed_off(&contact, step.approach_m);
+        let q_pre = self.goal_q(sub, "approach", &approach)?;
+        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, grip, rng)?;
+        self.state.allowed = step.allowed_contacts.clone();
+        self.set_state(sub, "approach")?;
+        self.cartesian(sub, "approach", SegmentKind::Approach, &contact, grip)?;
+        let grasped = step.mode == ArticulationMode::Grasped;
+        if grasped {
+            self.hold(sub, GripperCommand::Close);
+        }
+        let kind = if grasped {
+            SegmentKind::Articulate
+        } else {
+            SegmentKind::Push
+        };
+        let segment: &'static str = if grasped { "articulate" } else { "push" };
+        let held = if grasped {
+            GripperCommand::Width { width_m: 0.02 }
+        } else {
+            grip
+        };
+        // Follow the gripper path, finely interpolated, with the joint value interpolated alongside.
+        let mut targets = Vec::new();
+        let mut values = vec![step.joint_start];
+        let mut prev = step
+            .gripper_path
+            .first()
+            .copied()
+            .unwrap_or((step.joint_start, contact));
+        for &(v, pose) in step.gripper_path.iter().skip(1) {
+            let line = cartesian_line(
+                &prev.1,
+                &pose,
+                self.options.cartesian_step_m,
+                self.options.cartesian_step_rad,
+            );
+            let n = line.len() as f64;
+            for (k, p) in line.into_iter().enumerate() {
+                targets.push(p);
+                values.push(prev.0 + (v - prev.0) * (k as f64 + 1.0) / n);
+            }
+            prev = (v, pose);
+        }
+        let path = self.follow(sub, segment, &targets)?;
+        if !self.path_free(sub, segment, &path, Some((&joint, &values)))? {
+            return Err(self.collision(sub, segment));
+        }
+        self.push(sub, kind, path, held, Some((joint.clone(), values)));
+        self.state.joints.insert(joint, step.joint_goal);
+        if grasped {
+            self.hold(sub, GripperCommand::Open);
+            self.state.fingers_m = FINGERS_OPEN_M;
+        }
+        self.set_state(sub, "withdraw")?;
+        let end = self
+            .backend
+            .tcp(&[self.q])
+            .map_err(|e| self.fault(sub, "withdraw", e))?;
+        let Some(end) = end.first().copied() else {
+            return Err(fail(sub, "withdraw", "fk"));
+        };
+        let after = if grasped { GripperCommand::Open } else { grip };
+        self.cartesian(
+            sub,
+            "withdraw",
+            SegmentKind::Withdraw,
+            &backed_off(&end, step.withdraw_m),
+            after,
+        )?;
+        self.state.allowed = vec![];
+        Ok(())
+    }
+}
+
+/// The Panda's ready configuration (radians).
+pub const HOME: ArmQ = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
+
+/// Plans every step of `request` and times the result.
+///
+/// Errors: a [`PlanFailure`] naming the subtask, the segment and the reason (`transit:no_path`,
+/// `grasp:collision`, `place:ik`, `timing:...`, `start:out_of_limits`, `...:backend_fault` for a Python
+/// exception inside the candidate).
+pub fn plan_task<B: TaskBackend>(
+    backend: &mut B,
+    request: &PlanRequest,
+    limits: &JointLimits,
+    options: &TaskPlanOptions,
+    rng: &mut ChaCha8Rng,
+) -> Result<TaskPlan, PlanFailure> {
+    let start = start_state(request, limits)?;
+    let t_open = Instant::now();
+    backend.open(request).map_err(|e| PlanFailure {
+        subtask: "start".into(),
+        segment: "world",
+        reason: "backend_fault".into(),
+        detail: Some(e.to_string()),
+    })?;
+    let mut planner = Planner {
+        backend,
+        options: *options,
+        bounds: JointBox {
+            lower: limits.position_min,
+            upper: limits.position_max,
+        },
+        state: WorldState {
+            fingers_m: FINGERS_OPEN_M,
+            ..WorldState::default()
+        },
+        q: start,
+        segments: Vec::new(),
+        checks: 0,
+        time_s: BTreeMap::new(),
+        last_collision: None,
+    };
+    planner.add_time("world", t_open);
+    for step in &request.steps {
+        match step {
+            Step::Transport(t) => planner.transport(t, rng)?,
+            Step::Articulate(a) => planner.articulate(a, rng)?,
+        }
+    }
+    let t = Instant::now();
+    let trajectory = time_segments(&*planner.backend, &planner.segments, limits, options)?;
+    planner.add_time("timing", t);
+    Ok(TaskPlan {
+        segments: planner.segments,
+        trajectory,
+        checks: planner.checks,
+        time_s: planner.time_s,
+    })
+}
+
+/// Times planned segments: toppra for multi-waypoint paths, ruckig for straight edges, holds for the
+/// gripper; the joined trajectory passes the independent checker.
+pub fn time_segments(
+    solver: &impl ToppraSolver,
+    segments: &[PlannedSegment],
+    limits: &JointLimits,
+    options: &TaskPlanOptions,
+) -> Result<JointTrajectory, PlanFailure> {
+    let scaled = limits
+        .scaled(super::limits::LimitScaling::uniform(options.speed))
+        .map_err(|e| PlanFailure {
+            subtask: String::new(),
+            segment: "timing",
+            reason: "limits".into(),
+            detail: Some(e.to_string()),
+        })?;
+    let mut parts = Vec::new();
+    for seg in segments {
+        let timing_fail = |e: timing::TimingError| PlanFailure {
+            subtask: seg.subtask.clone(),
+            segment: "timing",
+            reason: e.reason().trim_start_matches("timing:").to_string(),
+            detail: Some(e.to_string()),
+        };
+        let part = match seg.path.as_slice() {
+            [] => continue,
+            [q] => {
+                let n = (options.gripper_s / options.dt).ceil() as usize;
+                let samples = (0..=n)
+                    .map(|k| TrajectorySample {
+                        time_s: k as f64 * options.dt,
+                        q: *q,
+                        qd: [0.0; 7],
+                        qdd: [0.0; 7],
+                        gripper: seg.gripper,
+                        segment: Some(seg.kind),
+                    })
+                    .collect();
+                JointTrajectory::new(samples)
+            }
+            [a, b] => timing::ruckig_rest_to_rest(
+                a,
+                b,
+                &scaled,
+                &RuckigOptions {
+                    dt: options.dt,
+                    gripper: seg.gripper,
+                    segment: Some(seg.kind),
+                    ..RuckigOptions::default()
+                },
+            )
+            .map_err(timing_fail)?,
+            path => {
+                timing::parameterize_toppra(
+                    solver,
+                    path,
+                    &scaled,
+                    &ToppraOptions {
+                        dt: options.dt,
+                        gridpoints: Some((path.len() * 2).clamp(20, 100)),
+                        gripper: seg.gripper,
+                        segment: Some(seg.kind),
+                        ..ToppraOptions::default()
+                    },
+                )
+                .map_err(timing_fail)?
+                .trajectory
+            }
+        };
+        parts.push(part);
+    }
+    timing::join_segments(
+        &parts,
+        &scaled,
+        &RuckigOptions {
+            dt: options.dt,
+            ..RuckigOptions::default()
+        },
+    )
+    .map_err(|e| PlanFailure {
+        subtask: String::new(),
+        segment: "timing",
+        reason: e.reason().trim_start_matches("timing:").to_string(),
+        detail: Some(e.to_string()),
+    })
+}
+
+/// The rotation of a TCP whose approach axis (z) is `approach` and closing axis (y) is as close as
+/// possible to `closing`.
+pub fn tcp_rotation(
+    approach: &Vector3<f64>,
+    closing: &Vector3<f64>,
+) -> Option<UnitQuaternion<f64>> {
+    let z = approach.try_normalize(1e-9)?;
+    let y = (closing - z * z.dot(closing)).try_normalize(1e-9)?;
+    let x = y.cross(&z);
+    let m = nalgebra::Matrix3::from_columns(&[x, y, z]);
+    Some(UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(m),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cartesian_lines_respect_steps_and_end_exactly() {
+        let a = Isometry3::translation(0.4, 0.0, 0.3);
+        let b = Isometry3::from_parts(
+            Translation3::new(0.4, 0.0, 0.2),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4),
+        );
+        let line = cartesian_line(&a, &b, 0.01, 0.08);
+        assert_eq!(line.len(), 10);
+        assert_eq!(line.last(), Some(&b));
+        let mut prev = a;
+        for p in &line {
+            assert!((p.translation.vector - prev.translation.vector).norm() <= 0.01 + 1e-12);
+            assert!(p.rotation.angle_to(&prev.rotation) <= 0.08 + 1e-9);
+            prev = *p;
+        }
+    }
+
+    #[test]
+    fn backing_off_moves_against_the_approach_axis() {
+        let down = tcp_rotation(&Vector3::new(0.0, 0.0, -1.0), &Vector3::y()).unwrap();
+        let grasp = Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.1), down);
+        let pre = backed_off(&grasp, 0.1);
+        assert!((pre.translation.vector - Vector3::new(0.5, 0.0, 0.2)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn failure_keys_name_segment_and_reason() {
+        let f = fail("insert_banana", "place", "collision");
+        assert_eq!(f.key(), "place:collision");
+        assert!(f.to_string().contains("insert_banana"));
+    }
+}
