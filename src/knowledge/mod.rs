@@ -12,6 +12,8 @@ mod locate;
 mod parse;
 mod query;
 mod summary;
+#[cfg(test)]
+mod tests;
 mod types;
 
 use std::path::Path;
