@@ -245,3 +245,32 @@ fn schema_is_printed_from_the_types() {
     let track: serde_json::Value = serde_json::from_slice(&track.stdout).unwrap();
     assert_eq!(track["title"], "PoseTrackFile");
 }
+
+#[test]
+fn the_documented_example_is_the_bundled_file_and_its_check_output() {
+    let doc = std::fs::read_to_string(root().join("docs/knowledge-format.md")).unwrap();
+    let file = std::fs::read_to_string(root().join("models/tasks/close_microwave/knowledge.json"))
+        .unwrap();
+    assert!(
+        doc.contains(&file),
+        "docs/knowledge-format.md must embed models/tasks/close_microwave/knowledge.json verbatim"
+    );
+    let out = knowdemo(&["check", "models/tasks/close_microwave"]);
+    assert!(
+        doc.contains(String::from_utf8_lossy(&out.stdout).as_ref()),
+        "docs/knowledge-format.md must show the current `knowdemo check models/tasks/close_microwave` output"
+    );
+}
+
+#[test]
+fn check_accepts_a_knowledge_file_path() {
+    let out = knowdemo(&["check", "models/tasks/cup_in_drawer/knowledge.json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout)
+        .contains("cup_into_drawer (place_cup_in_drawer): 217 samples"));
+}

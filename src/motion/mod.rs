@@ -811,4 +811,91 @@ mod tests {
         let q = t.camera_from_object.samples()[1].pose.rotation;
         assert!((q.into_inner().norm() - 1.0).abs() < 1e-15);
     }
+
+    #[test]
+    fn empty_tracks_and_bad_frames_are_rejected() {
+        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"world",
+"extent_m":[0.1,0.0,0.1],"samples":[]}"#;
+        let errors = PoseTrack::from_json_str(empty, Path::new("e.json")).unwrap_err();
+        let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
+        assert_eq!(text.len(), 3, "{text:?}");
+        assert!(text[0].contains("$.frame: poses must be in the `camera` frame"));
+        assert!(text[1].contains("$.extent_m: extent must be positive"));
+        assert!(text[2].contains("$.samples: the track has no samples"));
+        let malformed =
+            PoseTrack::from_json_str("{\"format\": 1}", Path::new("m.json")).unwrap_err();
+        assert!(
+            malformed[0].to_string().starts_with("m.json:1:"),
+            "{}",
+            malformed[0]
+        );
+    }
+
+    fn bundled(task: &str) -> (Vec<PoseTrack>, Vec<MotionClip>) {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("models/tasks")
+            .join(task);
+        let k = Knowledge::load(&dir.join("knowledge.json")).unwrap();
+        load_task_motions(&dir, &k, 30.0).unwrap()
+    }
+
+    #[test]
+    fn drawer_opening_retargets_to_a_larger_cabinet() {
+        let (_, clips) = bundled("drawer_storage");
+        let open = clips.iter().find(|c| c.id == "drawer_opening").unwrap();
+        let s = open.reference_from_object.samples();
+        let d = s.last().unwrap().pose.translation.vector - s[0].pose.translation.vector;
+        // The drawer slides 0.25 m toward the camera along the cabinet's -y axis, without turning.
+        assert!((d - Vector3::new(0.0, -0.25, 0.0)).norm() < 1e-4, "{d:?}");
+        let target = Vector3::new(0.5, 0.6, 0.5);
+        let r = open
+            .reference_from_object
+            .retargeted(&open.reference_extent_m, &target)
+            .unwrap();
+        let rs = r.samples();
+        let dr = rs.last().unwrap().pose.translation.vector - rs[0].pose.translation.vector;
+        assert!((dr.y + 0.25 * 0.6 / 0.4).abs() < 1e-4, "{dr:?}");
+    }
+
+    #[test]
+    fn bundled_tracks_are_smooth_and_human_scale() {
+        for task in [
+            "drawer_storage",
+            "two_fruit_placement",
+            "close_microwave",
+            "cup_in_drawer",
+            "cup_to_cabinet",
+        ] {
+            let (tracks, clips) = bundled(task);
+            assert!(!clips.is_empty(), "{task}");
+            for t in &tracks {
+                let s = t.camera_from_object.samples();
+                let z = s[0].pose.translation.vector.z;
+                assert!(
+                    (0.7..1.4).contains(&z),
+                    "{task}/{}: camera distance {z}",
+                    t.id
+                );
+                let mut peak_speed: f64 = 0.0;
+                let mut peak_accel: f64 = 0.0;
+                for w in s.windows(3) {
+                    let dt = w[1].t_s - w[0].t_s;
+                    let v0 = (w[1].pose.translation.vector - w[0].pose.translation.vector) / dt;
+                    let v1 = (w[2].pose.translation.vector - w[1].pose.translation.vector) / dt;
+                    peak_speed = peak_speed.max(v1.norm());
+                    peak_accel = peak_accel.max(((v1 - v0) / dt).norm());
+                }
+                assert!(
+                    peak_speed < 1.0,
+                    "{task}/{}: peak speed {peak_speed} m/s",
+                    t.id
+                );
+                assert!(
+                    peak_accel < 4.0,
+                    "{task}/{}: peak acceleration {peak_accel} m/s^2",
+                    t.id
+                );
+            }
+        }
+    }
 }
