@@ -178,7 +178,7 @@ pub fn parse(text: &str, file: &Path) -> (Option<Knowledge>, SourceMap, Vec<Know
                 if obj.get(*field).is_none_or(Value::is_null) {
                     let mut p = path.clone();
                     push_key(&mut p, field);
-                    critical_paths.push(path.clone());
+                    critical_paths.push((path.clone(), (*field).to_string()));
                     errors.push(err(
                         p.clone(),
                         map.position(&p),
@@ -213,10 +213,17 @@ pub fn parse(text: &str, file: &Path) -> (Option<Knowledge>, SourceMap, Vec<Know
     // Records already reported for an unresolved critical field are not reported twice.
     let shape_errors = shape.errors;
     errors.extend(shape_errors.into_iter().filter(|e| {
-        !(matches!(&e.problem, Problem::Shape(m) if m.starts_with("missing field"))
-            && critical_paths
-                .iter()
-                .any(|c| e.path.starts_with(c.as_str()) || c.starts_with(e.path.as_str())))
+        let Problem::Shape(m) = &e.problem else {
+            return true;
+        };
+        !critical_paths.iter().any(|(parent, field)| {
+            let mut at = parent.clone();
+            push_key(&mut at, field);
+            // The null value of an unresolved field, or serde's report of the same missing field.
+            e.path == at
+                || (*m == format!("missing field `{field}`")
+                    && (e.path.starts_with(parent.as_str()) || parent.starts_with(e.path.as_str())))
+        })
     }));
 
     if !errors.is_empty() {
@@ -389,6 +396,38 @@ mod tests {
         assert_eq!(missing.len(), 9);
         assert!(missing.contains(&"$.format"));
         assert!(missing.contains(&"$.instruction"));
+    }
+
+    #[test]
+    fn other_missing_fields_are_not_hidden_by_critical_ones() {
+        let base =
+            include_str!("../../tests/data/knowledge_bad/cyclic_dependencies/knowledge.json");
+        // Subtask 0 loses its description (not critical) and its roles (critical); serde reports the
+        // description first, which must survive; subtask 1's null action is reported once.
+        let mut v: Value = serde_json::from_str(base).unwrap();
+        let s0 = v["subtasks"][0].as_object_mut().unwrap();
+        s0.remove("description");
+        s0.remove("roles");
+        v["subtasks"][1]["action"] = Value::Null;
+        let text = serde_json::to_string_pretty(&v).unwrap();
+        let (_, _, errors) = parse(&text, Path::new("k.json"));
+        let shown: Vec<String> = errors
+            .iter()
+            .map(|e| format!("{}: {}", e.path, e.problem))
+            .collect();
+        assert_eq!(errors.len(), 3, "{shown:?}");
+        assert!(
+            shown[0].starts_with("$.subtasks[0].roles: missing critical field"),
+            "{shown:?}"
+        );
+        assert!(
+            shown[1].starts_with("$.subtasks[1].action: missing critical field"),
+            "{shown:?}"
+        );
+        assert!(
+            shown[2].starts_with("$.subtasks[0]: missing field `description`"),
+            "{shown:?}"
+        );
     }
 
     #[test]
