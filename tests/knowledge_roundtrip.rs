@@ -384,3 +384,43 @@ proptest! {
         prop_assert_eq!(orders.first().map(Vec::as_slice), Some(back.observed_order()));
     }
 }
+
+const SEEDS: [&str; 3] = [
+    include_str!("../models/tasks/drawer_storage/knowledge.json"),
+    include_str!("../models/tasks/two_fruit_placement/knowledge.json"),
+    include_str!("../models/tasks/cup_to_cabinet/knowledge.json"),
+];
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// A poor man's fuzzer (the real one is in fuzz/): random edits of bundled files never panic, and every
+    /// rejection comes with at least one error that names the file.
+    #[test]
+    fn edited_files_give_knowledge_or_errors(
+        seed in 0usize..3,
+        edits in proptest::collection::vec((any::<u32>(), 0u8..3, "[ -~]{0,3}"), 1..6),
+    ) {
+        let mut text = SEEDS[seed].to_string();
+        for (at, op, s) in edits {
+            let mut i = at as usize % (text.len() + 1);
+            while !text.is_char_boundary(i) {
+                i -= 1;
+            }
+            let j = (i + s.len().max(1)).min(text.len());
+            let j = (j..=text.len()).find(|&j| text.is_char_boundary(j)).unwrap_or(text.len());
+            match op {
+                0 => text.insert_str(i, &s),
+                1 => text.replace_range(i..j, ""),
+                _ => text.replace_range(i..j, &s),
+            }
+        }
+        match Knowledge::from_json_str(&text, Path::new("edited.json")) {
+            Ok(k) => prop_assert!(validate(k).is_ok()),
+            Err(e) => {
+                prop_assert!(!e.0.is_empty());
+                prop_assert!(e.to_string().contains("edited.json"));
+            }
+        }
+    }
+}
