@@ -1,6 +1,6 @@
 //! `knowdemo check` and `knowdemo schema` through the real binary: one crafted bad task folder per structural
 //! check (exit 2, errors naming file and JSON path), golden summaries of the five bundled tasks
-//! (regenerate with `KNOWDEMO_UPDATE_GOLDEN=1 cargo test --test check_cli`), and the schema.
+//! (regenerate with `scripts/update-golden`, which sets KNOWDEMO_UPDATE_GOLDEN=1), and the schema.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -193,7 +193,7 @@ fn bundled_tasks_match_their_golden_summaries() {
     assert!(
         mismatches.is_empty(),
         "check output differs from tests/golden/check for {mismatches:?}; if the change is intended, \
-         regenerate with KNOWDEMO_UPDATE_GOLDEN=1 cargo test --test check_cli"
+         regenerate with scripts/update-golden (KNOWDEMO_UPDATE_GOLDEN=1)"
     );
 }
 
@@ -258,7 +258,7 @@ fn the_documented_example_is_the_bundled_file_and_its_check_output() {
     let out = knowdemo(&["check", "models/tasks/close_microwave"]);
     assert!(
         doc.contains(String::from_utf8_lossy(&out.stdout).as_ref()),
-        "docs/knowledge-format.md must show the current `knowdemo check models/tasks/close_microwave` output"
+        "docs/knowledge-format.md must show the current `knowdemo check models/tasks/close_microwave` output; run scripts/update-golden"
     );
 }
 

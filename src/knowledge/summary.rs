@@ -19,14 +19,18 @@ fn prov(p: &Provenance) -> String {
             start_s,
             end_s,
             frames,
-            ..
+            note,
         } => {
-            if frames.is_empty() {
-                format!("[video {start_s:.2}-{end_s:.2} s]")
-            } else {
+            let mut t = format!("[video {start_s:.2}-{end_s:.2} s");
+            if !frames.is_empty() {
                 let f: Vec<String> = frames.iter().map(u64::to_string).collect();
-                format!("[video {start_s:.2}-{end_s:.2} s, frames {}]", f.join(","))
+                t.push_str(&format!(", frames {}", f.join(",")));
             }
+            if let Some(n) = note {
+                t.push_str(&format!(": {n}"));
+            }
+            t.push(']');
+            t
         }
         Provenance::Deduction { rationale } => format!("[deduction: {rationale}]"),
     }
