@@ -20,7 +20,7 @@ use std::path::Path;
 
 pub use error::{KnowledgeError, KnowledgeErrors, Problem};
 pub use locate::SourceMap;
-pub use query::{describe_binding, relation_name, Precedence, ResolvedArg, StateKey};
+pub use query::{describe_binding, relation_name, Precedence, ResolvedArg, RoleRef, StateKey};
 pub use summary::summary;
 pub use types::*;
 

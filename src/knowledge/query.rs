@@ -11,6 +11,15 @@ use super::types::{
     TrackRecord, GRIPPER_ROLE,
 };
 
+/// A role of a subtask with its binding and the designator of the bound object: what resolution grounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoleRef<'a> {
+    pub subtask: &'a str,
+    pub role: &'a str,
+    pub binding: &'a RoleBinding,
+    pub designator: &'a super::types::ObjectDesignator,
+}
+
 /// An inferred precedence edge: `before` produces a state that `after` requires as a precondition.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
 pub struct Precedence {
@@ -224,6 +233,53 @@ impl Knowledge {
     /// The track record with this id.
     pub fn track(&self, id: &str) -> Option<&TrackRecord> {
         self.references.tracks.iter().find(|t| t.id == id)
+    }
+
+    /// Every role of every subtask with its binding and object designator, in subtask order then role name
+    /// (roles whose object is unknown are skipped; validation reports them).
+    pub fn role_refs(&self) -> Vec<RoleRef<'_>> {
+        self.subtasks
+            .iter()
+            .flat_map(|s| {
+                s.roles.iter().filter_map(move |(role, binding)| {
+                    let designator = &self.object(&binding.object)?.designator;
+                    Some(RoleRef {
+                        subtask: s.id.as_str(),
+                        role: role.as_str(),
+                        binding,
+                        designator,
+                    })
+                })
+            })
+            .collect()
+    }
+
+    /// The part names of an object that the knowledge refers to (role bindings, contacts, candidate parts,
+    /// tracks): a scene entity bound to the object must have all of them. Sorted.
+    pub fn referenced_parts(&self, object: &str) -> BTreeSet<&str> {
+        let mut parts = BTreeSet::new();
+        for s in &self.subtasks {
+            for b in s.roles.values().filter(|b| b.object == object) {
+                parts.extend(b.part.as_deref());
+            }
+            let of_object = |role: &str| s.roles.get(role).is_some_and(|b| b.object == object);
+            for c in self
+                .contact_references_of(&s.id)
+                .filter(|c| of_object(&c.role))
+            {
+                parts.insert(c.part.as_str());
+            }
+            for v in self
+                .contact_variations_of(&s.id)
+                .filter(|v| of_object(&v.role))
+            {
+                parts.extend(v.alternatives.iter().map(|a| a.part.as_str()));
+            }
+        }
+        for t in self.references.tracks.iter().filter(|t| t.object == object) {
+            parts.extend(t.part.as_deref());
+        }
+        parts
     }
 
     /// The observed order of subtask ids (from R).

@@ -302,3 +302,18 @@ fn shape_errors_are_collected_per_record() {
     );
     assert!(e.to_string().contains("unknown field `descripton`"), "{e}");
 }
+
+#[test]
+fn resolution_sees_roles_with_designators_and_required_parts() {
+    let k = drawer();
+    let refs = k.role_refs();
+    assert_eq!(refs.len(), 8);
+    let first = refs[0];
+    assert_eq!((first.subtask, first.role), ("open_drawer", "drawer"));
+    assert_eq!(first.designator.object_type, "drawer_cabinet");
+    let parts: Vec<&str> = k.referenced_parts("cabinet").into_iter().collect();
+    assert_eq!(parts, ["drawer", "front_panel", "handle", "interior"]);
+    let banana: Vec<&str> = k.referenced_parts("banana").into_iter().collect();
+    assert_eq!(banana, ["body"]);
+    assert!(k.referenced_parts("nothing").is_empty());
+}
