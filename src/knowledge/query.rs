@@ -394,6 +394,23 @@ impl Knowledge {
         for (a, b) in &constraints {
             preds.entry(b.as_str()).or_default().push(a.as_str());
         }
+        // Unsatisfiable constraints (a cycle, or a constraint on an unknown subtask) admit no order; detect
+        // them first so that the enumeration below never searches dead ends.
+        let mut placed: BTreeSet<&str> = BTreeSet::new();
+        while placed.len() < ids.len() {
+            let next = ids.iter().find(|id| {
+                !placed.contains(id.as_str())
+                    && preds
+                        .get(id.as_str())
+                        .is_none_or(|ps| ps.iter().all(|p| placed.contains(p)))
+            });
+            match next {
+                Some(id) => {
+                    placed.insert(id.as_str());
+                }
+                None => return Vec::new(),
+            }
+        }
         let mut out = Vec::new();
         let mut current: Vec<String> = Vec::new();
         extend_orders(&ids, &preds, &mut current, &mut out, limit);

@@ -317,3 +317,11 @@ fn resolution_sees_roles_with_designators_and_required_parts() {
     assert_eq!(banana, ["body"]);
     assert!(k.referenced_parts("nothing").is_empty());
 }
+
+#[test]
+fn unsatisfiable_orders_give_no_order_quickly() {
+    let mut k = drawer();
+    k.subtasks[0].depends_on = vec!["close_drawer".into()];
+    assert!(validate(k.clone()).is_err());
+    assert!(k.admissible_orders(10).is_empty());
+}
