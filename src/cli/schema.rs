@@ -1,6 +1,7 @@
 //! `knowdemo schema`: prints the JSON Schema of the knowledge file (generated from the types), or of the pose
 //! track file with `--track`.
 
+use std::io::Write;
 use std::process::ExitCode;
 
 /// Arguments of `knowdemo schema`.
@@ -18,6 +19,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         crate::knowledge::schema()
     };
-    println!("{}", serde_json::to_string_pretty(&schema)?);
-    Ok(ExitCode::SUCCESS)
+    let text = serde_json::to_string_pretty(&schema)?;
+    let mut out = std::io::stdout().lock();
+    // A closed pipe (`knowdemo schema | head`) is not a failure.
+    match writeln!(out, "{text}") {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(ExitCode::SUCCESS),
+    }
 }
