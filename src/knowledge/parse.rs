@@ -431,6 +431,50 @@ mod tests {
     }
 
     #[test]
+    fn critical_fields_are_required_fields_of_the_schema() {
+        let schema = crate::knowledge::schema();
+        let defs = [
+            ("$", None),
+            ("$.objects[*]", Some("ObjectRecord")),
+            ("$.objects[*].designator", Some("ObjectDesignator")),
+            ("$.subtasks[*]", Some("Subtask")),
+            ("$.subtasks[*].action", Some("ActionDesignator")),
+            ("$.subtasks[*].roles.*", Some("RoleBinding")),
+            ("$.conditions[*]", Some("Condition")),
+            ("$.conditions[*].holds", Some("Atom")),
+            ("$.references", Some("References")),
+            ("$.references.observed_order", Some("ObservedOrder")),
+            ("$.references.tracks[*]", Some("TrackRecord")),
+            ("$.references.motions[*]", Some("MotionReference")),
+            ("$.variations.contacts[*]", Some("ContactVariation")),
+            (
+                "$.variations.contacts[*].alternatives[*]",
+                Some("AlternativeSpec"),
+            ),
+        ];
+        assert_eq!(defs.len(), CRITICAL.len());
+        for ((pattern, fields), (p, def)) in CRITICAL.iter().zip(defs) {
+            assert_eq!(*pattern, p);
+            let node = match def {
+                None => &schema,
+                Some(d) => &schema["$defs"][d],
+            };
+            let required: Vec<&str> = node["required"]
+                .as_array()
+                .unwrap_or_else(|| panic!("{pattern}: no required list"))
+                .iter()
+                .filter_map(|v| v.as_str())
+                .collect();
+            for (field, _) in *fields {
+                assert!(
+                    required.contains(field),
+                    "{pattern}.{field} is not a required field"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn offsets_inside_slices() {
         assert_eq!(offset_in("ab\ncd", 2, 2), 4);
         assert_eq!(offset_in("ab", 1, 1), 0);
