@@ -2,9 +2,39 @@
 //! second, and filtered grasp candidates per second (sampling + filtering) for three filters: table
 //! clearance only, `body` + `side`, `rim` + `top_down`. Also placements per second on a plate.
 //!
+//! Times are this thread's CPU time (so rates are per core even when other processes share the machine).
 //! Run with `scripts/bench-sampling [surface_samples] [repetitions]` (release mode).
 
 use std::time::Instant;
+
+/// A stopwatch over this thread's CPU time (Linux `/proc/thread-self/schedstat`, nanoseconds on the CPU),
+/// so that the figures are per core even on a loaded machine; wall time where that file is missing.
+struct Clock {
+    wall: Instant,
+    cpu_ns: Option<u64>,
+}
+
+fn thread_cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
+impl Clock {
+    fn start() -> Clock {
+        Clock {
+            wall: Instant::now(),
+            cpu_ns: thread_cpu_ns(),
+        }
+    }
+
+    /// Seconds on the CPU since `start` (wall seconds if CPU time is unavailable).
+    fn seconds(&self) -> f64 {
+        match (self.cpu_ns, thread_cpu_ns()) {
+            (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
+            _ => self.wall.elapsed().as_secs_f64(),
+        }
+    }
+}
 
 use knowdemo::geometry::Aabb;
 use knowdemo::sampling::filter::slab;
@@ -46,7 +76,7 @@ fn main() {
     );
     println!(
         "params: mu {}, axis perturbation {} rad, {} rotations per pair, object self-check {}; {} surface \
-         samples x {} repetitions, best run reported",
+         samples x {} repetitions, best run reported (thread CPU time)",
         params.friction_coefficient,
         params.axis_perturbation_rad,
         params.rotations,
@@ -60,9 +90,9 @@ fn main() {
     let mut raw = (Vec::new(), SamplingStats::default());
     for r in 0..reps {
         let mut rng = ChaCha8Rng::seed_from_u64(r as u64);
-        let t = Instant::now();
+        let t = Clock::start();
         raw = sampler.sample(&mut rng, n);
-        best = best.min(t.elapsed().as_secs_f64());
+        best = best.min(t.seconds());
     }
     println!(
         "raw: {:.0} surface samples/s, {:.0} grasp candidates/s ({} candidates from {} samples)",
@@ -114,34 +144,30 @@ fn main() {
     ];
     for (name, filter) in &scenarios {
         let mut best = f64::INFINITY;
-        let mut best_filter = f64::INFINITY;
         let mut out = (Vec::new(), SamplingStats::default());
         for r in 0..reps {
             let mut rng = ChaCha8Rng::seed_from_u64(r as u64);
-            let t = Instant::now();
+            let t = Clock::start();
             let (grasps, _) = sampler.sample(&mut rng, n);
-            let t_filter = Instant::now();
             out = filter_grasps(&grasps, &world_from_cup, filter);
-            best_filter = best_filter.min(t_filter.elapsed().as_secs_f64());
-            best = best.min(t.elapsed().as_secs_f64());
+            best = best.min(t.seconds());
         }
         println!(
-            "{name}: {:.0} filtered grasp candidates/s per core (sample + filter; {} kept of {} in {:.1} ms; \
-             filter alone {:.0} grasps/s)",
+            "{name}: {:.0} filtered grasp candidates/s per core (sample + filter_grasps; {} kept of {} in \
+             {:.1} ms)",
             out.0.len() as f64 / best,
             out.0.len(),
             out.1.samples,
-            best * 1e3,
-            out.1.samples as f64 / best_filter
+            best * 1e3
         );
         println!("     {}", out.1);
         let mut best = f64::INFINITY;
         let mut out = (Vec::new(), SamplingStats::default());
         for r in 0..reps {
             let mut rng = ChaCha8Rng::seed_from_u64(r as u64);
-            let t = Instant::now();
+            let t = Clock::start();
             out = sampler.sample_filtered(&mut rng, n, &world_from_cup, filter);
-            best = best.min(t.elapsed().as_secs_f64());
+            best = best.min(t.seconds());
         }
         println!(
             "{name}, filter inside the sampler (sample_filtered): {:.0} filtered grasp candidates/s per core \
@@ -171,13 +197,13 @@ fn main() {
     let calls = 20_000;
     let mut found = 0;
     let mut stats = SamplingStats::default();
-    let t = Instant::now();
+    let t = Clock::start();
     for _ in 0..calls {
         let (p, s) = placer.sample(&[orange], &mut rng, 100);
         found += usize::from(p.is_some());
         stats.merge(&s);
     }
-    let el = t.elapsed().as_secs_f64();
+    let el = t.seconds();
     println!(
         "placement: {:.0} placements/s ({found} of {calls} calls), {:.0} attempts/s",
         found as f64 / el,

@@ -27,6 +27,11 @@ use crate::geometry::TriMesh;
 pub enum SamplerError {
     #[error("the mesh has no triangle with a positive area ({triangles} triangles given)")]
     NoTriangles { triangles: usize },
+    #[error(
+        "the mesh is inside out (signed volume {signed_volume_m3:e} m^3 < 0): its triangles wind clockwise \
+         seen from outside, so its normals point inwards"
+    )]
+    InsideOut { signed_volume_m3: f64 },
     #[error("parameter {field} = {value} is invalid: expected {expected}")]
     BadParameter {
         field: &'static str,
@@ -158,6 +163,16 @@ impl AntipodalSampler {
             return Err(SamplerError::NoTriangles {
                 triangles: mesh.triangles.len(),
             });
+        }
+        // Divergence theorem: positive for a closed mesh with outward normals (open meshes give some
+        // value; only a clearly negative one is refused).
+        let signed_volume_m3: f64 = bvh
+            .triangles()
+            .iter()
+            .map(|t| t.v0.coords.dot(&t.normal) * t.area / 3.0)
+            .sum();
+        if signed_volume_m3 < -1e-12 {
+            return Err(SamplerError::InsideOut { signed_volume_m3 });
         }
         Ok(AntipodalSampler {
             bvh,
@@ -497,10 +512,23 @@ mod tests {
             assert!((r * Vector3::y() - g.axis.into_inner()).norm() < 1e-9);
             assert!((r * Vector3::z() - g.approach.into_inner()).norm() < 1e-9);
             assert!(g.axis.dot(&g.approach).abs() < 1e-9);
-            // The TCP is the midpoint pushed 9 mm along the approach.
+            // The TCP is the midpoint (the Panda's pads are centred on its plane).
             let mid = nalgebra::center(&g.contacts[0], &g.contacts[1]);
             let tcp = Point3::from(g.object_from_gripper.translation.vector);
-            assert!((tcp - (mid + g.approach.into_inner() * 0.009)).norm() < 1e-12);
+            assert!((tcp - mid).norm() < 1e-12);
+        }
+        // A gripper whose pads sit 1 cm behind its TCP: the TCP moves 1 cm past the midpoint.
+        let deep = GripperModel {
+            pad_center_depth_m: 0.01,
+            ..GripperModel::panda()
+        };
+        let sampler = AntipodalSampler::new(&mesh, deep, AntipodalParams::default()).unwrap();
+        let (grasps, _) = sampler.sample(&mut rng, 50);
+        assert!(!grasps.is_empty());
+        for g in &grasps {
+            let mid = nalgebra::center(&g.contacts[0], &g.contacts[1]);
+            let tcp = Point3::from(g.object_from_gripper.translation.vector);
+            assert!((tcp - (mid + g.approach.into_inner() * 0.01)).norm() < 1e-12);
         }
     }
 
@@ -645,5 +673,15 @@ mod tests {
         let err = AntipodalSampler::new(&empty, GripperModel::panda(), AntipodalParams::default())
             .unwrap_err();
         assert_eq!(err, SamplerError::NoTriangles { triangles: 1 });
+        let mut flipped = closed_box(Vector3::new(0.02, 0.02, 0.02));
+        for t in &mut flipped.triangles {
+            t.swap(1, 2);
+        }
+        let err =
+            AntipodalSampler::new(&flipped, GripperModel::panda(), AntipodalParams::default())
+                .unwrap_err();
+        assert!(
+            matches!(err, SamplerError::InsideOut { signed_volume_m3 } if (signed_volume_m3 + 6.4e-5).abs() < 1e-12)
+        );
     }
 }

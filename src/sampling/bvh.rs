@@ -120,15 +120,9 @@ impl TriangleBvh {
         out.clear();
         let inv = [1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z];
         let o = [origin.x, origin.y, origin.z];
-        let mut stack = [0u32; 64];
-        let mut sp = 0usize;
-        if !self.nodes.is_empty() {
-            stack[0] = 0;
-            sp = 1;
-        }
-        while sp > 0 {
-            sp -= 1;
-            let Some(node) = self.nodes.get(stack[sp] as usize) else {
+        let mut stack = NodeStack::root(!self.nodes.is_empty());
+        while let Some(index) = stack.pop() {
+            let Some(node) = self.nodes.get(index as usize) else {
                 continue;
             };
             if !ray_box(&o, &inv, &node.min, &node.max, t_min, t_max) {
@@ -151,10 +145,8 @@ impl TriangleBvh {
                         }
                     }
                 }
-            } else if sp + 2 <= stack.len() {
-                stack[sp] = node.first;
-                stack[sp + 1] = node.first + 1;
-                sp += 2;
+            } else {
+                stack.push_children(node.first);
             }
         }
         out.sort_by(|a, b| a.t.total_cmp(&b.t).then(a.triangle.cmp(&b.triangle)));
@@ -181,11 +173,9 @@ impl TriangleBvh {
         );
         let to_local = obb.axes.transpose();
         let abs_local = to_local.abs();
-        let mut stack = [0u32; 64];
-        let mut sp = 1usize;
-        while sp > 0 {
-            sp -= 1;
-            let Some(node) = self.nodes.get(stack[sp] as usize) else {
+        let mut stack = NodeStack::root(true);
+        while let Some(index) = stack.pop() {
+            let Some(node) = self.nodes.get(index as usize) else {
                 continue;
             };
             if (0..3).any(|k| node.min[k] > bmax[k] || node.max[k] < bmin[k]) {
@@ -219,13 +209,41 @@ impl TriangleBvh {
                         return true;
                     }
                 }
-            } else if sp + 2 <= stack.len() {
-                stack[sp] = node.first;
-                stack[sp + 1] = node.first + 1;
-                sp += 2;
+            } else {
+                stack.push_children(node.first);
             }
         }
         false
+    }
+}
+
+/// A fixed-size traversal stack (a median-split tree over 2^32 triangles is at most 32 deep, and each level
+/// leaves at most one node waiting).
+struct NodeStack {
+    items: [u32; 64],
+    len: usize,
+}
+
+impl NodeStack {
+    fn root(non_empty: bool) -> NodeStack {
+        NodeStack {
+            items: [0; 64],
+            len: usize::from(non_empty),
+        }
+    }
+
+    fn pop(&mut self) -> Option<u32> {
+        self.len = self.len.checked_sub(1)?;
+        self.items.get(self.len).copied()
+    }
+
+    /// Pushes the two children `first` and `first + 1` (dropped if the stack were full, which the depth
+    /// bound rules out).
+    fn push_children(&mut self, first: u32) {
+        if let Some(slots) = self.items.get_mut(self.len..self.len + 2) {
+            slots.copy_from_slice(&[first, first + 1]);
+            self.len += 2;
+        }
     }
 }
 

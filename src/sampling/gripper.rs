@@ -1,6 +1,12 @@
 //! The parallel-jaw gripper as the samplers see it: its usable aperture and a few oriented boxes (hand body,
 //! two fingers) in the TCP frame (`panda_hand_tcp`: z = approach, from the gripper towards the object; y =
-//! closing direction; origin at the fingertips' centre, 0.1034 m beyond `panda_hand`). Metres.
+//! closing direction; origin between the finger pads, 0.1034 m beyond `panda_hand`). Metres.
+//!
+//! The Panda numbers come from the bounding boxes of the collision meshes of example-robot-data's
+//! `panda.urdf` (`hand.obj`: x +-0.0316, y -0.104..0.1004, z -0.026..0.066 in `panda_hand`; `finger.obj`:
+//! x +-0.0105, y 0..0.0264, z 0..0.0538 from the finger joint at z = 0.0584), moved into the TCP frame: the
+//! hand spans z -0.129..-0.037, the fingers z -0.045..+0.0088 (their tips reach 8.8 mm past the TCP), and
+//! the pads (the last ~0.018 m of the fingers) are centred on the TCP's plane.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, Vector3};
 
@@ -15,12 +21,14 @@ pub struct GripperModel {
     pub aperture_margin_m: f64,
     /// Smallest accepted grasp width, metres.
     pub min_width_m: f64,
-    /// Centre of the hand body in the TCP frame (Panda: 0.09 m behind the TCP, along -z).
+    /// Centre of the hand body in the TCP frame (Panda: 0.083 m behind the TCP, along -z).
     pub hand_center_tcp: Vector3<f64>,
     /// Half extents of the hand body along TCP x (across the fingers), y (closing) and z (approach).
     pub hand_half_extents: Vector3<f64>,
-    /// Finger length along z; fingers end at the TCP (z = 0) and reach back to z = -length.
+    /// Finger length along z; the fingers span `z = tip - length ..= tip` with `tip` below.
     pub finger_length_m: f64,
+    /// How far the fingertips reach beyond the TCP along +z (Panda: 0.0088).
+    pub finger_tip_beyond_tcp_m: f64,
     /// Finger size along x (the pad's width).
     pub finger_width_m: f64,
     /// Finger thickness along y, measured outward from the contact.
@@ -29,7 +37,7 @@ pub struct GripperModel {
     /// slightly curved or tilted surface is not counted as cutting it.
     pub contact_clearance_m: f64,
     /// How far behind the TCP (along -z) the pad centres lie; the TCP is placed this far beyond the
-    /// contacts' midpoint so the pads are centred on the contacts (Panda pads are ~0.018 m tall: 0.009).
+    /// contacts' midpoint so the pads are centred on the contacts (Panda: 0, the TCP is the pads' centre).
     pub pad_center_depth_m: f64,
     /// Pre-grasp retreat along -z, metres.
     pub pregrasp_distance_m: f64,
@@ -46,13 +54,14 @@ impl GripperModel {
             max_aperture_m: 0.08,
             aperture_margin_m: 0.005,
             min_width_m: 0.002,
-            hand_center_tcp: Vector3::new(0.0, 0.0, -0.09),
-            hand_half_extents: Vector3::new(0.03, 0.10, 0.04),
-            finger_length_m: 0.05,
-            finger_width_m: 0.02,
-            finger_thickness_m: 0.02,
+            hand_center_tcp: Vector3::new(0.0, -0.0018, -0.0834),
+            hand_half_extents: Vector3::new(0.0316, 0.1022, 0.046),
+            finger_length_m: 0.0538,
+            finger_tip_beyond_tcp_m: 0.0088,
+            finger_width_m: 0.021,
+            finger_thickness_m: 0.0264,
             contact_clearance_m: 0.003,
-            pad_center_depth_m: 0.009,
+            pad_center_depth_m: 0.0,
             pregrasp_distance_m: 0.10,
             pregrasp_extra_opening_m: 0.01,
             pregrasp_checks: 2,
@@ -74,7 +83,7 @@ impl GripperModel {
             0.5 * reach.max(0.0),
             0.5 * self.finger_length_m,
         );
-        let finger_z = -0.5 * self.finger_length_m;
+        let finger_z = self.finger_tip_beyond_tcp_m - 0.5 * self.finger_length_m;
         [
             Obb {
                 center: Point3::new(0.0, finger_y, finger_z),
@@ -138,10 +147,12 @@ mod tests {
         assert!((f1.center.y - f1.half_extents.y - 0.023).abs() < 1e-12);
         assert!((f2.center.y + f2.half_extents.y + 0.023).abs() < 1e-12);
         // Outer faces at width / 2 + thickness.
-        assert!((f1.center.y + f1.half_extents.y - 0.04).abs() < 1e-12);
-        // Tips at the TCP, the hand's front face at the fingers' base.
-        assert!((f1.center.z + f1.half_extents.z).abs() < 1e-12);
-        assert!((hand.center.z + hand.half_extents.z + 0.05).abs() < 1e-12);
+        assert!((f1.center.y + f1.half_extents.y - 0.0464).abs() < 1e-12);
+        // Tips 8.8 mm past the TCP, bases at -0.045; the hand spans -0.129..-0.037.
+        assert!((f1.center.z + f1.half_extents.z - 0.0088).abs() < 1e-12);
+        assert!((f1.center.z - f1.half_extents.z + 0.045).abs() < 1e-12);
+        assert!((hand.center.z + hand.half_extents.z + 0.0374).abs() < 1e-12);
+        assert!((hand.center.z - hand.half_extents.z + 0.1294).abs() < 1e-12);
         let poses: Vec<_> = g.pregrasp_poses(&Isometry3::identity()).collect();
         assert_eq!(poses.len(), 2);
         assert!((poses[1].translation.z + 0.1).abs() < 1e-12);

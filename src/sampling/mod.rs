@@ -145,3 +145,38 @@ impl std::fmt::Display for SamplingStats {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_merge_and_serialise_with_reason_names() {
+        let mut a = SamplingStats {
+            samples: 3,
+            ..SamplingStats::default()
+        };
+        a.reject(RejectReason::Aperture);
+        a.reject(RejectReason::NoOpposingContact);
+        let mut b = SamplingStats {
+            samples: 2,
+            accepted: 1,
+            ..SamplingStats::default()
+        };
+        b.reject(RejectReason::Aperture);
+        a.merge(&b);
+        assert_eq!(a.rejected_for(RejectReason::Aperture), 2);
+        assert_eq!(a.rejected_for(RejectReason::Collision), 0);
+        let json = serde_json::to_string(&a).unwrap();
+        assert_eq!(
+            json,
+            r#"{"samples":5,"accepted":1,"rejected":{"no_opposing_contact":1,"aperture":2}}"#
+        );
+        assert_eq!(
+            a.to_string(),
+            "samples 5 accepted 1 no_opposing_contact 1 aperture 2"
+        );
+        let back: SamplingStats = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, a);
+    }
+}

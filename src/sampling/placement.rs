@@ -6,6 +6,9 @@
 //! Frames: `S` the support surface (origin at the rectangle's centre, z up out of the surface, the
 //! rectangle `|x| <= hx, |y| <= hy` in its z = 0 plane); `O` the object's mesh frame. The resting
 //! orientation `surface_from_object_rest` is applied first, then the yaw about the surface normal.
+//!
+//! The boundary test uses the convex hull of the footprint's points projected onto the surface (exact for
+//! the points given); the obstacle test uses the object's bounding box in its rested frame (conservative).
 
 use std::f64::consts::{PI, TAU};
 
@@ -313,6 +316,18 @@ impl PlacementSampler {
             );
         Obb::from_aabb(&self.rest_aabb).transformed(&world_from_rest)
     }
+}
+
+/// One-shot form of [`PlacementSampler::new`] + [`PlacementSampler::sample`], for a single draw.
+pub fn sample_placement(
+    region: &PlacementRegion,
+    footprint: &Footprint,
+    rule: &OrientationRule,
+    obstacles: &[Obb],
+    rng: &mut ChaCha8Rng,
+    attempts: usize,
+) -> Result<(Option<Placement>, SamplingStats), PlacementError> {
+    Ok(PlacementSampler::new(*region, footprint, *rule)?.sample(obstacles, rng, attempts))
 }
 
 /// Andrew's monotone chain; counter-clockwise, without repeated points. Fewer than three distinct points
