@@ -6,8 +6,8 @@ use knowdemo::sampling::filter::slab;
 use knowdemo::sampling::shapes::{closed_box, hollow_cup, CupShape};
 use knowdemo::sampling::{
     filter_grasps, AntipodalParams, AntipodalSampler, ApproachCone, ApproachRule,
-    ContactConstraint, Footprint, Grasp, GraspFilter, GripperModel, Obb, Obstacle, OrientationRule,
-    PlacementRegion, PlacementSampler, RejectReason, YawRule,
+    ContactConstraint, Footprint, Grasp, GraspFilter, GripperModel, MeshObstacle, Obb, Obstacle,
+    OrientationRule, PlacementRegion, PlacementSampler, RejectReason, YawRule,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -251,6 +251,38 @@ fn an_overhang_blocks_the_top_down_pregrasp_but_not_side_grasps() {
         .with_obstacles(&covered);
     let (side_ok, stats) = filter_grasps(&grasps, &world_from_cup(), &f);
     assert!(!side_ok.is_empty(), "{stats}");
+}
+
+#[test]
+fn a_mesh_obstacle_rejects_the_same_grasps_as_the_equal_box_obstacle() {
+    // A box-shaped neighbour 1 cm from the cup, given once as an oriented box and once as a closed mesh.
+    let (sampler, grasps) = cup_grasps(12, 2000);
+    let half = Vector3::new(0.03, 0.02, 0.06);
+    let world_from_neighbour = Isometry3::from_parts(
+        Translation3::new(0.5, 0.1 + 0.036 + 0.01 + 0.02, 0.06),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.2),
+    );
+    let as_box = [Obstacle::Box(Obb::new(&world_from_neighbour, half))];
+    let as_mesh = [Obstacle::Mesh(std::sync::Arc::new(MeshObstacle::new(
+        &closed_box(half),
+        world_from_neighbour,
+        true,
+    )))];
+    let f = GraspFilter::new(*sampler.gripper());
+    let (kept_box, stats_box) = filter_grasps(
+        &grasps,
+        &world_from_cup(),
+        &f.clone().with_obstacles(&as_box),
+    );
+    let (kept_mesh, stats_mesh) =
+        filter_grasps(&grasps, &world_from_cup(), &f.with_obstacles(&as_mesh));
+    assert!(
+        stats_box.rejected_for(RejectReason::Collision) > 50,
+        "{stats_box}"
+    );
+    assert!(!kept_box.is_empty());
+    assert_eq!(stats_box, stats_mesh);
+    assert_eq!(kept_box, kept_mesh);
 }
 
 #[test]
