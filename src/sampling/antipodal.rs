@@ -211,8 +211,10 @@ impl AntipodalSampler {
     /// the filter pushed into the sampler: pairs outside the contact constraint are dropped before any pose
     /// is built (counted once per pair as `region`), and the `rotations` poses of a pair are spread over
     /// the arc of rotations whose approach lies in the filter's cone (a pair with no such rotation counts
-    /// once as `approach_cone`) instead of over the full circle. Every returned grasp passes
-    /// `filter.check(grasp, world_from_object)`. Same seed, same output.
+    /// once as `approach_cone`) instead of over the full circle. Each pose meets the filter's scene tests
+    /// before the (costlier) test against the object itself, so a pose failing both is counted under the
+    /// filter's reason. Every returned grasp passes `filter.check(grasp, world_from_object)`. Same seed,
+    /// same output.
     pub fn sample_filtered(
         &self,
         rng: &mut ChaCha8Rng,
@@ -345,10 +347,6 @@ impl AntipodalSampler {
             ));
             let origin = mid + z * self.gripper.pad_center_depth_m;
             let pose = Isometry3::from_parts(Translation3::from(origin.coords), rotation);
-            if self.params.check_object_collision && self.hits_object(&pose, pair.width) {
-                stats.reject(RejectReason::ObjectCollision);
-                continue;
-            }
             let grasp = Grasp {
                 object_from_gripper: pose,
                 contacts: [pair.p1, pair.p2],
@@ -358,11 +356,16 @@ impl AntipodalSampler {
                 axis: pair.axis,
                 quality: pair.quality,
             };
+            // The filter's tests (boxes against a few obstacles) are cheaper than the object's own.
             if let Some((world_from_object, f)) = filter {
                 if let Some(reason) = f.check(&grasp, world_from_object) {
                     stats.reject(reason);
                     continue;
                 }
+            }
+            if self.params.check_object_collision && self.hits_object(&pose, pair.width) {
+                stats.reject(RejectReason::ObjectCollision);
+                continue;
             }
             out.push(grasp);
         }
