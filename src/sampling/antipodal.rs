@@ -371,9 +371,9 @@ impl AntipodalSampler {
         }
     }
 
-    /// Whether the gripper at `object_from_tcp` (grasp opening `width`) or along its pre-grasp retreat
-    /// meets the object's own surface.
-    fn hits_object(&self, object_from_tcp: &Isometry3<f64>, width: f64) -> bool {
+    /// Whether the gripper at `object_from_tcp` (finger opening `width`, metres) or along its pre-grasp
+    /// retreat meets the object's own surface (the test behind `object_collision`).
+    pub fn hits_object(&self, object_from_tcp: &Isometry3<f64>, width: f64) -> bool {
         let g = &self.gripper;
         if g.boxes_at(object_from_tcp, width)
             .iter()
