@@ -278,3 +278,51 @@ fn cup_to_cabinet_puts_the_cup_under_the_drawer_overhang() {
         );
     }
 }
+
+#[test]
+fn containment_volumes_are_free_of_collision_geometry() {
+    // The cavity of the cup, the drawer interior and the microwave interior stay open in the collision
+    // geometry (Drake takes convex hulls, so the assets are decomposed): no piece's bounding box reaches
+    // into the volume shrunk by 2 mm.
+    for (task, entity, part) in [
+        ("cup_in_drawer", "cup", "cavity"),
+        ("cup_in_drawer", "cabinet", "interior"),
+        ("close_microwave", "microwave", "interior"),
+    ] {
+        let index = load(task);
+        let l = index.nominal_layout();
+        let p = index.part(entity, part).unwrap();
+        let region = p.region().unwrap();
+        let world_from_region = index.world_from_part(l, entity, part).unwrap();
+        let e = p.entity;
+        let mut checked = 0;
+        for (link_name, link) in &e.asset.links {
+            let world_from_link = index.world_from_link(l, entity, link_name).unwrap();
+            for c in &link.collisions {
+                let in_region = c
+                    .mesh
+                    .transformed(&(world_from_region.inverse() * world_from_link));
+                // Points of the convex piece: its vertices, their pairwise midpoints and the centroid. None
+                // may be inside the volume.
+                let v = &in_region.vertices;
+                let centroid = Point3::from(
+                    v.iter().map(|p| p.coords).sum::<nalgebra::Vector3<f64>>() / v.len() as f64,
+                );
+                let mut points = vec![centroid];
+                for (i, a) in v.iter().enumerate() {
+                    points.push(*a);
+                    points.extend(v.iter().skip(i + 1).map(|b| nalgebra::center(a, b)));
+                }
+                for q in points {
+                    assert!(
+                        !region.contains_local(&q, -0.002),
+                        "{task}: {entity}/{link_name}/{} reaches into {part} at {q}",
+                        c.name
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked > 3, "{task}: {checked} pieces");
+    }
+}

@@ -6,12 +6,16 @@ import json
 import math
 from pathlib import Path
 
+import sys
+
 import numpy as np
 import pytest
 
-from knowdemo_bridge import scene
-
 ROOT = Path(__file__).resolve().parents[2]
+# This checkout's bridge, ahead of any other installed copy.
+sys.path.insert(0, str(ROOT / "python_bridge"))
+
+from knowdemo_bridge import scene  # noqa: E402
 TASKS = ["drawer_storage", "two_fruit_placement", "close_microwave", "cup_in_drawer", "cup_to_cabinet"]
 ASSETS = ROOT / "models" / "assets"
 

@@ -804,6 +804,13 @@ fn parse_parts(v: &Value, links: &BTreeMap<String, Link>, issues: &mut Vec<Issue
             .get("region")
             .and_then(|r| parse_region(r, &json::key(&path, "region"), issues));
         if let Some(r) = &region {
+            let up = r.link_from_region * Vector3::z();
+            if r.kind == super::region::RegionKind::SupportRegion && up.z < 0.9 {
+                issues.push(Issue::new(
+                    json::key(&path, "region.frame"),
+                    format!("a support region's normal (+z of its frame) must point up in the link frame; it is {}", fmt_point(&Point3::from(up))),
+                ));
+            }
             if collisions.is_empty() {
                 let reach = r.link_aabb();
                 collisions = link
@@ -855,4 +862,80 @@ fn parse_parts(v: &Value, links: &BTreeMap<String, Link>, issues: &mut Vec<Issue
         );
     }
     (object_type, description, parts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    const LINKS: &str = r#"<link name="base"><collision name="c"><geometry><box size="0.2 0.2 0.2"/></geometry></collision></link>
+        <link name="lid"><collision name="l"><origin xyz="0 0.1 0.1"/><geometry><cylinder radius="0.05" length="0.02"/></geometry></collision></link>"#;
+
+    fn urdf(joint: &str) -> String {
+        format!(r#"<?xml version="1.0"?><robot name="t">{LINKS}{joint}</robot>"#)
+    }
+
+    const PARTS: &str =
+        r#"{"format": "knowdemo.parts/1", "type": "thing", "parts": {"lid": {"link": "lid"}}}"#;
+
+    #[test]
+    fn a_continuous_joint_is_rejected_for_lack_of_limits() {
+        let dir = tempfile::tempdir().unwrap();
+        let j = r#"<joint name="hinge" type="continuous"><parent link="base"/><child link="lid"/></joint>"#;
+        let p = write(dir.path(), "t.urdf", &urdf(j));
+        write(dir.path(), "t.parts.json", PARTS);
+        let err = Asset::load(&p).unwrap_err();
+        assert_eq!(err.issues().len(), 1, "{err}");
+        assert_eq!(err.issues()[0].path, "joint[hinge]@type");
+    }
+
+    #[test]
+    fn revolute_links_turn_about_the_joint_axis() {
+        let dir = tempfile::tempdir().unwrap();
+        let j = r#"<joint name="hinge" type="revolute"><origin xyz="0 0.1 0.1"/><parent link="base"/><child link="lid"/>
+            <axis xyz="1 0 0"/><limit lower="0" upper="1.5"/></joint>"#;
+        let p = write(dir.path(), "t.urdf", &urdf(j));
+        write(dir.path(), "t.parts.json", PARTS);
+        let a = Asset::load(&p).unwrap();
+        assert_eq!(a.root_link, "base");
+        let q = BTreeMap::from([("hinge".to_string(), std::f64::consts::FRAC_PI_2)]);
+        let x = a.root_from_link("lid", &q).unwrap();
+        assert!((x * Point3::new(0.0, 1.0, 0.0) - Point3::new(0.0, 0.1, 1.1)).norm() < 1e-12);
+        assert_eq!(
+            a.root_from_link("lid", &BTreeMap::new()).unwrap_err(),
+            "hinge"
+        );
+        assert_eq!(
+            a.moving_joint("lid").map(|j| j.name.as_str()),
+            Some("hinge")
+        );
+        assert!(a.moving_joint("base").is_none());
+        // The cylinder is tessellated in the link frame, where its origin puts it.
+        let b = a.links["lid"].collision_aabb().unwrap();
+        assert!(
+            (b.max.z - 0.11).abs() < 1e-12 && (b.min.z - 0.09).abs() < 1e-12,
+            "{b:?}"
+        );
+    }
+
+    #[test]
+    fn a_support_region_must_face_up() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(dir.path(), "t.urdf", &urdf(""));
+        write(
+            dir.path(),
+            "t.parts.json",
+            r#"{"format": "knowdemo.parts/1", "type": "thing", "parts": {
+                "top": {"link": "base", "region": {"kind": "support_region", "frame": {"xyz": [0, 0, 0.1], "rpy": [3.14159, 0, 0]},
+                        "shape": {"disc": {"radius": 0.05}}}}}}"#,
+        );
+        let err = Asset::load(&p).unwrap_err();
+        assert!(err.to_string().contains("parts.top.region.frame"), "{err}");
+    }
 }
