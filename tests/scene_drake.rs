@@ -4,7 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use knowdemo::backend::scene::{check_rest, part_poses, render};
+use knowdemo::backend::scene::{check_rest, describe, part_poses, render};
+use knowdemo::scene::JointKind;
 use knowdemo::scene::{Layout, SceneIndex};
 use nalgebra::Isometry3;
 
@@ -176,4 +177,52 @@ fn a_scene_renders_from_the_task_camera() {
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
     // 640 x 480 of a real scene compresses to more than a blank image does.
     assert!(bytes.len() > 20_000, "{} bytes", bytes.len());
+}
+
+#[test]
+fn index_and_drake_agree_on_joints_masses_and_free_bodies() {
+    for task in TASKS {
+        let index = load(task);
+        let model = describe(&index, index.nominal_layout(), false)
+            .unwrap_or_else(|e| panic!("{task}: {e}"));
+        let mut joints = 0;
+        for e in index.entities() {
+            for j in e.asset.movable_joints() {
+                let key = format!("{}/{}", e.id, j.name);
+                let d = model
+                    .joints
+                    .get(&key)
+                    .unwrap_or_else(|| panic!("{task}: Drake has no {key}"));
+                let kind = match j.kind {
+                    JointKind::Prismatic => "prismatic",
+                    JointKind::Revolute => "revolute",
+                    JointKind::Fixed => "fixed",
+                };
+                assert_eq!(d.kind, kind, "{key}");
+                let l = j.limits.unwrap();
+                assert_eq!((d.lower, d.upper), (l.lower, l.upper), "{key}");
+                assert!(
+                    (nalgebra::Vector3::from(d.axis) - j.axis.into_inner()).norm() < 1e-12,
+                    "{key}"
+                );
+                assert_eq!(
+                    (d.parent.as_str(), d.child.as_str()),
+                    (j.parent.as_str(), j.child.as_str()),
+                    "{key}"
+                );
+                joints += 1;
+            }
+            for (name, link) in &e.asset.links {
+                let key = format!("{}/{name}", e.id);
+                let d = model
+                    .bodies
+                    .get(&key)
+                    .unwrap_or_else(|| panic!("{task}: Drake has no {key}"));
+                assert_eq!(Some(d.mass_kg), link.mass_kg, "{key}");
+                let free = !e.fixed && name == &e.asset.root_link;
+                assert_eq!(d.free, free, "{key}");
+            }
+        }
+        assert_eq!(model.joints.len(), joints, "{task}");
+    }
 }

@@ -35,18 +35,34 @@ fn every_bundled_scene_loads_and_its_nominal_state_is_free_of_overlaps() {
             1,
             "{task}: one table"
         );
-        // Everything the robot handles lies 0.3-0.8 m from the base.
-        for e in index
-            .entities()
-            .iter()
-            .filter(|e| e.object_type() != "table")
-        {
+        // Objects stand 0.3-0.75 m from the base; the furniture's contact patches (handles, panels) and
+        // support regions are within 0.8 m.
+        let l = index.nominal_layout();
+        for e in index.entities().iter().filter(|e| !e.fixed) {
             let r = e.nominal_pose.translation.vector.xy().norm();
             assert!(
-                (0.3..=0.85).contains(&r),
+                (0.3..=0.75).contains(&r),
                 "{task}/{}: {r:.3} m from the base",
                 e.id
             );
+        }
+        for kind in [RegionKind::ContactPatch, RegionKind::SupportRegion] {
+            for p in index
+                .regions(kind)
+                .iter()
+                .filter(|p| p.entity.fixed && p.entity.object_type() != "table")
+            {
+                let c = index
+                    .world_region(l, &p.entity.id, &p.part.name)
+                    .unwrap()
+                    .center();
+                let r = c.coords.norm();
+                assert!(
+                    (0.25..=0.8).contains(&r),
+                    "{task}/{}: {r:.3} m from the base",
+                    p.label()
+                );
+            }
         }
     }
 }
@@ -325,4 +341,58 @@ fn containment_volumes_are_free_of_collision_geometry() {
         }
         assert!(checked > 3, "{task}: {checked} pieces");
     }
+}
+
+#[test]
+fn world_regions_carry_axes_normals_and_membership() {
+    let index = load("cup_in_drawer");
+    let l = index.nominal_layout();
+    let handle = index.world_region(l, "cabinet", "handle").unwrap();
+    assert_eq!(handle.kind, RegionKind::ContactPatch);
+    // The cabinet faces the robot: the handle bar runs along world y, its face looks back at the base (-x).
+    assert!(handle.axis.unwrap().y.abs() > 0.999);
+    assert!(handle.normal.unwrap().x < -0.999);
+    assert!(handle.contains(&handle.center(), 0.0));
+    assert!(handle.aabb().contains(&handle.center()));
+    let top = index.world_region(l, "cabinet", "top_surface").unwrap();
+    assert!(top.normal.unwrap().z > 0.999, "support regions face up");
+    assert!((top.center().z - 0.30).abs() < 1e-9);
+    let above = top.center() + Vector3::new(0.0, 0.0, 0.01);
+    assert!(!top.contains(&above, 1e-3) && top.contains(&above, 0.011));
+    assert!(
+        index.world_region(l, "cabinet", "body").is_err(),
+        "a part without a region"
+    );
+}
+
+#[test]
+fn overlap_detection_separates_near_misses_and_catches_real_overlaps() {
+    let index = load("two_fruit_placement");
+    let l = index.nominal_layout();
+    // The bottle stands beside plate_1's rim, inside the corner of the plate's bounding box but clear of it.
+    let d = l.world_from_entity["bottle_1"].translation.vector
+        - l.world_from_entity["plate_1"].translation.vector;
+    let reach = 0.11 + 0.035; // plate radius + bottle radius
+    assert!(
+        d.x.abs() < reach && d.y.abs() < reach && d.xy().norm() > reach,
+        "{d}"
+    );
+    assert!(index.overlaps(l).is_empty());
+    // Moving the orange onto the banana is an overlap, reported with the pieces.
+    let mut bad = l.clone();
+    let banana = bad.world_from_entity["banana"];
+    bad.world_from_entity.insert("orange".into(), banana);
+    let found = index.overlaps(&bad);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(
+        (found[0].0.as_str(), found[0].1.as_str()),
+        ("orange", "banana")
+    );
+    assert!(
+        found[0]
+            .2
+            .starts_with("orange/orange_hull vs banana/banana_"),
+        "{}",
+        found[0].2
+    );
 }

@@ -445,3 +445,33 @@ def render(request: dict) -> dict:
     out = Path(request["output"])
     write_png(out, rgb)
     return {"path": str(out), "width": int(rgb.shape[1]), "height": int(rgb.shape[0]), "robot": built.robot is not None}
+
+
+def describe(request: dict) -> dict:
+    """What Drake made of the scene: per ``entity/joint`` its type, limits, axis and bodies; per
+    ``entity/link`` its mass and whether it is a free body."""
+    built = _built_from(request)
+    plant = built.plant
+    joints, bodies = {}, {}
+    for eid, inst in built.instances.items():
+        for j in plant.GetJointIndices(inst):
+            joint = plant.get_joint(j)
+            if joint.type_name() not in ("prismatic", "revolute"):
+                continue
+            axis = joint.translation_axis() if joint.type_name() == "prismatic" else joint.revolute_axis()
+            joints[f"{eid}/{joint.name()}"] = {
+                "type": joint.type_name(),
+                "lower": float(joint.position_lower_limits()[0]),
+                "upper": float(joint.position_upper_limits()[0]),
+                "axis": [float(a) for a in axis],
+                "parent": joint.parent_body().name(),
+                "child": joint.child_body().name(),
+                "damping": float(joint.default_damping()),
+            }
+        for b in plant.GetBodyIndices(inst):
+            body = plant.get_body(b)
+            bodies[f"{eid}/{body.name()}"] = {
+                "mass_kg": float(body.default_mass()),
+                "free": bool(body.is_floating_base_body()),
+            }
+    return {"joints": joints, "bodies": bodies, "robot": built.robot is not None}

@@ -122,3 +122,13 @@ def test_robot_is_added_when_prepared():
     assert np.allclose(X.GetAsMatrix4(), np.eye(4))
     q = built.plant.GetJointByName("panda_joint4", built.robot).get_angle(built.plant_context)
     assert math.isclose(q, -2.356194, abs_tol=1e-9)
+
+
+def test_describe_reports_urdf_joints_and_free_bodies():
+    path = ROOT / "models" / "tasks" / "close_microwave" / "scene.json"
+    d = scene.describe({"scene": str(path)})
+    door = d["joints"]["microwave/door_joint"]
+    assert door["type"] == "revolute" and (door["lower"], door["upper"]) == (0.0, 1.9)
+    assert door["axis"] == [0.0, 0.0, 1.0] and (door["parent"], door["child"]) == ("body", "door")
+    assert d["bodies"]["microwave/body"]["free"] is False
+    assert d["bodies"]["can_1/can"] == {"mass_kg": 0.25, "free": True}

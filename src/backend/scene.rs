@@ -12,6 +12,20 @@ use serde_json::{json, Value};
 
 use crate::scene::{pose_from_row_major, Layout, SceneIndex};
 
+/// Scene calls run one at a time: pydrake releases the GIL inside long calls (simulation, rendering), and
+/// a VTK render concurrent with another Drake call crashed the process (SIGSEGV) in tests.
+static DRAKE_SCENE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn call(name: &'static str, function: &str, req: &Value) -> Result<Value, SceneBackendError> {
+    let bridge = Bridge::get()?;
+    let _one_at_a_time = DRAKE_SCENE
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    Ok(knowdemo_ffi::json::call(
+        bridge, name, "scene", function, req,
+    )?)
+}
+
 /// Errors of the scene calls: the bridge failed, or its reply is not what the call expects.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneBackendError {
@@ -51,6 +65,51 @@ pub struct RestReport {
     pub max_displacement_m: BTreeMap<String, f64>,
     /// Per `entity/joint`: the largest change of the joint position over the run (m or rad).
     pub max_joint_motion: BTreeMap<String, f64>,
+}
+
+/// A joint as Drake parsed it.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+pub struct DrakeJoint {
+    /// `prismatic` or `revolute`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub lower: f64,
+    pub upper: f64,
+    /// In the joint frame.
+    pub axis: [f64; 3],
+    pub parent: String,
+    pub child: String,
+    pub damping: f64,
+}
+
+/// A body as Drake parsed it.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+pub struct DrakeBody {
+    pub mass_kg: f64,
+    /// A free (floating-base) body rather than welded or articulated.
+    pub free: bool,
+}
+
+/// What Drake made of a scene: joints by `entity/joint`, bodies by `entity/link`.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+pub struct DrakeModel {
+    pub joints: std::collections::BTreeMap<String, DrakeJoint>,
+    pub bodies: std::collections::BTreeMap<String, DrakeBody>,
+    pub robot: bool,
+}
+
+/// The joints and bodies of Drake's plant of the layout.
+pub fn describe(
+    index: &SceneIndex,
+    layout: &Layout,
+    robot: bool,
+) -> Result<DrakeModel, SceneBackendError> {
+    const CALL: &str = "scene.describe";
+    let reply = call(CALL, "describe", &request(index, layout, robot))?;
+    serde_json::from_value(reply).map_err(|e| SceneBackendError::Reply {
+        call: CALL,
+        message: e.to_string(),
+    })
 }
 
 /// What a render wrote.
@@ -105,14 +164,7 @@ pub fn part_poses(
     robot: bool,
 ) -> Result<DrakePoses, SceneBackendError> {
     const CALL: &str = "scene.poses";
-    let bridge = Bridge::get()?;
-    let reply = knowdemo_ffi::json::call(
-        bridge,
-        CALL,
-        "scene",
-        "part_poses",
-        &request(index, layout, robot),
-    )?;
+    let reply = call(CALL, "part_poses", &request(index, layout, robot))?;
     Ok(DrakePoses {
         links: poses(CALL, &reply, "links")?,
         parts: poses(CALL, &reply, "parts")?,
@@ -129,10 +181,9 @@ pub fn check_rest(
     duration_s: f64,
 ) -> Result<RestReport, SceneBackendError> {
     const CALL: &str = "scene.rest";
-    let bridge = Bridge::get()?;
     let mut req = request(index, layout, robot);
     req["duration_s"] = json!(duration_s);
-    let reply = knowdemo_ffi::json::call(bridge, CALL, "scene", "check_rest", &req)?;
+    let reply = call(CALL, "check_rest", &req)?;
     serde_json::from_value(reply).map_err(|e| SceneBackendError::Reply {
         call: CALL,
         message: e.to_string(),
@@ -147,11 +198,10 @@ pub fn render(
     output: &Path,
 ) -> Result<RenderReport, SceneBackendError> {
     const CALL: &str = "scene.render";
-    let bridge = Bridge::get()?;
     let mut req = request(index, layout, robot);
     req["camera"] = index.camera.to_json();
     req["output"] = json!(output.to_string_lossy());
-    let reply = knowdemo_ffi::json::call(bridge, CALL, "scene", "render", &req)?;
+    let reply = call(CALL, "render", &req)?;
     serde_json::from_value(reply).map_err(|e| SceneBackendError::Reply {
         call: CALL,
         message: e.to_string(),

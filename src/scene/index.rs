@@ -6,7 +6,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -16,7 +18,7 @@ use super::asset::{Asset, Joint, Part};
 use super::error::{Issue, LayoutError, QueryError, SceneError};
 use super::json;
 use super::layout::{offset_pose, Layout, PoseVariation, PresenceGroup, Variation};
-use super::region::{Region, RegionKind};
+use super::region::{Region, RegionKind, Shape};
 use crate::geometry::{Aabb, TriMesh};
 
 /// The scene file format tag.
@@ -137,6 +139,46 @@ impl<'a> PartRef<'a> {
     }
 }
 
+/// A part's region placed in the world at one layout: what grounding and samplers work with.
+#[derive(Debug, Clone, Copy)]
+pub struct WorldRegion<'a> {
+    pub part: PartRef<'a>,
+    pub kind: RegionKind,
+    pub shape: Shape,
+    /// The region frame in the world at the layout.
+    pub world_from_region: Isometry3<f64>,
+    /// A handle's axis in the world frame.
+    pub axis: Option<Unit<Vector3<f64>>>,
+    /// The outward normal in the world frame (planar shapes: the region frame's +z unless given).
+    pub normal: Option<Unit<Vector3<f64>>>,
+}
+
+impl WorldRegion<'_> {
+    /// Whether a world point is a member (see [`Shape::contains`]; `tolerance` in metres).
+    pub fn contains(&self, world_point: &Point3<f64>, tolerance: f64) -> bool {
+        self.shape.contains(
+            &self.world_from_region.inverse_transform_point(world_point),
+            tolerance,
+        )
+    }
+
+    /// The region's bounding box in the world frame.
+    pub fn aabb(&self) -> Aabb {
+        self.shape.aabb().transformed(&self.world_from_region)
+    }
+
+    /// The world point at the centre of the region's bounding box in its own frame (the centre of a box,
+    /// rectangle, disc, annulus or sphere; the mid-height point on the axis of a cylinder).
+    pub fn center(&self) -> Point3<f64> {
+        self.world_from_region * self.shape.aabb().center()
+    }
+
+    /// A point given in the region frame, in the world frame.
+    pub fn to_world(&self, region_point: &Point3<f64>) -> Point3<f64> {
+        self.world_from_region * region_point
+    }
+}
+
 /// The digital-twin index of one scene file. Immutable: per-layout state lives in [`Layout`].
 #[derive(Debug, Clone)]
 pub struct SceneIndex {
@@ -148,6 +190,57 @@ pub struct SceneIndex {
     pub robot: Option<RobotSpec>,
     pub variation: Variation,
     nominal: Layout,
+}
+
+/// A convex collision piece in the world frame, for overlap tests.
+struct Piece {
+    name: String,
+    vertices: Vec<Point3<f64>>,
+    aabb: Aabb,
+    centroid: Point3<f64>,
+}
+
+impl Piece {
+    fn new(name: String, vertices: Vec<Point3<f64>>) -> Option<Piece> {
+        let aabb = Aabb::from_points(&vertices)?;
+        let sum: Vector3<f64> = vertices.iter().map(|p| p.coords).sum();
+        let centroid = Point3::from(sum / vertices.len() as f64);
+        Some(Piece {
+            name,
+            vertices,
+            aabb,
+            centroid,
+        })
+    }
+
+    fn extent_along(&self, axis: &Vector3<f64>) -> (f64, f64) {
+        self.vertices
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                let d = p.coords.dot(axis);
+                (lo.min(d), hi.max(d))
+            })
+    }
+
+    /// Whether the pieces' hulls overlap by more than `tolerance` along every candidate axis.
+    fn overlaps(&self, other: &Piece, tolerance: f64) -> bool {
+        if !self.aabb.overlaps(&other.aabb, tolerance) {
+            return false;
+        }
+        let between = other.centroid - self.centroid;
+        let mut axes: Vec<Vector3<f64>> = Vec::with_capacity(18);
+        axes.extend(between.try_normalize(1e-12));
+        axes.extend(Vector3::new(between.x, between.y, 0.0).try_normalize(1e-12));
+        for k in 0..16 {
+            let a = std::f64::consts::PI * f64::from(k) / 16.0;
+            axes.push(Vector3::new(a.cos(), a.sin(), 0.0));
+        }
+        axes.iter().all(|axis| {
+            let (a0, a1) = self.extent_along(axis);
+            let (b0, b1) = other.extent_along(axis);
+            a0 + tolerance < b1 && b0 + tolerance < a1
+        })
+    }
 }
 
 fn resolve(dir: &Path, p: &str) -> PathBuf {
@@ -864,6 +957,31 @@ impl SceneIndex {
         Ok(out)
     }
 
+    /// A part's region in the world at the layout (kind, shape, pose, world axis and normal).
+    pub fn world_region(
+        &self,
+        layout: &Layout,
+        entity: &str,
+        part: &str,
+    ) -> Result<WorldRegion<'_>, QueryError> {
+        let p = self.part(entity, part)?;
+        let region = p.region().ok_or_else(|| QueryError::NoRegion {
+            entity: entity.into(),
+            part: part.into(),
+        })?;
+        let world_from_region = self.world_from_part(layout, entity, part)?;
+        Ok(WorldRegion {
+            part: p,
+            kind: region.kind,
+            shape: region.shape,
+            world_from_region,
+            axis: region.axis.map(|a| world_from_region.rotation * a),
+            normal: region
+                .normal_local()
+                .map(|n| world_from_region.rotation * n),
+        })
+    }
+
     /// Whether a world point is a member of a part's region at the layout (see
     /// [`crate::scene::Shape::contains`]; `tolerance` in metres).
     pub fn region_contains(
@@ -959,31 +1077,33 @@ impl SceneIndex {
 
     // ----- layouts -----------------------------------------------------------------------------------
 
-    /// Pairs of present entities whose collision pieces overlap (world bounding boxes overlapping by more
-    /// than [`OVERLAP_TOLERANCE_M`] on every axis): `(entity_a, entity_b, "piece_a vs piece_b")`, `a`
-    /// before `b` in file order.
+    /// Pairs of present entities whose collision pieces overlap by more than [`OVERLAP_TOLERANCE_M`]:
+    /// `(entity_a, entity_b, "piece_a vs piece_b")`, `a` before `b` in file order. Two pieces overlap when
+    /// their world bounding boxes do and no separating axis is found among the world axes, the direction
+    /// between their centroids and 16 horizontal directions (conservative: a reported overlap may be a
+    /// near miss of curved pieces; a real overlap is never missed).
     pub fn overlaps(&self, layout: &Layout) -> Vec<(String, String, String)> {
-        let boxes: Vec<(&Entity, Vec<(String, Aabb)>)> = self
+        let pieces: Vec<(&Entity, Vec<Piece>)> = self
             .entities
             .iter()
             .filter(|e| layout.is_present(&e.id))
             .map(|e| {
-                let pieces = self
+                let list = self
                     .entity_collision_meshes(layout, &e.id)
                     .unwrap_or_default()
                     .into_iter()
-                    .filter_map(|(n, m)| m.aabb().map(|b| (n, b)))
+                    .filter_map(|(name, m)| Piece::new(name, m.vertices))
                     .collect();
-                (e, pieces)
+                (e, list)
             })
             .collect();
         let mut out = Vec::new();
-        for (i, (ea, pa)) in boxes.iter().enumerate() {
-            for (eb, pb) in boxes.iter().skip(i + 1) {
-                let hit = pa.iter().find_map(|(na, ba)| {
+        for (i, (ea, pa)) in pieces.iter().enumerate() {
+            for (eb, pb) in pieces.iter().skip(i + 1) {
+                let hit = pa.iter().find_map(|a| {
                     pb.iter()
-                        .find(|(_, bb)| ba.overlaps(bb, OVERLAP_TOLERANCE_M))
-                        .map(|(nb, _)| format!("{na} vs {nb}"))
+                        .find(|b| a.overlaps(b, OVERLAP_TOLERANCE_M))
+                        .map(|b| format!("{} vs {}", a.name, b.name))
                 });
                 if let Some(what) = hit {
                     out.push((ea.id.clone(), eb.id.clone(), what));

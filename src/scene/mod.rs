@@ -19,7 +19,8 @@ pub mod region;
 pub use asset::{Asset, Collision, GeometryShape, Joint, JointKind, JointLimits, Link, Part};
 pub use error::{Issue, LayoutError, QueryError, SceneError};
 pub use index::{
-    look_at, Camera, Entity, PartRef, RobotSpec, SceneIndex, OVERLAP_TOLERANCE_M, SCENE_FORMAT,
+    look_at, Camera, Entity, PartRef, RobotSpec, SceneIndex, WorldRegion, OVERLAP_TOLERANCE_M,
+    SCENE_FORMAT,
 };
 pub use layout::{
     matrix_row_major, pose_from_row_major, Layout, PoseVariation, PresenceGroup, Variation,
