@@ -161,9 +161,22 @@ fn the_json_layout_is_the_same_for_the_same_seed() {
     assert_eq!(a, b);
     assert_ne!(a, c);
     let v: serde_json::Value = serde_json::from_str(&a).unwrap();
-    assert_eq!(v["seed"], 11);
+    assert_eq!(v["x0"]["seed"], 11);
     assert_eq!(
-        v["world_from_entity"]["orange"].as_array().unwrap().len(),
+        v["x0"]["world_from_entity"]["orange"]
+            .as_array()
+            .unwrap()
+            .len(),
         16
+    );
+    let entities = v["index"]["entities"].as_array().unwrap();
+    let plate = entities.iter().find(|e| e["id"] == "plate_1").unwrap();
+    assert_eq!(plate["type"], "plate");
+    let surface = &plate["parts"].as_array().unwrap()[0];
+    assert_eq!(surface["name"], "surface");
+    assert_eq!(surface["region"]["kind"], "support_region");
+    assert_eq!(
+        surface["region"]["normal"],
+        serde_json::json!([0.0, 0.0, 1.0])
     );
 }

@@ -226,3 +226,23 @@ fn index_and_drake_agree_on_joints_masses_and_free_bodies() {
         assert_eq!(model.joints.len(), joints, "{task}");
     }
 }
+
+#[test]
+fn a_hand_written_asset_agrees_with_drake_and_rests() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/scenes/user_asset.json");
+    let index = SceneIndex::load(&p).unwrap();
+    let layout = index.sample_layout(4).unwrap();
+    let drake = part_poses(&index, &layout, false).unwrap();
+    for part in ["body", "inside", "floor", "front_wall"] {
+        let ours = index.world_from_part(&layout, "bin", part).unwrap();
+        let (dt, dr) = pose_error(&ours, &drake.parts[&format!("bin/{part}")]);
+        assert!(dt < 1e-9 && dr < 1e-9, "bin/{part}: {dt:e} m, {dr:e}");
+    }
+    let report = check_rest(&index, &layout, false, 1.0).unwrap();
+    assert!(report.penetrations.is_empty(), "{:?}", report.penetrations);
+    assert!(
+        report.max_displacement_m["bin"] <= 1e-3,
+        "{:?}",
+        report.max_displacement_m
+    );
+}

@@ -197,6 +197,38 @@ def _add_robot(plant, scene_graph, spec):
     return instance
 
 
+#: Hydroelastic modulus (Pa) given to free-body geometry whose asset declares none.
+DEFAULT_MODULUS_PA = 1e7
+
+
+def _default_hydroelastic(plant, scene_graph, instance, compliant: bool) -> int:
+    """Gives every collision geometry of the instance that has no hydroelastic properties compliant (free
+    objects) or rigid (furniture) ones, so that a user's asset without Drake extensions rests on flat faces
+    instead of rocking on one contact point. Returns how many geometries were changed."""
+    from pydrake.geometry import (
+        AddCompliantHydroelasticProperties,
+        AddRigidHydroelasticProperties,
+        ProximityProperties,
+        RoleAssign,
+    )
+
+    inspector = scene_graph.model_inspector()
+    changed = 0
+    for b in plant.GetBodyIndices(instance):
+        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(b)):
+            old = inspector.GetProximityProperties(gid)
+            if old is not None and old.HasProperty("hydroelastic", "compliance_type"):
+                continue
+            props = ProximityProperties(old) if old is not None else ProximityProperties()
+            if compliant:
+                AddCompliantHydroelasticProperties(0.01, DEFAULT_MODULUS_PA, props)
+            else:
+                AddRigidHydroelasticProperties(0.01, props)
+            scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
+            changed += 1
+    return changed
+
+
 @dataclass
 class Built:
     spec: SceneSpec
@@ -248,6 +280,7 @@ def build(scene_path, layout: dict | None = None, robot: bool = False, renderer:
         if e.fixed:
             plant.WeldFrames(plant.world_frame(), root.body_frame(), _matrix(poses[e.id]))
         instances[e.id], roots[e.id] = inst, root
+        _default_hydroelastic(plant, scene_graph, inst, compliant=not e.fixed)
         sidecar = json.loads(e.parts_file.read_text())
         for name, part in sorted(sidecar.get("parts", {}).items()):
             link_frame = plant.GetBodyByName(part["link"], inst).body_frame()

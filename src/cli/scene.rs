@@ -27,7 +27,8 @@ pub struct Args {
     /// Leave the robot out of the render.
     #[arg(long)]
     pub no_robot: bool,
-    /// Print x0 as JSON (the layout format the bridge reads) instead of the text summary.
+    /// Print the index and x0 as JSON (`{"index": ..., "x0": ...}`; x0 in the layout format the bridge
+    /// reads) instead of the text summary.
     #[arg(long)]
     pub json: bool,
 }
@@ -225,7 +226,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => index.nominal_layout().clone(),
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&layout.to_json())?);
+        let doc = serde_json::json!({"index": index.to_json(), "x0": layout.to_json()});
+        println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         print!("{}", summary(&index, &layout));
     }

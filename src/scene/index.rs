@@ -64,12 +64,16 @@ impl Entity {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Camera {
     pub name: String,
+    /// Image size in pixels.
     pub width: u32,
     pub height: u32,
+    /// Focal lengths in pixels.
     pub fx: f64,
     pub fy: f64,
+    /// Principal point in pixels.
     pub cx: f64,
     pub cy: f64,
+    /// The camera frame (Drake convention) in the world frame.
     pub world_from_camera: Isometry3<f64>,
 }
 
@@ -182,12 +186,17 @@ impl WorldRegion<'_> {
 /// The digital-twin index of one scene file. Immutable: per-layout state lives in [`Layout`].
 #[derive(Debug, Clone)]
 pub struct SceneIndex {
+    /// The scene file the index was loaded from.
     pub file: PathBuf,
+    /// The task folder name.
     pub task: String,
     pub description: String,
     entities: Vec<Entity>,
+    /// The fixed task camera.
     pub camera: Camera,
+    /// The robot the scene is built around, when the file names one.
     pub robot: Option<RobotSpec>,
+    /// How layouts vary (poses, joint states, presence).
     pub variation: Variation,
     nominal: Layout,
 }
@@ -1072,6 +1081,64 @@ impl SceneIndex {
         Ok(match region.shape.footprint_contains(&local) {
             Some(true) => Some(local.z),
             _ => None,
+        })
+    }
+
+    /// The index as plain JSON, for grounding prompts and tools: entities (type, flags, asset, links,
+    /// joints with limits, parts with their regions in link frames) and the camera; poses are row-major 4x4.
+    pub fn to_json(&self) -> Value {
+        use super::layout::matrix_row_major;
+        let entities: Vec<Value> = self
+            .entities
+            .iter()
+            .map(|e| {
+                let joints: Vec<Value> = e
+                    .asset
+                    .movable_joints()
+                    .map(|j| {
+                        let (lower, upper) = j.limits.map(|l| (l.lower, l.upper)).unwrap_or_default();
+                        serde_json::json!({
+                            "name": j.name, "type": j.kind, "parent": j.parent, "child": j.child,
+                            "axis": [j.axis.x, j.axis.y, j.axis.z], "lower": lower, "upper": upper,
+                        })
+                    })
+                    .collect();
+                let parts: Vec<Value> = e
+                    .asset
+                    .parts
+                    .values()
+                    .map(|p| {
+                        let region = p.region.as_ref().map(|r| {
+                            serde_json::json!({
+                                "kind": r.kind,
+                                "shape": r.shape,
+                                "link_from_region": matrix_row_major(&r.link_from_region),
+                                "axis": r.axis.map(|a| [a.x, a.y, a.z]),
+                                "normal": r.normal_local().map(|n| [n.x, n.y, n.z]),
+                            })
+                        });
+                        serde_json::json!({
+                            "name": p.name, "link": p.link, "parent": p.parent,
+                            "joint": e.asset.moving_joint(&p.link).map(|j| j.name.clone()),
+                            "collision_pieces": p.collisions.len(), "region": region,
+                        })
+                    })
+                    .collect();
+                serde_json::json!({
+                    "id": e.id, "type": e.object_type(), "description": e.asset.description,
+                    "asset": e.asset_path.to_string_lossy(), "fixed": e.fixed, "distractor": e.distractor,
+                    "optional": e.optional, "links": e.asset.links.keys().collect::<Vec<_>>(),
+                    "joints": joints, "parts": parts,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "format": SCENE_FORMAT,
+            "file": self.file.to_string_lossy(),
+            "task": self.task,
+            "description": self.description,
+            "camera": self.camera.to_json(),
+            "entities": entities,
         })
     }
 
