@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod check;
+mod dataset;
 mod doctor;
 mod schema;
 mod scene;
@@ -39,6 +40,8 @@ enum Command {
     Schema(schema::Args),
     /// Print a scene's index and an initial state x0; render it from the task camera.
     Scene(scene::Args),
+    /// Inspect a dataset directory: list episodes with their labels, select episodes by execution mode.
+    Dataset(dataset::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -49,6 +52,7 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args),
         Command::Schema(args) => schema::run(args),
         Command::Scene(args) => scene::run(args),
+        Command::Dataset(args) => dataset::run(args),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,164 @@
+//! `knowdemo dataset`: list a dataset directory's episodes with their labels, select episodes by execution
+//! mode.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+
+use crate::cli::InputError;
+use crate::dataset::{index, list_episodes, select_by_mode, DatasetError, EpisodeEntry};
+
+/// Arguments of `knowdemo dataset`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: DatasetCommand,
+}
+
+/// The `dataset` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum DatasetCommand {
+    /// List the episodes of a dataset directory: file, execution mode, frames, duration, labels.
+    Ls {
+        /// The dataset directory (holding `episodes/*.mcap` and `index.jsonl`).
+        dir: PathBuf,
+    },
+    /// Print (or write to a file) the paths of the episodes with an execution mode.
+    Select {
+        /// The dataset directory.
+        dir: PathBuf,
+        /// The execution mode id, exactly as `dataset ls` prints it.
+        #[arg(long)]
+        mode: String,
+        /// Write the paths here (one per line, atomically) instead of printing them.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+/// Bad input (a missing directory, an unreadable episode) is reported as an input error (exit 2).
+fn load(dir: &Path) -> anyhow::Result<Vec<EpisodeEntry>> {
+    list_episodes(dir).map_err(|err| match err {
+        DatasetError::Io { .. } | DatasetError::Unreadable { .. } => anyhow::Error::new(
+            InputError(format!("cannot list dataset {}: {err}", dir.display())),
+        ),
+        other => anyhow::Error::new(other).context(format!("listing dataset {}", dir.display())),
+    })
+}
+
+fn labels_summary(entry: &EpisodeEntry) -> String {
+    entry
+        .labels
+        .subtasks
+        .iter()
+        .map(|s| {
+            let strategy = s
+                .grasp_strategy
+                .as_deref()
+                .map(|g| format!("/{g}"))
+                .unwrap_or_default();
+            format!(
+                "{}({}: {} {}{})",
+                s.subtask,
+                s.target_entities.join("+"),
+                s.contact_part,
+                s.interaction_mode,
+                strategy
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn ls(dir: &Path) -> anyhow::Result<ExitCode> {
+    let entries = load(dir)?;
+    let mut out = std::io::stdout().lock();
+    let rows: Vec<[String; 5]> = entries
+        .iter()
+        .map(|e| {
+            [
+                e.file.clone(),
+                e.mode.clone(),
+                e.frames.to_string(),
+                format!("{:.2}", e.duration_s),
+                labels_summary(e),
+            ]
+        })
+        .collect();
+    let header = ["episode", "mode", "frames", "duration_s", "labels"].map(String::from);
+    let mut widths = header.clone().map(|h| h.len());
+    for row in &rows {
+        for (w, cell) in widths.iter_mut().zip(row) {
+            *w = (*w).max(cell.chars().count());
+        }
+    }
+    for row in std::iter::once(&header).chain(&rows) {
+        let [file, mode, frames, duration, labels] = row;
+        let [wf, wm, wn, wd, _] = widths;
+        writeln!(
+            out,
+            "{file:<wf$}  {mode:<wm$}  {frames:>wn$}  {duration:>wd$}  {labels}"
+        )?;
+    }
+    let counts = index::mode_counts(&entries);
+    writeln!(
+        out,
+        "{} episode(s), {} execution mode(s)",
+        entries.len(),
+        counts.len()
+    )?;
+    for (mode, count) in counts {
+        writeln!(out, "  {count:>4}  {mode}")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn select(dir: &Path, mode: &str, out: Option<&Path>) -> anyhow::Result<ExitCode> {
+    let entries = load(dir)?;
+    let selected = select_by_mode(&entries, mode);
+    if selected.is_empty() {
+        let present: Vec<String> = index::mode_counts(&entries).into_keys().collect();
+        return Err(anyhow::Error::new(InputError(format!(
+            "no episode of {} has mode `{mode}`; modes present: {}",
+            dir.display(),
+            if present.is_empty() {
+                "none".to_owned()
+            } else {
+                present.join(", ")
+            }
+        ))));
+    }
+    let mut text = String::new();
+    for entry in &selected {
+        text.push_str(&dir.join(&entry.file).display().to_string());
+        text.push('\n');
+    }
+    match out {
+        None => std::io::stdout().lock().write_all(text.as_bytes())?,
+        Some(path) => {
+            let partial = crate::dataset::mcap_file::partial_path(path);
+            let written =
+                std::fs::write(&partial, &text).and_then(|()| std::fs::rename(&partial, path));
+            if let Err(err) = written {
+                let _ = std::fs::remove_file(&partial);
+                return Err(err).with_context(|| format!("writing {}", path.display()));
+            }
+            eprintln!(
+                "{} episode path(s) written to {}",
+                selected.len(),
+                path.display()
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs a `dataset` subcommand.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    match args.command {
+        DatasetCommand::Ls { dir } => ls(&dir),
+        DatasetCommand::Select { dir, mode, out } => select(&dir, &mode, out.as_deref()),
+    }
+}

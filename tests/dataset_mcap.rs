@@ -1,0 +1,315 @@
+//! Episode MCAP files: written by `knowdemo::dataset`, read back with the Rust `mcap` reader, with
+//! `read_episode`, and with the Python `mcap` package; atomic writes under failure.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use knowdemo::dataset::sample::{drawer_storage_episode, Closure};
+use knowdemo::dataset::{
+    read_episode, read_summary, schema, write_episode, DatasetError, EpisodeWriter, ExecutionLabels,
+};
+
+const FRAMES: usize = 6;
+
+fn dir_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn rust_reader_sees_exact_schemas_counts_and_metadata() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let episode = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 8, 6);
+    let summary = write_episode(&path, &episode).unwrap();
+    assert_eq!(summary.frames, FRAMES as u64);
+    assert_eq!(dir_names(tmp.path()), vec!["ep.mcap".to_owned()]);
+
+    let bytes = std::fs::read(&path).unwrap();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut schemas: BTreeMap<String, (String, String, String)> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let channel = &message.channel;
+        let s = channel.schema.as_ref().expect("every channel has a schema");
+        schemas.insert(
+            channel.topic.clone(),
+            (
+                s.name.clone(),
+                s.encoding.clone(),
+                channel.message_encoding.clone(),
+            ),
+        );
+        serde_json::from_slice::<serde_json::Value>(&s.data).expect("schema text is JSON");
+        let body: serde_json::Value =
+            serde_json::from_slice(&message.data).expect("message is JSON");
+        let stamp = &body["timestamp"];
+        assert_eq!(
+            stamp["sec"].as_u64().unwrap() * 1_000_000_000 + stamp["nsec"].as_u64().unwrap(),
+            message.log_time
+        );
+        *counts.entry(channel.topic.clone()).or_default() += 1;
+    }
+    let expected_schemas: BTreeMap<String, (String, String, String)> = [
+        ("/joint_states", "foxglove.JointStates"),
+        ("/tf", "foxglove.FrameTransform"),
+        ("/tcp_pose", "foxglove.PoseInFrame"),
+        ("/actions", "knowdemo.Action"),
+        ("/camera/image", "foxglove.RawImage"),
+        ("/camera/calibration", "foxglove.CameraCalibration"),
+    ]
+    .into_iter()
+    .map(|(t, s)| {
+        (
+            t.to_owned(),
+            (s.to_owned(), "jsonschema".to_owned(), "json".to_owned()),
+        )
+    })
+    .collect();
+    assert_eq!(schemas, expected_schemas);
+    let n = FRAMES as u64;
+    let objects = 2;
+    let expected_counts: BTreeMap<String, u64> = [
+        ("/joint_states", n),
+        ("/tf", n * (1 + objects) + 1), // TCP + objects per frame, the camera once
+        ("/tcp_pose", n),
+        ("/actions", n),
+        ("/camera/image", n),
+        ("/camera/calibration", n),
+    ]
+    .into_iter()
+    .map(|(t, c)| (t.to_owned(), c))
+    .collect();
+    assert_eq!(counts, expected_counts);
+    assert_eq!(summary.message_counts, expected_counts);
+
+    // Metadata records, through the summary's index.
+    let mcap_summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut metadata = BTreeMap::new();
+    for index in &mcap_summary.metadata_indexes {
+        let m = mcap::read::metadata(&bytes, index).unwrap();
+        metadata.insert(m.name.clone(), m.metadata);
+    }
+    let names: Vec<&str> = metadata.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        ["bindings", "episode", "knowledge", "labels", "task"]
+    );
+    assert_eq!(metadata["task"]["instruction"], episode.task);
+    let labels: ExecutionLabels = serde_json::from_str(&metadata["labels"]["json"]).unwrap();
+    assert_eq!(labels, episode.labels);
+    assert_eq!(metadata["labels"]["mode"], episode.mode().id());
+    let knowledge: serde_json::Value =
+        serde_json::from_str(&metadata["knowledge"]["json"]).unwrap();
+    assert_eq!(knowledge, episode.knowledge);
+    let bindings: serde_json::Value = serde_json::from_str(&metadata["bindings"]["json"]).unwrap();
+    assert_eq!(bindings, episode.bindings);
+    assert_eq!(metadata["episode"]["frames"], FRAMES.to_string());
+
+    // A sample message of each kind has Foxglove's field structure.
+    let first_image = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .find(|m| m.channel.topic == schema::TOPIC_IMAGE)
+        .unwrap();
+    let image: serde_json::Value = serde_json::from_slice(&first_image.data).unwrap();
+    assert_eq!(image["encoding"], "rgb8");
+    assert_eq!(image["step"], 8 * 3);
+    let data = knowdemo::dataset::base64::decode(image["data"].as_str().unwrap()).unwrap();
+    assert_eq!(
+        Some(&data),
+        episode.frames[0].image.as_ref().map(|i| &i.data)
+    );
+}
+
+#[test]
+fn read_episode_round_trips_frames_within_rounding() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let episode = drawer_storage_episode(FRAMES, Closure::PanelPush, 4, 3);
+    write_episode(&path, &episode).unwrap();
+    let back = read_episode(&path).unwrap();
+    assert_eq!(back.task, episode.task);
+    assert_eq!(back.labels, episode.labels);
+    assert_eq!(back.knowledge, episode.knowledge);
+    assert_eq!(back.bindings, episode.bindings);
+    assert_eq!(back.camera, episode.camera);
+    assert_eq!(back.rate_hz, episode.rate_hz);
+    assert_eq!(back.frames.len(), episode.frames.len());
+    for (a, b) in back.frames.iter().zip(&episode.frames) {
+        assert!((a.time_s - b.time_s).abs() < 1e-9);
+        for (x, y) in a.joint_positions_rad.iter().zip(&b.joint_positions_rad) {
+            assert!((x - y).abs() < 1e-12);
+        }
+        assert!((a.gripper_width_m - b.gripper_width_m).abs() < 1e-12);
+        assert!(
+            (a.world_from_tcp.translation.vector - b.world_from_tcp.translation.vector).norm()
+                < 1e-12
+        );
+        assert!(
+            a.world_from_tcp
+                .rotation
+                .angle_to(&b.world_from_tcp.rotation)
+                < 1e-9
+        );
+        assert_eq!(
+            a.world_from_objects.keys().collect::<Vec<_>>(),
+            b.world_from_objects.keys().collect::<Vec<_>>()
+        );
+        assert!((a.action.translation_m - b.action.translation_m).norm() < 1e-12);
+        assert!((a.action.rotation_vector_rad - b.action.rotation_vector_rad).norm() < 1e-12);
+        assert_eq!(a.action.gripper_close, b.action.gripper_close);
+        assert_eq!(a.image, b.image);
+    }
+    // The gripper command really varies in the sample (closed in the middle third).
+    assert!(back.frames.iter().any(|f| f.action.gripper_close));
+    assert!(back.frames.iter().any(|f| !f.action.gripper_close));
+}
+
+#[test]
+fn invalid_frame_mid_way_leaves_neither_final_nor_partial_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let episode = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 8, 6);
+    let mut writer = EpisodeWriter::create(&path, episode.header()).unwrap();
+    for frame in &episode.frames[..3] {
+        writer.write_frame(frame).unwrap();
+    }
+    // The partial file exists while writing; the final name does not.
+    assert_eq!(dir_names(tmp.path()), vec![".ep.mcap.partial".to_owned()]);
+    let mut broken = episode.frames[3].clone();
+    if let Some(image) = broken.image.as_mut() {
+        image.data.truncate(10); // the injected error: a truncated image
+    }
+    let err = writer.write_frame(&broken).unwrap_err();
+    match &err {
+        DatasetError::InvalidEpisode { issues, .. } => {
+            assert_eq!(issues.len(), 1, "{issues:?}");
+            assert_eq!(issues[0].path, "frames[3].image.data");
+        }
+        other => panic!("unexpected error {other}"),
+    }
+    assert!(dir_names(tmp.path()).is_empty());
+    // The writer is poisoned: later frames and finish fail, and still nothing appears.
+    assert!(matches!(
+        writer.write_frame(&episode.frames[4]),
+        Err(DatasetError::WriterFailed { .. })
+    ));
+    assert!(matches!(
+        writer.finish(),
+        Err(DatasetError::WriterFailed { .. })
+    ));
+    assert!(dir_names(tmp.path()).is_empty());
+}
+
+#[test]
+fn dropped_unfinished_writer_and_failed_rewrite_keep_the_old_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let good = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 4, 3);
+    write_episode(&path, &good).unwrap();
+    let before = std::fs::read(&path).unwrap();
+
+    // Dropped half way (e.g. a panic or an early return in the caller).
+    {
+        let mut writer = EpisodeWriter::create(&path, good.header()).unwrap();
+        writer.write_frame(&good.frames[0]).unwrap();
+    }
+    assert_eq!(dir_names(tmp.path()), vec!["ep.mcap".to_owned()]);
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+
+    // A whole-episode write with several problems reports them all and touches nothing.
+    let mut bad = good.clone();
+    bad.task = " ".into();
+    bad.frames[2].time_s = bad.frames[1].time_s;
+    bad.frames[4].joint_positions_rad[0] = f64::NAN;
+    let err = write_episode(&path, &bad).unwrap_err();
+    let DatasetError::InvalidEpisode { issues, .. } = &err else {
+        panic!("unexpected error {err}")
+    };
+    let paths: Vec<&str> = issues.iter().map(|i| i.path.as_str()).collect();
+    assert_eq!(
+        paths,
+        ["task", "frames[2].time_s", "frames[4].joint_positions_rad"]
+    );
+    assert_eq!(dir_names(tmp.path()), vec!["ep.mcap".to_owned()]);
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+}
+
+#[test]
+fn header_and_empty_episode_are_rejected_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let mut episode = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 4, 3);
+    episode.rate_hz = 0.0;
+    episode.labels.subtasks[1].subtask = "open".into();
+    let Err(err) = EpisodeWriter::create(&path, episode.header()) else {
+        panic!("header accepted")
+    };
+    let DatasetError::InvalidEpisode { issues, .. } = &err else {
+        panic!("unexpected error {err}")
+    };
+    let paths: Vec<&str> = issues.iter().map(|i| i.path.as_str()).collect();
+    assert_eq!(paths, ["rate_hz", "labels.subtasks[1].subtask"]);
+    assert!(dir_names(tmp.path()).is_empty());
+
+    let episode = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 4, 3);
+    let writer = EpisodeWriter::create(&path, episode.header()).unwrap();
+    assert!(matches!(
+        writer.finish(),
+        Err(DatasetError::InvalidEpisode { .. })
+    ));
+    assert!(dir_names(tmp.path()).is_empty());
+}
+
+#[test]
+fn summary_reader_rejects_a_file_that_is_not_an_episode() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("junk.mcap");
+    std::fs::write(
+        &path,
+        b"not an mcap file at all, just some bytes long enough",
+    )
+    .unwrap();
+    let err = read_summary(&path).unwrap_err();
+    assert!(matches!(err, DatasetError::Mcap { .. }), "{err}");
+    assert!(err.to_string().contains("junk.mcap"));
+}
+
+#[test]
+fn python_mcap_package_reads_the_rust_written_file() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python = root.join(".venv/bin/python");
+    assert!(
+        python.exists(),
+        "the project venv is missing at {}",
+        python.display()
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let episode = drawer_storage_episode(FRAMES, Closure::PanelPush, 8, 6);
+    write_episode(&path, &episode).unwrap();
+    let output = std::process::Command::new(&python)
+        .arg(root.join("python_bridge/tests/test_mcap_read.py"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "python failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(report["frames"], FRAMES as u64);
+    assert_eq!(report["mode"], episode.mode().id());
+    assert_eq!(
+        report["subtasks"],
+        serde_json::json!(["open", "insert", "close"])
+    );
+    assert_eq!(report["counts"]["/tf"], (FRAMES * 3 + 1) as u64);
+}
