@@ -313,3 +313,28 @@ fn python_mcap_package_reads_the_rust_written_file() {
     );
     assert_eq!(report["counts"]["/tf"], (FRAMES * 3 + 1) as u64);
 }
+
+#[test]
+fn scene_camera_becomes_the_calibration() {
+    let camera = knowdemo::scene::Camera {
+        name: "task_camera".into(),
+        width: 320,
+        height: 240,
+        fx: 300.0,
+        fy: 301.0,
+        cx: 160.5,
+        cy: 119.5,
+        world_from_camera: nalgebra::Isometry3::translation(1.0, 0.0, 0.5),
+    };
+    let calibration = knowdemo::dataset::CameraCalibration::from_scene_camera(&camera);
+    assert_eq!(calibration.frame_id, "task_camera");
+    assert_eq!(
+        (calibration.intrinsics.width, calibration.intrinsics.height),
+        (320, 240)
+    );
+    assert_eq!(
+        (calibration.intrinsics.fy, calibration.intrinsics.cx),
+        (301.0, 160.5)
+    );
+    assert_eq!(calibration.world_from_camera, camera.world_from_camera);
+}

@@ -3,8 +3,9 @@
 Two ways in:
 - `python test_mcap_read.py FILE [FILE...]`: checks each file, prints one JSON summary line per file and exits
   non-zero on the first failed check (the Rust integration test `tests/dataset_mcap.rs` runs this).
-- pytest: `test_rust_written_episode` checks the file named by `KNOWDEMO_SAMPLE_MCAP`, or writes one with
-  `cargo run --example write_sample_episode` (slow the first time; skipped if cargo is absent).
+- pytest: `test_rust_written_episode` checks the file named by `KNOWDEMO_SAMPLE_MCAP`, or writes one with the
+  `write_sample_episode` example: the binary `cargo test` already built (target/release or target/debug), else
+  `cargo run --release --example write_sample_episode` (skipped only if neither exists).
 """
 
 import base64
@@ -97,16 +98,21 @@ def test_rust_written_episode():
     path = os.environ.get("KNOWDEMO_SAMPLE_MCAP")
     with tempfile.TemporaryDirectory() as tmp:
         if not path:
-            cargo = shutil.which("cargo")
-            if cargo is None:
-                pytest.skip("cargo not found and KNOWDEMO_SAMPLE_MCAP not set")
             root = Path(__file__).resolve().parents[2]
             path = str(Path(tmp) / "sample.mcap")
-            subprocess.run(
-                [cargo, "run", "--quiet", "--example", "write_sample_episode", "--", path],
-                cwd=root,
-                check=True,
-            )
+            built = [
+                root / "target" / profile / "examples" / "write_sample_episode"
+                for profile in ("release", "debug")
+            ]
+            built = [b for b in built if b.exists()]
+            if built:
+                newest = max(built, key=lambda b: b.stat().st_mtime)
+                command = [str(newest), path]
+            elif shutil.which("cargo"):
+                command = ["cargo", "run", "--release", "--quiet", "--example", "write_sample_episode", "--", path]
+            else:
+                pytest.skip("no write_sample_episode binary, no cargo, and KNOWDEMO_SAMPLE_MCAP not set")
+            subprocess.run(command, cwd=root, check=True)
         result = check_episode(path)
     assert result["frames"] > 0
     assert result["subtasks"] == ["open", "insert", "close"]

@@ -11,8 +11,8 @@ use clap::{Parser, Subcommand};
 mod check;
 mod dataset;
 mod doctor;
-mod schema;
 mod scene;
+mod schema;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]

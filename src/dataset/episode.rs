@@ -163,6 +163,30 @@ pub struct CameraCalibration {
     pub world_from_camera: Isometry3<f64>,
 }
 
+impl CameraCalibration {
+    /// The calibration of a scene's fixed camera (same optical convention). The frame id is the camera's
+    /// name, or [`CAMERA_FRAME_ID`] if it has none.
+    pub fn from_scene_camera(camera: &crate::scene::Camera) -> Self {
+        let frame_id = if camera.name.is_empty() {
+            CAMERA_FRAME_ID.to_owned()
+        } else {
+            camera.name.clone()
+        };
+        Self {
+            frame_id,
+            intrinsics: Intrinsics {
+                fx: camera.fx,
+                fy: camera.fy,
+                cx: camera.cx,
+                cy: camera.cy,
+                width: camera.width,
+                height: camera.height,
+            },
+            world_from_camera: camera.world_from_camera,
+        }
+    }
+}
+
 /// An 8-bit RGB image, rows top to bottom, 3 bytes per pixel, no padding.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RgbImage {
