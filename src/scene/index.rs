@@ -1111,7 +1111,7 @@ impl SceneIndex {
                         let region = p.region.as_ref().map(|r| {
                             serde_json::json!({
                                 "kind": r.kind,
-                                "shape": r.shape,
+                                "shape": r.shape.to_json(),
                                 "link_from_region": matrix_row_major(&r.link_from_region),
                                 "axis": r.axis.map(|a| [a.x, a.y, a.z]),
                                 "normal": r.normal_local().map(|n| [n.x, n.y, n.z]),

@@ -96,6 +96,27 @@ impl Shape {
         }
     }
 
+    /// The shape in the parts-sidecar format (`{"box": {"size": [..]}}`, `{"rectangle": {"size": [x, y]}}`, ...).
+    pub fn to_json(&self) -> serde_json::Value {
+        use serde_json::json;
+        match *self {
+            Shape::Box { size } => json!({"box": {"size": [size.x, size.y, size.z]}}),
+            Shape::Cylinder { radius, height } => {
+                json!({"cylinder": {"radius": radius, "height": height}})
+            }
+            Shape::Sphere { radius } => json!({"sphere": {"radius": radius}}),
+            Shape::Rectangle { size_x, size_y } => json!({"rectangle": {"size": [size_x, size_y]}}),
+            Shape::Disc { radius } => json!({"disc": {"radius": radius}}),
+            Shape::Annulus {
+                inner_radius,
+                outer_radius,
+            } => json!({"annulus": {"inner_radius": inner_radius, "outer_radius": outer_radius}}),
+            Shape::CylinderSide { radius, height } => {
+                json!({"cylinder_side": {"radius": radius, "height": height}})
+            }
+        }
+    }
+
     /// Whether a point (region frame) lies in the shape, or within `tolerance` of it (a surface shape
     /// counts points within `tolerance` of the surface).
     pub fn contains(&self, p: &Point3<f64>, tolerance: f64) -> bool {
@@ -380,6 +401,21 @@ mod tests {
             Some(false)
         );
         assert_eq!(cyl.footprint_contains(&Point3::origin()), None);
+    }
+
+    #[test]
+    fn shapes_write_back_in_the_sidecar_format() {
+        for text in [
+            r#"{"box": {"size": [0.1, 0.2, 0.3]}}"#,
+            r#"{"rectangle": {"size": [0.1, 0.2]}}"#,
+            r#"{"annulus": {"inner_radius": 0.1, "outer_radius": 0.2}}"#,
+            r#"{"cylinder_side": {"radius": 0.1, "height": 0.2}}"#,
+        ] {
+            let v: Value = serde_json::from_str(text).unwrap();
+            let mut issues = Vec::new();
+            let shape = parse_shape(&v, "shape", &mut issues).unwrap();
+            assert_eq!(shape.to_json(), v);
+        }
     }
 
     #[test]
