@@ -17,11 +17,7 @@ mod scene;
 pub struct InputError(pub String);
 
 #[derive(Debug, Parser)]
-#[command(
-    name = "knowdemo",
-    version,
-    about = "Knowledge-guided robot demonstration generation"
-)]
+#[command(name = "knowdemo", version, about = "Knowledge-guided robot demonstration generation")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
