@@ -132,3 +132,12 @@ def test_describe_reports_urdf_joints_and_free_bodies():
     assert door["axis"] == [0.0, 0.0, 1.0] and (door["parent"], door["child"]) == ("body", "door")
     assert d["bodies"]["microwave/body"]["free"] is False
     assert d["bodies"]["can_1/can"] == {"mass_kg": 0.25, "free": True}
+
+
+def test_committed_assets_are_what_the_generator_writes():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gen_assets", ROOT / "scripts" / "gen_assets.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    assert gen.main(["--check"]) == 0, "models/assets differs from scripts/gen-assets: rerun it and commit"
