@@ -338,3 +338,109 @@ fn scene_camera_becomes_the_calibration() {
     );
     assert_eq!(calibration.world_from_camera, camera.world_from_camera);
 }
+
+#[test]
+fn actions_compose_to_the_next_pose() {
+    let episode = drawer_storage_episode(12, Closure::HandleGrasp, 0, 0);
+    let poses: Vec<_> = episode.frames.iter().map(|f| f.world_from_tcp).collect();
+    let gripper: Vec<bool> = (0..poses.len()).map(|k| k % 3 == 0).collect();
+    let actions = knowdemo::dataset::actions_from_poses(&poses, &gripper);
+    assert_eq!(actions.len(), poses.len());
+    for (k, pair) in poses.windows(2).enumerate() {
+        let (a, b) = (&pair[0], &pair[1]);
+        let action = &actions[k];
+        let moved = a.translation.vector + action.translation_m;
+        assert!((moved - b.translation.vector).norm() < 1e-12);
+        let turned =
+            nalgebra::UnitQuaternion::from_scaled_axis(action.rotation_vector_rad) * a.rotation;
+        assert!(turned.angle_to(&b.rotation) < 1e-9, "frame {k}");
+        assert!(
+            action.rotation_vector_rad.norm() > 0.0,
+            "the sample rotates every frame"
+        );
+        assert_eq!(action.gripper_close, gripper[k]);
+    }
+    let last = actions.last().unwrap();
+    assert_eq!(last.translation_m.norm(), 0.0);
+    assert_eq!(last.rotation_vector_rad.norm(), 0.0);
+    // Without images the episode still writes; no image or calibration messages.
+    let tmp = tempfile::tempdir().unwrap();
+    let summary = write_episode(&tmp.path().join("e.mcap"), &episode).unwrap();
+    assert_eq!(summary.message_counts["/camera/image"], 0);
+    assert_eq!(summary.message_counts["/camera/calibration"], 0);
+    assert_eq!(summary.message_counts["/actions"], 12);
+}
+
+/// Foxglove's field sets (from its published JSON schemas); every message's keys must equal its schema's
+/// properties, and the Foxglove ones must equal these.
+#[test]
+fn messages_carry_exactly_their_schema_fields() {
+    let foxglove: BTreeMap<&str, Vec<&str>> = [
+        (
+            "foxglove.FrameTransform",
+            vec![
+                "child_frame_id",
+                "parent_frame_id",
+                "rotation",
+                "timestamp",
+                "translation",
+            ],
+        ),
+        (
+            "foxglove.PoseInFrame",
+            vec!["frame_id", "pose", "timestamp"],
+        ),
+        (
+            "foxglove.RawImage",
+            vec![
+                "data",
+                "encoding",
+                "frame_id",
+                "height",
+                "step",
+                "timestamp",
+                "width",
+            ],
+        ),
+        (
+            "foxglove.CameraCalibration",
+            vec![
+                "D",
+                "K",
+                "P",
+                "R",
+                "distortion_model",
+                "frame_id",
+                "height",
+                "timestamp",
+                "width",
+            ],
+        ),
+    ]
+    .into_iter()
+    .collect();
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    write_episode(&path, &drawer_storage_episode(3, Closure::PanelPush, 4, 3)).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let keys = |v: &serde_json::Value| -> Vec<String> {
+        let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        k.sort();
+        k
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let s = message.channel.schema.as_ref().unwrap();
+        let text: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
+        assert_eq!(text["title"], s.name.as_str());
+        let properties = keys(&text["properties"]);
+        let body: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        assert_eq!(keys(&body), properties, "{}", s.name);
+        if let Some(expected) = foxglove.get(s.name.as_str()) {
+            assert_eq!(&properties, expected, "{}", s.name);
+        }
+        seen.insert(s.name.clone());
+    }
+    assert_eq!(seen.len(), 6);
+}

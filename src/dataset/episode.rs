@@ -247,13 +247,19 @@ pub fn actions_from_poses(
         .iter()
         .enumerate()
         .map(|(k, current)| {
-            let next = world_from_tcp.get(k + 1).unwrap_or(current);
-            let translation_m = next.translation.vector - current.translation.vector;
+            let gripper_close = gripper_close.get(k).copied().unwrap_or(false);
+            let Some(next) = world_from_tcp.get(k + 1) else {
+                return Action {
+                    translation_m: Vector3::zeros(),
+                    rotation_vector_rad: Vector3::zeros(),
+                    gripper_close,
+                };
+            };
             let delta: UnitQuaternion<f64> = next.rotation * current.rotation.inverse();
             Action {
-                translation_m,
+                translation_m: next.translation.vector - current.translation.vector,
                 rotation_vector_rad: delta.scaled_axis(),
-                gripper_close: gripper_close.get(k).copied().unwrap_or(false),
+                gripper_close,
             }
         })
         .collect()
