@@ -159,6 +159,13 @@ pub enum MotionError {
     BadExtent { extent: [f64; 3] },
     #[error("motion {motion:?}: {message}")]
     Link { motion: String, message: String },
+    /// An error about a motion reference of a knowledge file, placed at its JSON path.
+    #[error("{}: {path}: {error}", file.display())]
+    Reference {
+        file: PathBuf,
+        path: String,
+        error: Box<MotionError>,
+    },
 }
 
 fn at(position: &Option<(usize, usize)>) -> String {
@@ -658,21 +665,30 @@ pub fn load_task_motions(
         }
     }
     let mut clips = Vec::new();
+    let knowledge_file = task_dir.join(crate::knowledge::KNOWLEDGE_FILE);
+    let at = |i: usize, error: MotionError| MotionError::Reference {
+        file: knowledge_file.clone(),
+        path: format!("$.references.motions[{i}]"),
+        error: Box::new(error),
+    };
     if errors.is_empty() {
-        for m in &knowledge.references.motions {
+        for (i, m) in knowledge.references.motions.iter().enumerate() {
             let (Some(moving), Some(reference)) = (
                 tracks.iter().find(|t| t.id == m.moving),
                 tracks.iter().find(|t| t.id == m.relative_to),
             ) else {
-                errors.push(MotionError::Link {
-                    motion: m.id.clone(),
-                    message: "a track it names is missing".into(),
-                });
+                errors.push(at(
+                    i,
+                    MotionError::Link {
+                        motion: m.id.clone(),
+                        message: "a track it names is missing".into(),
+                    },
+                ));
                 continue;
             };
             match link_motion(m, moving, reference, rate_hz) {
                 Ok(c) => clips.push(c),
-                Err(e) => errors.push(e),
+                Err(e) => errors.push(at(i, e)),
             }
         }
     }
@@ -897,5 +913,16 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn motion_clips_outside_their_tracks_name_the_knowledge_path() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/tasks/drawer_storage");
+        let mut k = Knowledge::load(&dir.join("knowledge.json")).unwrap();
+        k.references.motions[1].end_s = 20.0;
+        let errors = load_task_motions(&dir, &k, 30.0).unwrap_err();
+        assert_eq!(errors.len(), 1);
+        let text = errors[0].to_string();
+        assert!(text.contains("drawer_storage/knowledge.json: $.references.motions[1]: motion \"banana_insertion\": the clip [4, 20] s is not covered by track \"banana\" [0, 16] s"), "{text}");
     }
 }
