@@ -20,7 +20,11 @@ mod schema;
 pub struct InputError(pub String);
 
 #[derive(Debug, Parser)]
-#[command(name = "knowdemo", version, about = "Knowledge-guided robot demonstration generation")]
+#[command(
+    name = "knowdemo",
+    version,
+    about = "Knowledge-guided robot demonstration generation"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
