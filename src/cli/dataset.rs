@@ -138,13 +138,8 @@ fn select(dir: &Path, mode: &str, out: Option<&Path>) -> anyhow::Result<ExitCode
     match out {
         None => std::io::stdout().lock().write_all(text.as_bytes())?,
         Some(path) => {
-            let partial = crate::dataset::mcap_file::partial_path(path);
-            let written =
-                std::fs::write(&partial, &text).and_then(|()| std::fs::rename(&partial, path));
-            if let Err(err) = written {
-                let _ = std::fs::remove_file(&partial);
-                return Err(err).with_context(|| format!("writing {}", path.display()));
-            }
+            crate::fsutil::write_atomic(path, text.as_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
             eprintln!(
                 "{} episode path(s) written to {}",
                 selected.len(),

@@ -7,14 +7,11 @@
 //! One writer per directory at a time.
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::mcap_file::{
-    is_partial_name, partial_path, write_episode, EpisodeSummary, EpisodeWriter,
-};
+use super::mcap_file::{is_partial_name, write_episode, EpisodeSummary, EpisodeWriter};
 use super::{read_summary, DatasetError, Episode, EpisodeHeader, ExecutionLabels};
 
 /// Sub-directory holding the episode files.
@@ -141,7 +138,6 @@ pub fn mode_counts(entries: &[EpisodeEntry]) -> BTreeMap<String, usize> {
 /// Errors: [`DatasetError::Io`], [`DatasetError::Malformed`] if an entry cannot be serialised.
 pub fn write_index(dir: &Path, entries: &[EpisodeEntry]) -> Result<(), DatasetError> {
     let final_path = dir.join(INDEX_FILE);
-    let partial = partial_path(&final_path);
     let mut text = String::new();
     for entry in entries {
         let line = serde_json::to_string(entry).map_err(|e| DatasetError::Malformed {
@@ -151,14 +147,7 @@ pub fn write_index(dir: &Path, entries: &[EpisodeEntry]) -> Result<(), DatasetEr
         text.push_str(&line);
         text.push('\n');
     }
-    let result = (|| {
-        let mut file = std::fs::File::create(&partial)?;
-        file.write_all(text.as_bytes())?;
-        file.sync_all()?;
-        std::fs::rename(&partial, &final_path)
-    })();
-    if let Err(source) = result {
-        let _ = std::fs::remove_file(&partial);
+    if let Err(source) = crate::fsutil::write_atomic(&final_path, text.as_bytes()) {
         return Err(DatasetError::Io {
             path: final_path,
             source,

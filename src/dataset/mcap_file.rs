@@ -71,14 +71,7 @@ struct Channels {
     calibration: u16,
 }
 
-/// The partial-file name for a final episode path: `.<name>.partial` in the same directory.
-pub fn partial_path(final_path: &Path) -> PathBuf {
-    let name = final_path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    final_path.with_file_name(format!(".{name}.partial"))
-}
+pub use crate::fsutil::partial_path;
 
 /// True for the writer's temporary files (`.<name>.partial`), which readers skip.
 pub fn is_partial_name(name: &str) -> bool {

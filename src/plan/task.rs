@@ -196,6 +196,9 @@ pub fn cartesian_line(
         .max(1);
     (1..=n)
         .map(|k| {
+            if k == n {
+                return *b;
+            }
             let s = k as f64 / n as f64;
             let t = a.translation.vector.lerp(&b.translation.vector, s);
             let r = a
