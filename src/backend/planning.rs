@@ -151,6 +151,10 @@ impl TaskBackend for DrakeTaskBackend {
             .collect())
     }
 
+    fn is_interrupt(error: &BackendError) -> bool {
+        error.is_interrupt()
+    }
+
     fn explain(&mut self, q: &ArmQ) -> Option<String> {
         let world = self.world?;
         let out = self

@@ -11,6 +11,7 @@ pub mod check;
 pub mod freespace;
 pub mod limits;
 pub mod request;
+pub mod run;
 pub mod task;
 pub mod timing;
 pub mod trajectory;

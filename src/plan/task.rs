@@ -22,6 +22,9 @@ use super::request::{ArticulateStep, ArticulationMode, PlanRequest, Step, Transp
 use super::timing::{self, RuckigOptions, ToppraOptions, ToppraSolver};
 use super::trajectory::{GripperCommand, JointTrajectory, SegmentKind, TrajectorySample};
 
+/// The failure reason of a candidate cut short by Ctrl-C.
+pub const INTERRUPTED: &str = "interrupted";
+
 /// The TCP frame relative to `panda_hand` (m, along the hand's z axis).
 pub const HAND_TO_TCP_M: f64 = 0.1034;
 /// Finger opening (m per finger) when open.
@@ -75,6 +78,10 @@ pub trait TaskBackend: ToppraSolver {
         target: &Isometry3<f64>,
         seeds: &[ArmQ],
     ) -> Result<Vec<(ArmQ, bool)>, Self::Error>;
+    /// Whether a fault is the user's Ctrl-C (the run stops) rather than a failure of this candidate.
+    fn is_interrupt(_error: &Self::Error) -> bool {
+        false
+    }
     /// The colliding pairs at `q` under the current state, for failure details (`None` if unknown).
     fn explain(&mut self, _q: &ArmQ) -> Option<String> {
         None
@@ -233,11 +240,11 @@ struct Oracle<'b, B: TaskBackend> {
 }
 
 impl<B: TaskBackend> CollisionOracle for Oracle<'_, B> {
-    type Error = String;
-    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+    type Error = B::Error;
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, B::Error> {
         let t = Instant::now();
         self.checks += qs.len();
-        let r = self.backend.free(qs).map_err(|e| e.to_string());
+        let r = self.backend.free(qs);
         self.collision_s += t.elapsed().as_secs_f64();
         r
     }
@@ -271,16 +278,16 @@ impl<B: TaskBackend> Planner<'_, B> {
         *self.time_s.entry(stage.into()).or_default() += t.elapsed().as_secs_f64();
     }
 
-    fn fault(
-        &self,
-        subtask: &str,
-        segment: &'static str,
-        e: impl std::fmt::Display,
-    ) -> PlanFailure {
+    fn fault(&self, subtask: &str, segment: &'static str, e: B::Error) -> PlanFailure {
+        let reason = if B::is_interrupt(&e) {
+            INTERRUPTED
+        } else {
+            "backend_fault"
+        };
         PlanFailure {
             subtask: subtask.into(),
             segment,
-            reason: "backend_fault".into(),
+            reason: reason.into(),
             detail: Some(e.to_string()),
         }
     }

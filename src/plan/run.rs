@@ -1,0 +1,289 @@
+//! Planning a run of candidates: each candidate's complete-task plan, failures counted by segment and
+//! reason, time per stage, and the exports (`DIR/plans/candidate_NNN.{json,csv}`, `DIR/summary.json`).
+//!
+//! A failure inside one candidate (no path, a collision, a solver failure, a Python exception) is counted
+//! with its reason and the run goes on; only Ctrl-C stops it early, and the summary is still written.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::check::{check_trajectory, CheckOptions};
+use super::limits::JointLimits;
+use super::request::PlanRequest;
+use super::task::{plan_task, TaskBackend, TaskPlan, TaskPlanOptions};
+
+/// One candidate's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CandidateOutcome {
+    pub candidate: usize,
+    /// `None` when planned completely; else the failure key (`stage:reason` or `segment:reason`).
+    pub failure: Option<String>,
+    pub detail: Option<String>,
+    /// Wall-clock seconds spent planning this candidate.
+    pub planning_s: f64,
+    /// The exported trajectory (JSON), when complete and an output folder was given.
+    pub trajectory: Option<PathBuf>,
+    pub duration_s: Option<f64>,
+    pub labels: BTreeMap<String, String>,
+}
+
+/// The run's summary (`DIR/summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct PlanSummary {
+    pub task: String,
+    /// Sampled candidates: attempts, including those rejected before planning.
+    pub candidates: usize,
+    pub complete_plans: usize,
+    pub failures: BTreeMap<String, u64>,
+    pub time_s: BTreeMap<String, f64>,
+    /// Per-candidate planning time (s) of the candidates that reached the planner: median and p95.
+    pub planning_median_s: Option<f64>,
+    pub planning_p95_s: Option<f64>,
+    pub collision_checks: usize,
+    pub interrupted: bool,
+    pub outcomes: Vec<CandidateOutcome>,
+}
+
+/// A rejection before planning, counted under its key.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrePlanRejection {
+    pub candidate: usize,
+    pub key: String,
+    pub detail: String,
+}
+
+/// One unit of work of a run: a request to plan, or a rejection from sampling.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunItem {
+    Plan(Box<PlanRequest>),
+    Rejected(PrePlanRejection),
+}
+
+/// A complete plan and what it was planned for.
+#[derive(Debug, Clone)]
+pub struct PlannedCandidate {
+    pub request: PlanRequest,
+    pub plan: TaskPlan,
+}
+
+/// The `q`-th quantile (0..1) of `values` by nearest rank; `None` for no values.
+pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = ((q.clamp(0.0, 1.0) * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    v.get(rank - 1).copied()
+}
+
+/// Errors writing the run's exports.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot serialise {what}: {message}")]
+    Serialise { what: String, message: String },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
+    move |source| ExportError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes a complete plan's trajectory as JSON (samples, segments, labels) and CSV (with the TCP pose).
+pub fn export_plan<B: TaskBackend>(
+    backend: &mut B,
+    dir: &Path,
+    planned: &PlannedCandidate,
+) -> Result<PathBuf, ExportError> {
+    let plans = dir.join("plans");
+    std::fs::create_dir_all(&plans).map_err(io_err(&plans))?;
+    let stem = format!("candidate_{:03}", planned.request.candidate);
+    let qs: Vec<[f64; 7]> = planned
+        .plan
+        .trajectory
+        .samples
+        .iter()
+        .map(|s| s.q)
+        .collect();
+    let poses = backend.tcp(&qs).map_err(|e| ExportError::Serialise {
+        what: "end-effector poses".into(),
+        message: e.to_string(),
+    })?;
+    let csv = planned
+        .plan
+        .trajectory
+        .to_csv((poses.len() == qs.len()).then_some(poses.as_slice()))
+        .map_err(|e| ExportError::Serialise {
+            what: stem.clone(),
+            message: e.to_string(),
+        })?;
+    let csv_path = plans.join(format!("{stem}.csv"));
+    crate::fsutil::write_atomic(&csv_path, csv.as_bytes()).map_err(io_err(&csv_path))?;
+    let json = serde_json::json!({
+        "task": planned.request.task,
+        "candidate": planned.request.candidate,
+        "labels": planned.request.labels,
+        "duration_s": planned.plan.trajectory.duration_s(),
+        "segments": planned.plan.segments.iter().map(|s| serde_json::json!({
+            "subtask": s.subtask,
+            "kind": s.kind,
+            "waypoints": s.path.len(),
+            "attached": s.attached,
+            "moving_joint": s.moving_joint.as_ref().map(|m| &m.0),
+        })).collect::<Vec<_>>(),
+        "trajectory": planned.plan.trajectory,
+    });
+    let text = serde_json::to_string(&json).map_err(|e| ExportError::Serialise {
+        what: stem.clone(),
+        message: e.to_string(),
+    })?;
+    let json_path = plans.join(format!("{stem}.json"));
+    crate::fsutil::write_atomic(&json_path, text.as_bytes()).map_err(io_err(&json_path))?;
+    Ok(json_path)
+}
+
+/// Writes `DIR/summary.json` atomically.
+pub fn write_summary(dir: &Path, summary: &PlanSummary) -> Result<(), ExportError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(summary).map_err(|e| ExportError::Serialise {
+        what: "summary".into(),
+        message: e.to_string(),
+    })?;
+    crate::fsutil::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))
+}
+
+/// Plans every item; calls `progress(done, total, complete)` after each; exports complete plans to `out`.
+/// Returns the summary and the complete plans (in candidate order).
+pub fn plan_run<B: TaskBackend>(
+    backend: &mut B,
+    task: &str,
+    items: &[RunItem],
+    limits: &JointLimits,
+    options: &TaskPlanOptions,
+    seed: u64,
+    out: Option<&Path>,
+    mut progress: impl FnMut(usize, usize, usize),
+) -> Result<(PlanSummary, Vec<PlannedCandidate>), ExportError> {
+    let mut summary = PlanSummary {
+        task: task.into(),
+        candidates: items.len(),
+        ..PlanSummary::default()
+    };
+    let mut planned = Vec::new();
+    let mut planning_times = Vec::new();
+    for (done, item) in items.iter().enumerate() {
+        match item {
+            RunItem::Rejected(r) => {
+                *summary.failures.entry(r.key.clone()).or_default() += 1;
+                summary.outcomes.push(CandidateOutcome {
+                    candidate: r.candidate,
+                    failure: Some(r.key.clone()),
+                    detail: Some(r.detail.clone()),
+                    planning_s: 0.0,
+                    trajectory: None,
+                    duration_s: None,
+                    labels: BTreeMap::new(),
+                });
+            }
+            RunItem::Plan(request) => {
+                // Each candidate's randomness comes from the run seed and its index alone.
+                let mut rng = ChaCha8Rng::seed_from_u64(
+                    seed ^ (request.candidate as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+                );
+                let t = Instant::now();
+                let result = plan_task(backend, request, limits, options, &mut rng);
+                let elapsed = t.elapsed().as_secs_f64();
+                planning_times.push(elapsed);
+                let mut outcome = CandidateOutcome {
+                    candidate: request.candidate,
+                    failure: None,
+                    detail: None,
+                    planning_s: elapsed,
+                    trajectory: None,
+                    duration_s: None,
+                    labels: request.labels.clone(),
+                };
+                match result {
+                    Ok(plan) => {
+                        // The independent checker has the last word before export.
+                        let report =
+                            check_trajectory(&plan.trajectory, limits, &CheckOptions::default());
+                        for (stage, s) in &plan.time_s {
+                            *summary.time_s.entry(stage.clone()).or_default() += s;
+                        }
+                        summary.collision_checks += plan.checks;
+                        if report.is_ok() {
+                            summary.complete_plans += 1;
+                            outcome.duration_s = Some(plan.trajectory.duration_s());
+                            let p = PlannedCandidate {
+                                request: (**request).clone(),
+                                plan,
+                            };
+                            if let Some(dir) = out {
+                                let te = Instant::now();
+                                outcome.trajectory = Some(export_plan(backend, dir, &p)?);
+                                *summary.time_s.entry("export".into()).or_default() +=
+                                    te.elapsed().as_secs_f64();
+                            }
+                            planned.push(p);
+                        } else {
+                            outcome.failure = Some("check:limits".into());
+                            outcome.detail = Some(report.to_string());
+                            *summary.failures.entry("check:limits".into()).or_default() += 1;
+                        }
+                    }
+                    Err(f) => {
+                        let key = f.key();
+                        let interrupted = f.reason == super::task::INTERRUPTED;
+                        *summary.failures.entry(key.clone()).or_default() += 1;
+                        outcome.failure = Some(key);
+                        outcome.detail = f.detail.clone();
+                        summary.outcomes.push(outcome);
+                        if interrupted {
+                            summary.interrupted = true;
+                            summary.candidates = done + 1;
+                            break;
+                        }
+                        progress(done + 1, items.len(), summary.complete_plans);
+                        continue;
+                    }
+                }
+                summary.outcomes.push(outcome);
+            }
+        }
+        progress(done + 1, items.len(), summary.complete_plans);
+    }
+    summary.planning_median_s = quantile(&planning_times, 0.5);
+    summary.planning_p95_s = quantile(&planning_times, 0.95);
+    if let Some(dir) = out {
+        write_summary(dir, &summary)?;
+    }
+    Ok((summary, planned))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_by_nearest_rank() {
+        let v = [5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(quantile(&v, 0.5), Some(3.0));
+        assert_eq!(quantile(&v, 0.95), Some(5.0));
+        assert_eq!(quantile(&v, 0.0), Some(1.0));
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+}
