@@ -93,9 +93,9 @@ fn write_task(root: &Path, task: &str, duration_s: f64, tracks: Vec<Track>) -> s
             if q.w < 0.0 {
                 q = -q;
             }
-            let _ = write!(
+            let _ = writeln!(
                 s,
-                "    {{\"t_s\": {:.6}, \"frame\": {f}, \"translation\": [{:.6}, {:.6}, {:.6}], \"quaternion_wxyz\": [{:.8}, {:.8}, {:.8}, {:.8}]}}{}\n",
+                "    {{\"t_s\": {:.6}, \"frame\": {f}, \"translation\": [{:.6}, {:.6}, {:.6}], \"quaternion_wxyz\": [{:.8}, {:.8}, {:.8}, {:.8}]}}{}",
                 t,
                 v.x,
                 v.y,

@@ -8,10 +8,11 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod candidates;
 mod check;
 mod doctor;
-mod schema;
 mod scene;
+mod schema;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -39,6 +40,8 @@ enum Command {
     Schema(schema::Args),
     /// Print a scene's index and an initial state x0; render it from the task camera.
     Scene(scene::Args),
+    /// Resolve a task against its scene and generate candidates (Algorithm 1 up to planning).
+    Candidates(candidates::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -49,6 +52,7 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args),
         Command::Schema(args) => schema::run(args),
         Command::Scene(args) => scene::run(args),
+        Command::Candidates(args) => candidates::run(args),
     };
     match result {
         Ok(code) => code,

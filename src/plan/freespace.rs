@@ -181,8 +181,7 @@ impl Tree {
     /// Node `i` back to the root.
     fn branch(&self, mut i: usize) -> Vec<ArmQ> {
         let mut out = Vec::new();
-        loop {
-            let Some(q) = self.nodes.get(i) else { break };
+        while let Some(q) = self.nodes.get(i) {
             out.push(*q);
             if i == 0 {
                 break;

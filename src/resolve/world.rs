@@ -1,0 +1,179 @@
+//! The grounded geometry of one (predicted) scene state: every collision piece of every present entity in
+//! the world frame, with the queries resolution needs: overhangs above an object (for the side-approach
+//! rule), free openings above a containment volume (for the top-down rule), grasp obstacles and
+//! placement obstacles. World frame W (robot base, z up), metres.
+
+use std::sync::Arc;
+
+use nalgebra::Point3;
+
+use crate::geometry::{Aabb, TriMesh};
+use crate::sampling::{GripperModel, MeshObstacle, Obb, Obstacle};
+use crate::scene::{Layout, SceneIndex};
+
+/// One collision piece in the world.
+#[derive(Debug, Clone)]
+pub struct Piece {
+    pub entity: String,
+    /// `link/collision`.
+    pub name: String,
+    /// The link carrying the piece.
+    pub link: String,
+    /// The world box of the piece.
+    pub aabb: Aabb,
+    /// The piece's link-frame box placed in the world (tighter than `aabb` for rotated pieces).
+    pub obb: Obb,
+    /// The piece in the world frame.
+    pub mesh: TriMesh,
+}
+
+/// The collision pieces of a layout.
+#[derive(Debug, Clone)]
+pub struct WorldGeometry {
+    pub pieces: Vec<Piece>,
+}
+
+/// How high above an object a top-down grasp needs free space (metres): from the TCP to the back of the
+/// hand, plus the pre-grasp retreat.
+pub fn top_down_reach_m(gripper: &GripperModel) -> f64 {
+    -gripper.hand_center_tcp.z + gripper.hand_half_extents.z + gripper.pregrasp_distance_m
+}
+
+fn xy_overlap(a: &Aabb, b: &Aabb, shrink: f64) -> bool {
+    a.min.x + shrink < b.max.x
+        && b.min.x + shrink < a.max.x
+        && a.min.y + shrink < b.max.y
+        && b.min.y + shrink < a.max.y
+}
+
+impl WorldGeometry {
+    /// Every collision piece of every present entity at the layout.
+    pub fn new(index: &SceneIndex, layout: &Layout) -> WorldGeometry {
+        let mut pieces = Vec::new();
+        for e in index.entities() {
+            if !layout.is_present(&e.id) {
+                continue;
+            }
+            for (link_name, link) in &e.asset.links {
+                let Ok(world_from_link) = index.world_from_link(layout, &e.id, link_name) else {
+                    continue;
+                };
+                for c in &link.collisions {
+                    let Some(local) = c.mesh.aabb() else { continue };
+                    let mesh = c.mesh.transformed(&world_from_link);
+                    let Some(aabb) = mesh.aabb() else { continue };
+                    pieces.push(Piece {
+                        entity: e.id.clone(),
+                        name: format!("{link_name}/{}", c.name),
+                        link: link_name.clone(),
+                        aabb,
+                        obb: Obb::from_aabb(&local).transformed(&world_from_link),
+                        mesh,
+                    });
+                }
+            }
+        }
+        WorldGeometry { pieces }
+    }
+
+    /// The world box of an entity's collision pieces.
+    pub fn entity_aabb(&self, entity: &str) -> Option<Aabb> {
+        let corners: Vec<Point3<f64>> = self
+            .pieces
+            .iter()
+            .filter(|p| p.entity == entity)
+            .flat_map(|p| [p.aabb.min, p.aabb.max])
+            .collect();
+        Aabb::from_points(&corners)
+    }
+
+    /// A piece of another entity above the object's top within `reach_m`, over its footprint: the first
+    /// such piece as `entity/link/collision` with its height above the object's top.
+    pub fn overhang_above(&self, entity: &str, reach_m: f64) -> Option<(String, f64)> {
+        let obj = self.entity_aabb(entity)?;
+        self.pieces
+            .iter()
+            .filter(|p| p.entity != entity)
+            .filter(|p| p.aabb.min.z >= obj.max.z - 0.005 && p.aabb.min.z <= obj.max.z + reach_m)
+            .filter(|p| xy_overlap(&p.aabb, &obj, 0.002))
+            .map(|p| (format!("{}/{}", p.entity, p.name), p.aabb.min.z - obj.max.z))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// The fraction of a 5 x 5 grid over the world box `top` (a containment volume's box) whose column
+    /// above `top.max.z` is free of pieces (other than `except_entity_link`) within `reach_m`.
+    pub fn open_fraction_above(&self, top: &Aabb, reach_m: f64) -> f64 {
+        let n = 5;
+        let mut free = 0;
+        for i in 0..n {
+            for j in 0..n {
+                let u = (f64::from(i) + 0.5) / f64::from(n);
+                let v = (f64::from(j) + 0.5) / f64::from(n);
+                let x = top.min.x + u * (top.max.x - top.min.x);
+                let y = top.min.y + v * (top.max.y - top.min.y);
+                let blocked = self.pieces.iter().any(|p| {
+                    p.aabb.min.x <= x
+                        && x <= p.aabb.max.x
+                        && p.aabb.min.y <= y
+                        && y <= p.aabb.max.y
+                        && p.aabb.max.z > top.max.z + 0.005
+                        && p.aabb.min.z >= top.max.z - 0.02
+                        && p.aabb.min.z <= top.max.z + reach_m
+                });
+                if !blocked {
+                    free += 1;
+                }
+            }
+        }
+        f64::from(free) / f64::from(n * n)
+    }
+
+    /// Grasp obstacles: every piece except those of `except` entities, as solid meshes.
+    pub fn grasp_obstacles(&self, except: &[&str]) -> Vec<Obstacle> {
+        self.pieces
+            .iter()
+            .filter(|p| !except.contains(&p.entity.as_str()))
+            .map(|p| {
+                Obstacle::Mesh(Arc::new(MeshObstacle::new(
+                    &p.mesh,
+                    nalgebra::Isometry3::identity(),
+                    true,
+                )))
+            })
+            .collect()
+    }
+
+    /// Placement obstacles over a support at height `support_z`: every piece (except `except` entities)
+    /// that reaches above the support layer, as its exact mesh, with pieces wholly above the layer
+    /// extruded down to it as boxes (an overhang blocks the column below it, since the object must be
+    /// lowered in from above); limited to pieces within `reach_m` above the support and near the region
+    /// `near` (a world box).
+    pub fn placement_obstacles(
+        &self,
+        except: &[&str],
+        support_z: f64,
+        reach_m: f64,
+        near: &Aabb,
+    ) -> Vec<Obstacle> {
+        let layer = support_z + 0.001;
+        self.pieces
+            .iter()
+            .filter(|p| !except.contains(&p.entity.as_str()))
+            .filter(|p| p.aabb.max.z > layer && p.aabb.min.z <= support_z + reach_m)
+            .filter(|p| xy_overlap(&p.aabb, near, -0.05))
+            .map(|p| {
+                if p.aabb.min.z > layer {
+                    let mut b = p.aabb;
+                    b.min = Point3::new(b.min.x, b.min.y, layer);
+                    Obstacle::Box(Obb::from_aabb(&b))
+                } else {
+                    Obstacle::Mesh(Arc::new(MeshObstacle::new(
+                        &p.mesh,
+                        nalgebra::Isometry3::identity(),
+                        true,
+                    )))
+                }
+            })
+            .collect()
+    }
+}
