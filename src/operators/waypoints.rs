@@ -33,7 +33,8 @@ pub const MAX_OBJECT_WAYPOINTS: usize = 8;
 
 /// The object waypoints of a transport, from after the lift to the pre-place pose (the last, `lift_m`
 /// above the goal). With a clip: its samples retargeted from the source reference extent to
-/// `target_extent_m`, mapped by `world_from_reference`, corrected to start at `start` and end at `goal`,
+/// `target_extent_m`, mapped by `world_from_reference`, corrected to start at `start` and end at `goal`
+/// (a translation offset and a rotation about the object's origin, each blended linearly along the clip),
 /// the interior thinned to [`MAX_OBJECT_WAYPOINTS`] - 1 and kept at least `lift_m` above the lower of
 /// start and goal. Without: a point above the start, the midpoint raised, and the pre-place pose.
 pub fn transport_waypoints(
@@ -62,8 +63,12 @@ pub fn transport_waypoints(
     let (Some(first), Some(last)) = (world.first(), world.last()) else {
         return Err("the clip has no samples".into());
     };
-    let c0 = start * first.inverse();
-    let c1 = goal * last.inverse();
+    // Translation offsets and rotation corrections, blended along the clip (rotations are corrected about
+    // the object's own origin, so a yaw difference does not swing the path about the world origin).
+    let dt0 = start.translation.vector - first.translation.vector;
+    let dt1 = goal.translation.vector - last.translation.vector;
+    let r0 = start.rotation * first.rotation.inverse();
+    let r1 = goal.rotation * last.rotation.inverse();
     let n = world.len();
     let interior: Vec<usize> = (1..n.saturating_sub(1)).collect();
     let keep = MAX_OBJECT_WAYPOINTS.saturating_sub(1);
@@ -79,11 +84,20 @@ pub fn transport_waypoints(
     for i in picked {
         let Some(w) = world.get(i) else { continue };
         let u = i as f64 / (n - 1).max(1) as f64;
-        let mut p = interpolate(&c0, &c1, u) * w;
-        if p.translation.z < floor {
-            p.translation.z = floor;
+        let rc = interpolate(
+            &Isometry3::from_parts(Translation3::identity(), r0),
+            &Isometry3::from_parts(Translation3::identity(), r1),
+            u,
+        )
+        .rotation;
+        let mut t = w.translation.vector + dt0.lerp(&dt1, u);
+        if t.z < floor {
+            t.z = floor;
         }
-        out.push(p);
+        out.push(Isometry3::from_parts(
+            Translation3::from(t),
+            rc * w.rotation,
+        ));
     }
     out.push(pre_place);
     Ok(out)

@@ -179,7 +179,19 @@ pub struct Attempt {
     pub layout_seed: u64,
     /// Continuous conditions noted at x0 (checked later in simulation), e.g. a joint below its bound.
     pub notes: Vec<String>,
+    /// What was drawn for the drawn choice points (guidance off), recorded even when rejected.
+    pub drawn: Vec<DrawnChoice>,
     pub outcome: Outcome,
+}
+
+/// A strategy and approach rule drawn uniformly for one choice point (guidance off).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DrawnChoice {
+    pub subtask: String,
+    pub alternative: String,
+    pub strategy: Option<String>,
+    /// The approach rule's name.
+    pub approach: String,
 }
 
 /// A whole run.
@@ -667,6 +679,7 @@ fn run_attempt(
     grasp_sampling: &mut SamplingStats,
 ) -> Attempt {
     let mut notes = Vec::new();
+    let mut drawn = Vec::new();
     let outcome = attempt_outcome(
         ctx,
         index_in_run,
@@ -675,7 +688,7 @@ fn run_attempt(
         layout_seed,
         goals,
         grasp_sampling,
-        &mut notes,
+        (&mut notes, &mut drawn),
     );
     Attempt {
         index: index_in_run,
@@ -683,6 +696,7 @@ fn run_attempt(
         seed,
         layout_seed,
         notes,
+        drawn,
         outcome,
     }
 }
@@ -696,7 +710,7 @@ fn attempt_outcome(
     layout_seed: u64,
     goals: &[Literal],
     grasp_sampling: &mut SamplingStats,
-    notes: &mut Vec<String>,
+    (notes, drawn_out): (&mut Vec<String>, &mut Vec<DrawnChoice>),
 ) -> Outcome {
     let index = ctx.index;
     let x0 = match index.sample_layout(layout_seed) {
@@ -706,9 +720,25 @@ fn attempt_outcome(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // Draw the drawn choice points' alternatives.
     let mut drawn: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut drawn_rule: BTreeMap<usize, usize> = BTreeMap::new();
     for (k, (p, c)) in ctx.points.iter().zip(&combo.choices).enumerate() {
         if c.is_none() && !p.alternatives.is_empty() {
-            drawn.insert(k, rng.random_range(0..p.alternatives.len()));
+            let a = rng.random_range(0..p.alternatives.len());
+            drawn.insert(k, a);
+            if let Some(alt) = p.alternatives.get(a) {
+                let r = rng.random_range(0..alt.approaches.len().max(1));
+                drawn_rule.insert(k, r);
+                drawn_out.push(DrawnChoice {
+                    subtask: p.subtask.clone(),
+                    alternative: alt.label(),
+                    strategy: alt.strategy.map(|h| h.name().to_string()),
+                    approach: alt
+                        .approaches
+                        .get(r)
+                        .map(|x| x.rule.name().to_string())
+                        .unwrap_or_default(),
+                });
+            }
         }
     }
     let chosen: Vec<Option<usize>> = combo
@@ -757,6 +787,7 @@ fn attempt_outcome(
                 ctx,
                 point,
                 alt,
+                drawn_rule.get(&k).copied(),
                 &mut current,
                 &mut riding,
                 &mut rng,
@@ -778,8 +809,8 @@ fn attempt_outcome(
             Err(o) => return o,
         }
     }
-    for ((subtask, role), rg) in &ctx.grounding.roles {
-        labels.insert(format!("binding.{subtask}.{role}"), rg.binding.label());
+    for (key, rg) in &ctx.grounding.roles {
+        labels.insert(format!("binding.{key}"), rg.binding.label());
     }
     labels.insert(
         "execution_mode".to_string(),
@@ -853,6 +884,7 @@ fn transport(
     ctx: &Context<'_>,
     point: &ChoicePoint,
     alt: &Alternative,
+    drawn_rule: Option<usize>,
     current: &mut Layout,
     riding: &mut BTreeMap<String, Riding>,
     rng: &mut ChaCha8Rng,
@@ -881,8 +913,7 @@ fn transport(
     let obstacles = world.grasp_obstacles(&[object]);
     let contact = contact_constraint(index, object, &alt.part);
     // The approach rules: all of the alternative's (guided), or one drawn uniformly (guidance off).
-    let rules: Vec<&ApproachRule> = if point.drawn {
-        let k = rng.random_range(0..alt.approaches.len().max(1));
+    let rules: Vec<&ApproachRule> = if let Some(k) = drawn_rule {
         alt.approaches.get(k).map(|a| &a.rule).into_iter().collect()
     } else {
         alt.approaches.iter().map(|a| &a.rule).collect()

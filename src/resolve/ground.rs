@@ -102,15 +102,20 @@ pub struct RoleGrounding {
 pub struct Grounding {
     /// Per object id of K.
     pub objects: BTreeMap<String, ObjectGrounding>,
-    /// Per `(subtask, role)`.
-    pub roles: BTreeMap<(String, String), RoleGrounding>,
+    /// Per `subtask.role` (see [`role_key`]).
+    pub roles: BTreeMap<String, RoleGrounding>,
 }
 
 impl Grounding {
     /// The grounding of a role.
     pub fn role(&self, subtask: &str, role: &str) -> Option<&RoleGrounding> {
-        self.roles.get(&(subtask.to_string(), role.to_string()))
+        self.roles.get(&role_key(subtask, role))
     }
+}
+
+/// The key of a role in [`Grounding::roles`]: `subtask.role`.
+pub fn role_key(subtask: &str, role: &str) -> String {
+    format!("{subtask}.{role}")
 }
 
 /// Scene object types reached from other words.
@@ -431,7 +436,7 @@ pub fn ground(knowledge: &Knowledge, index: &SceneIndex) -> Result<Grounding, Ve
                 joint = scene_joint.map(|j| j.name.clone());
             }
             roles.insert(
-                (s.id.clone(), role.clone()),
+                role_key(&s.id, role),
                 RoleGrounding {
                     subtask: s.id.clone(),
                     role: role.clone(),

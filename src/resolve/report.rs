@@ -108,9 +108,9 @@ pub fn resolution_text(run: &CandidateRun) -> String {
         }
         let _ = writeln!(
             s,
-            "  {}: {:?} {} -> support {} on [{}], margin {:.3} m; {}",
+            "  {}: {} {} -> support {} on [{}], margin {:.3} m; {}",
             p.subtask,
-            p.relation,
+            crate::knowledge::relation_name(p.relation),
             p.reference_role,
             p.support_part,
             refs.join(", "),
@@ -188,6 +188,9 @@ pub fn attempts_text(run: &CandidateRun) -> String {
     );
     for a in &run.attempts {
         let _ = write!(s, "  #{} combination [{}]: ", a.index, a.combination);
+        for d in &a.drawn {
+            let _ = write!(s, "drew {} approach {}; ", d.alternative, d.approach);
+        }
         match &a.outcome {
             Outcome::Rejected(r) => {
                 let _ = writeln!(
