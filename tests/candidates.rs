@@ -450,3 +450,30 @@ fn cli_prints_candidates_and_writes_the_run_as_json() {
         .collect();
     assert_eq!(names.len(), 1, "no temporary file left: {names:?}");
 }
+
+#[test]
+fn two_bananas_bind_the_one_closest_to_the_robot_and_report_both() {
+    let (k, s) = load(&root().join("tests/data/resolve/two_bananas"));
+    let g = ground(&k, &s).unwrap();
+    let banana = &g.objects["banana"];
+    assert_eq!(banana.candidates, ["banana_2", "banana"]);
+    assert!(banana.is_ambiguous() && !banana.entity_choice);
+    assert_eq!(
+        g.role("insert_banana", "object").unwrap().binding.entity,
+        "banana_2"
+    );
+    let r = generate_candidates(
+        &k,
+        &s,
+        &CandidateConfig {
+            budget: 0,
+            ..CandidateConfig::default()
+        },
+    )
+    .unwrap();
+    let text = resolution_text(&r);
+    assert!(
+        text.contains("matches [banana_2, banana] (ambiguous: closest to the robot, then id)"),
+        "{text}"
+    );
+}

@@ -859,10 +859,18 @@ fn continuous_notes(ctx: &Context<'_>, x0: &Layout, notes: &mut Vec<String>) {
         if !first {
             continue;
         }
-        if j.min.is_some_and(|m| q < m) || j.max.is_some_and(|m| q > m) {
+        let below = j
+            .min
+            .filter(|m| q < *m)
+            .map(|m| format!("below its min {m}"));
+        let above = j
+            .max
+            .filter(|m| q > *m)
+            .map(|m| format!("above its max {m}"));
+        if let Some(what) = below.or(above) {
             notes.push(format!(
-                "{}: {} {}/{joint} = {q:.3} outside [{:?}, {:?}] at x0 (continuous; checked in simulation)",
-                c.subtask, c.id, rg.binding.entity, j.min, j.max
+                "{}: condition {} has {}/{joint} = {q:.3} at x0, {what} (continuous; checked in simulation)",
+                c.subtask, c.id, rg.binding.entity
             ));
         }
     }
