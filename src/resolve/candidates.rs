@@ -235,6 +235,8 @@ pub const PLACEMENT_TRIES: usize = 40;
 /// Lift and withdrawal distances of transports and articulations (m).
 pub const LIFT_M: f64 = 0.08;
 pub const WITHDRAW_M: f64 = 0.10;
+/// The longest withdrawal a transport asks for (m).
+pub const MAX_WITHDRAW_M: f64 = 0.30;
 pub const ARTICULATION_APPROACH_M: f64 = 0.08;
 /// Path resolution of articulations: metres for prismatic joints, radians for revolute ones.
 pub const PRISMATIC_STEP_M: f64 = 0.02;
@@ -1026,6 +1028,23 @@ fn transport(
         return Err(reject(Stage::Placement, Some(id), code, detail));
     };
     let goal = placement.world_from_object;
+    // Withdraw far enough to clear the destination: for a containment volume, until the fingertips are
+    // `clearance_m` above its top along the retreat (opposite the approach).
+    let mut withdraw_m = WITHDRAW_M;
+    if let (Some(volume), Some(clearance)) = (&pc.volume_part, pc.clearance_m) {
+        let top = index
+            .part(dest_entity, volume)
+            .ok()
+            .and_then(|p| p.region().map(|r| r.shape.aabb()))
+            .zip(index.world_from_part(current, dest_entity, volume).ok())
+            .map(|(b, w)| b.transformed(&w).max.z);
+        if let Some(top) = top {
+            let tcp = goal * grasp.object_from_gripper;
+            let up = -crate::plan::request::approach_axis(&tcp).z;
+            let need = (top + clearance - tcp.translation.z) / up.max(0.1) + 0.01;
+            withdraw_m = withdraw_m.max(need.min(MAX_WITHDRAW_M));
+        }
+    }
 
     // Waypoints: the subtask's motion reference if its reference object is the destination's entity.
     let (clip_input, source) = fitting_clip(ctx, id, object, dest_entity, current);
@@ -1059,7 +1078,7 @@ fn transport(
         world_from_object_waypoints: waypoints.clone(),
         world_from_object_goal: goal,
         lift_m: LIFT_M,
-        withdraw_m: WITHDRAW_M,
+        withdraw_m,
         support,
     };
     // The object now rests at the goal; on a moving link it rides along with later joint motion.

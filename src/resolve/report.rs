@@ -106,6 +106,12 @@ pub fn resolution_text(run: &CandidateRun) -> String {
         if p.stable {
             extra.push("stable".into());
         }
+        if let Some(z) = p.support_height_m {
+            extra.push(format!("support height {z:.3} m"));
+        }
+        if let Some(c) = p.clearance_m {
+            extra.push(format!("gripper clearance {c:.3} m after release"));
+        }
         let _ = writeln!(
             s,
             "  {}: {} {} -> support {} on [{}], margin {:.3} m; {}",

@@ -118,6 +118,12 @@ pub struct PlacementCondition {
     pub max_height_m: Option<f64>,
     /// Footprint margin inside the region's edges, metres.
     pub margin_m: f64,
+    /// The support surface's height (world z at the nominal layout, with a moving support opened to
+    /// three quarters of its range), metres.
+    pub support_height_m: Option<f64>,
+    /// The gripper's clearance from the destination after withdrawal (the largest `clearance_m` of the
+    /// subtask's `gripper_clearance` goals and `after` conditions), metres.
+    pub clearance_m: Option<f64>,
 }
 
 /// The options of execution selection.
@@ -448,6 +454,7 @@ pub fn placement_conditions(
                     continue;
                 }
             };
+        let support_height_m = support_height(index, primary, &support_part);
         let mut upright = None;
         let mut within = false;
         let mut stable = false;
@@ -477,6 +484,18 @@ pub fn placement_conditions(
             stable,
             max_height_m: max_height,
             margin_m: PLACEMENT_MARGIN_M,
+            support_height_m,
+            clearance_m: s
+                .goal
+                .iter()
+                .chain(
+                    knowledge
+                        .conditions_of(&s.id, Some(crate::knowledge::Phase::After))
+                        .map(|c| &c.holds),
+                )
+                .filter(|a| a.predicate == crate::knowledge::Predicate::GripperClearance)
+                .filter_map(|a| a.clearance_m)
+                .reduce(f64::max),
         });
     }
     if errors.is_empty() {
@@ -484,6 +503,23 @@ pub fn placement_conditions(
     } else {
         Err(errors)
     }
+}
+
+/// The world height of a support region at the nominal layout (a moving support opened to three quarters
+/// of its joint range, as it is reached).
+fn support_height(index: &SceneIndex, entity: &str, part: &str) -> Option<f64> {
+    let pref = index.part(entity, part).ok()?;
+    let mut layout = index.nominal_layout().clone();
+    if let Some(j) = pref.joint() {
+        if let (Some(l), Some(q)) = (j.limits, layout.joint(entity, &j.name)) {
+            layout =
+                layout.with_joint(entity, &j.name, q.max(l.lower + 0.75 * (l.upper - l.lower)));
+        }
+    }
+    index
+        .world_from_part(&layout, entity, part)
+        .ok()
+        .map(|p| p.translation.z)
 }
 
 /// The support part of a destination: the part itself if it is a support region; for a containment
