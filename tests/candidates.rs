@@ -477,3 +477,56 @@ fn two_bananas_bind_the_one_closest_to_the_robot_and_report_both() {
         "{text}"
     );
 }
+
+#[test]
+fn close_microwave_varies_the_push_contact_position() {
+    let r = run("close_microwave", 5, 2, true, false);
+    let contacts: Vec<[f64; 3]> = r
+        .candidates()
+        .map(|(_, c)| c.steps[0].contact_in_part.unwrap().coords.into())
+        .collect();
+    assert_eq!(contacts.len(), 5);
+    let distinct: BTreeSet<String> = contacts.iter().map(|c| format!("{c:.4?}")).collect();
+    assert_eq!(distinct.len(), 5, "{contacts:?}");
+    // One execution mode: the door-panel push.
+    assert_eq!(r.combinations.len(), 1);
+}
+
+#[test]
+fn containment_withdrawal_clears_the_drawer_interior() {
+    let r = run("cup_in_drawer", 4, 9, true, false);
+    let (_, s) = task("cup_in_drawer");
+    for (a, c) in r.candidates() {
+        let Step::Transport(t) = &c.request.steps[0] else {
+            panic!()
+        };
+        // Interior top at the attempt's drawer opening.
+        let x0: serde_json::Value = c.request.layout.clone();
+        let q = x0["joint_positions"]["cabinet"]["drawer_joint"]
+            .as_f64()
+            .unwrap();
+        let mut layout = s.nominal_layout().with_joint("cabinet", "drawer_joint", q);
+        let world: &serde_json::Value = &x0["world_from_entity"]["cabinet"];
+        let m: Vec<f64> = world
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        layout.world_from_entity.insert(
+            "cabinet".into(),
+            knowdemo::scene::pose_from_row_major(&m).unwrap(),
+        );
+        let interior = s.world_from_part(&layout, "cabinet", "interior").unwrap();
+        let top = interior.translation.z + 0.103 / 2.0;
+        let tcp = t.world_from_object_goal * t.object_from_gripper;
+        let retreat = -approach_axis(&tcp).into_inner() * t.withdraw_m;
+        assert!(
+            tcp.translation.z + retreat.z >= top + 0.03 - 1e-6,
+            "attempt {}: withdraws to {} below {}",
+            a.index,
+            tcp.translation.z + retreat.z,
+            top + 0.03
+        );
+    }
+}

@@ -215,3 +215,59 @@ pub fn conflicts(a: &Literal, b: &Literal) -> bool {
         _ => false,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn effects_replace_joint_states_and_placements() {
+        let mut s = State::default();
+        let j = "cabinet/drawer_joint".to_string();
+        s.apply(&[
+            Literal::pos(Fact::JointClosed { joint: j.clone() }),
+            Literal::pos(Fact::On {
+                object: "cup".into(),
+                region: "table/top".into(),
+            }),
+        ]);
+        s.apply(&[Literal::pos(Fact::JointOpen { joint: j.clone() })]);
+        assert!(!s.facts.contains(&Fact::JointClosed { joint: j.clone() }));
+        s.apply(&[Literal::pos(Fact::Holding {
+            object: "cup".into(),
+        })]);
+        assert!(s.holding_any());
+        assert!(!s.facts.iter().any(|f| matches!(f, Fact::On { .. })));
+        s.apply(&[
+            Literal::neg(Fact::Holding {
+                object: "cup".into(),
+            }),
+            Literal::pos(Fact::In {
+                object: "cup".into(),
+                region: "cabinet/interior".into(),
+            }),
+        ]);
+        assert!(!s.holding_any());
+        assert_eq!(s.facts.len(), 2, "{:?}", s.facts);
+    }
+
+    #[test]
+    fn open_and_closed_conflict_only_on_the_same_joint() {
+        let open = |j: &str| Literal::pos(Fact::JointOpen { joint: j.into() });
+        let closed = |j: &str| Literal::pos(Fact::JointClosed { joint: j.into() });
+        assert!(conflicts(&open("a/j"), &closed("a/j")));
+        assert!(!conflicts(&open("a/j"), &closed("b/j")));
+        assert!(conflicts(
+            &Literal::pos(Fact::GripperClear),
+            &Literal::neg(Fact::GripperClear)
+        ));
+        assert!(!conflicts(&open("a/j"), &open("a/j")));
+        assert_eq!(
+            Literal::neg(Fact::Holding {
+                object: "banana".into()
+            })
+            .to_string(),
+            "not holding(banana)"
+        );
+    }
+}
