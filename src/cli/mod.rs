@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod candidates;
 mod check;
 mod dataset;
 mod doctor;
@@ -42,6 +43,8 @@ enum Command {
     Scene(scene::Args),
     /// Inspect a dataset directory: list episodes with their labels, select episodes by execution mode.
     Dataset(dataset::Args),
+    /// Resolve a task against its scene and generate candidates (Algorithm 1 up to planning).
+    Candidates(candidates::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -53,6 +56,7 @@ pub fn main() -> ExitCode {
         Command::Schema(args) => schema::run(args),
         Command::Scene(args) => scene::run(args),
         Command::Dataset(args) => dataset::run(args),
+        Command::Candidates(args) => candidates::run(args),
     };
     match result {
         Ok(code) => code,
