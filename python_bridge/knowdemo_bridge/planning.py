@@ -297,7 +297,7 @@ def check(wid: int, arm: np.ndarray, joints: np.ndarray | None = None, joint_nam
         for k, name in enumerate(joint_names):
             full[:, world.joint_index[name]] = joints[:, k]
     configs = [full[n] for n in range(full.shape[0])]
-    return np.asarray(world.checker.CheckConfigsCollisionFree(configs, parallelize=False), dtype=bool)
+    return np.asarray(world.checker.CheckConfigsCollisionFree(configs, parallelize=len(configs) > 16), dtype=bool)
 
 
 def colliding(request: dict) -> dict:

@@ -36,38 +36,44 @@ pub struct Args {
     pub json: Option<PathBuf>,
 }
 
-/// Loads the task, runs the candidates, prints them.
-pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let kfile = args.task.join(KNOWLEDGE_FILE);
+/// Loads a task folder's knowledge and scene and runs the candidate loop; bad input is an [`InputError`].
+pub(crate) fn load_run(
+    task: &std::path::Path,
+    config: &CandidateConfig,
+) -> anyhow::Result<crate::resolve::CandidateRun> {
+    let kfile = task.join(KNOWLEDGE_FILE);
     let knowledge =
         Knowledge::load(&kfile).map_err(|e| anyhow::Error::new(InputError(e.to_string())))?;
-    let sfile = args.task.join("scene.json");
+    let sfile = task.join("scene.json");
     let index = SceneIndex::load(&sfile).map_err(|e| match e {
         crate::scene::SceneError::Io { .. }
         | crate::scene::SceneError::Syntax { .. }
         | crate::scene::SceneError::Invalid { .. } => anyhow::Error::new(InputError(e.to_string())),
     })?;
+    generate_candidates(&knowledge, &index, config).map_err(|e| {
+        anyhow::Error::new(InputError(format!(
+            "{}: cannot resolve the task against {}:\n{e}",
+            kfile.display(),
+            sfile.display()
+        )))
+    })
+}
+
+/// Loads the task, runs the candidates, prints them.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = CandidateConfig {
         budget: args.budget,
         seed: args.seed,
         guidance: !args.no_guidance,
         reference_only: args.reference_only,
     };
-    let run = generate_candidates(&knowledge, &index, &config).map_err(|e| {
-        anyhow::Error::new(InputError(format!(
-            "{}: cannot resolve the task against {}:\n{e}",
-            kfile.display(),
-            sfile.display()
-        )))
-    })?;
+    let run = load_run(&args.task, &config)?;
     print!("{}", resolution_text(&run));
     print!("{}", attempts_text(&run));
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&run).context("serialising the run")?;
-        let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+        crate::fsutil::write_atomic(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)

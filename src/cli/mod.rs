@@ -12,6 +12,7 @@ mod candidates;
 mod check;
 mod dataset;
 mod doctor;
+mod plan;
 mod scene;
 mod schema;
 
@@ -45,6 +46,8 @@ enum Command {
     Dataset(dataset::Args),
     /// Resolve a task against its scene and generate candidates (Algorithm 1 up to planning).
     Candidates(candidates::Args),
+    /// Plan N sampled candidates completely; print complete-task plans / N, failures and time per stage.
+    Plan(plan::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -57,6 +60,7 @@ pub fn main() -> ExitCode {
         Command::Scene(args) => scene::run(args),
         Command::Dataset(args) => dataset::run(args),
         Command::Candidates(args) => candidates::run(args),
+        Command::Plan(args) => plan::run(args),
     };
     match result {
         Ok(code) => code,

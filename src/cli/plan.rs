@@ -1,0 +1,137 @@
+//! `knowdemo plan TASK_DIR --candidates N --seed S [--no-guidance] [--reference-only] [--out DIR]`: plans
+//! N sampled candidates completely (free space, interaction waypoints, timing), prints complete-task plans
+//! / N, failures by segment and reason and time per stage; writes each complete plan (JSON and CSV) and
+//! `DIR/summary.json`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+
+use crate::backend::planning::DrakeTaskBackend;
+use crate::plan::limits::JointLimits;
+use crate::plan::run::{plan_run, PlanSummary, PrePlanRejection, RunItem};
+use crate::plan::task::TaskPlanOptions;
+use crate::resolve::{CandidateConfig, CandidateRun, Outcome};
+
+/// Arguments of `knowdemo plan`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A task folder holding knowledge.json and scene.json.
+    pub task: PathBuf,
+    /// How many candidates to sample and plan.
+    #[arg(long, default_value_t = 10)]
+    pub candidates: usize,
+    /// The run seed (layouts, grasps, placements, planner).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Turn task guidance off (strategy and approach rule drawn uniformly: the paper's ablation).
+    #[arg(long)]
+    pub no_guidance: bool,
+    /// Keep only the demonstrated contacts and the observed order.
+    #[arg(long)]
+    pub reference_only: bool,
+    /// Where to write the trajectories and summary.json.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
+    #[arg(long, default_value_t = 0.5)]
+    pub speed: f64,
+}
+
+/// The run's items: a plan request per candidate, a counted rejection per attempt that gave none.
+pub(crate) fn run_items(run: &CandidateRun) -> Vec<RunItem> {
+    run.attempts
+        .iter()
+        .map(|a| match &a.outcome {
+            Outcome::Candidate(c) => RunItem::Plan(Box::new(c.request.clone())),
+            Outcome::Rejected(r) => RunItem::Rejected(PrePlanRejection {
+                candidate: a.index,
+                key: format!("{}:{}", r.stage.name(), r.code),
+                detail: r.detail.clone(),
+            }),
+        })
+        .collect()
+}
+
+/// Prints the final table of a planning run.
+pub(crate) fn print_summary(summary: &PlanSummary) {
+    println!(
+        "\n{}: {} / {} complete-task plans{}",
+        summary.task,
+        summary.complete_plans,
+        summary.candidates,
+        if summary.interrupted {
+            " (interrupted)"
+        } else {
+            ""
+        }
+    );
+    if !summary.failures.is_empty() {
+        println!("failures (segment:reason):");
+        for (k, v) in &summary.failures {
+            println!("  {k:<36} {v}");
+        }
+    }
+    println!("time per stage (s):");
+    for (k, v) in &summary.time_s {
+        println!("  {k:<36} {v:.3}");
+    }
+    if let (Some(m), Some(p)) = (summary.planning_median_s, summary.planning_p95_s) {
+        println!("per-candidate planning: median {m:.3} s, p95 {p:.3} s");
+    }
+    println!("collision checks: {}", summary.collision_checks);
+}
+
+/// Samples and plans the candidates.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if !(args.speed > 0.0 && args.speed <= 1.0) {
+        return Err(anyhow::Error::new(crate::cli::InputError(format!(
+            "--speed must be in (0, 1], got {}",
+            args.speed
+        ))));
+    }
+    let t = Instant::now();
+    let config = CandidateConfig {
+        budget: args.candidates,
+        seed: args.seed,
+        guidance: !args.no_guidance,
+        reference_only: args.reference_only,
+    };
+    let run = super::candidates::load_run(&args.task, &config)?;
+    let sampling_s = t.elapsed().as_secs_f64();
+    let items = run_items(&run);
+    let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
+    let limits = JointLimits::panda();
+    let options = TaskPlanOptions {
+        speed: args.speed,
+        ..TaskPlanOptions::default()
+    };
+    let (mut summary, _) = plan_run(
+        &mut backend,
+        &run.task,
+        &items,
+        &limits,
+        &options,
+        args.seed,
+        args.out.as_deref(),
+        |done, total, complete| {
+            eprint!("\rplanning {done}/{total} candidates, {complete} complete");
+            let _ = std::io::stderr().flush();
+        },
+    )
+    .context("planning")?;
+    eprintln!();
+    summary.time_s.insert("sampling".into(), sampling_s);
+    summary
+        .time_s
+        .insert("total".into(), t.elapsed().as_secs_f64());
+    if let Some(dir) = &args.out {
+        crate::plan::run::write_summary(dir, &summary)
+            .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
+    }
+    print_summary(&summary);
+    Ok(ExitCode::SUCCESS)
+}
