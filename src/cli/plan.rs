@@ -113,10 +113,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &mut backend,
         &run.task,
         &items,
-        &limits,
-        &options,
-        args.seed,
-        args.out.as_deref(),
+        &crate::plan::run::RunSettings {
+            limits: &limits,
+            options: &options,
+            seed: args.seed,
+            out: args.out.as_deref(),
+        },
         |done, total, complete| {
             eprint!("\rplanning {done}/{total} candidates, {complete} complete");
             let _ = std::io::stderr().flush();

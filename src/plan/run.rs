@@ -165,18 +165,32 @@ pub fn write_summary(dir: &Path, summary: &PlanSummary) -> Result<(), ExportErro
     crate::fsutil::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))
 }
 
-/// Plans every item; calls `progress(done, total, complete)` after each; exports complete plans to `out`.
-/// Returns the summary and the complete plans (in candidate order).
+/// How a run plans and where it writes.
+#[derive(Debug, Clone, Copy)]
+pub struct RunSettings<'a> {
+    pub limits: &'a JointLimits,
+    pub options: &'a TaskPlanOptions,
+    /// The run seed; each candidate's planner randomness derives from it and the candidate index.
+    pub seed: u64,
+    /// Where complete plans and `summary.json` go (`None`: nothing written).
+    pub out: Option<&'a Path>,
+}
+
+/// Plans every item; calls `progress(done, total, complete)` after each; exports complete plans to
+/// `settings.out`. Returns the summary and the complete plans (in candidate order).
 pub fn plan_run<B: TaskBackend>(
     backend: &mut B,
     task: &str,
     items: &[RunItem],
-    limits: &JointLimits,
-    options: &TaskPlanOptions,
-    seed: u64,
-    out: Option<&Path>,
+    settings: &RunSettings<'_>,
     mut progress: impl FnMut(usize, usize, usize),
 ) -> Result<(PlanSummary, Vec<PlannedCandidate>), ExportError> {
+    let (limits, options, seed, out) = (
+        settings.limits,
+        settings.options,
+        settings.seed,
+        settings.out,
+    );
     let mut summary = PlanSummary {
         task: task.into(),
         candidates: items.len(),
