@@ -7,6 +7,7 @@ setup:
 # Set up, then the main job on a bundled task.
 demo: setup
 	target/release/knowdemo doctor
+	target/release/knowdemo plan models/tasks/cup_in_drawer --candidates 5 --seed 0 --out out/cup_in_drawer
 
 # Set up, then every test (Rust and Python).
 test: setup
