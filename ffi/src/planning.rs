@@ -48,3 +48,38 @@ pub fn check(
         extract_bool(CALL, &out, &[Some(n)])
     })
 }
+
+/// The result of [`path_clear`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathClearance {
+    pub free: bool,
+    /// Configurations evaluated.
+    pub evaluations: usize,
+    /// The first colliding configuration, when not free.
+    pub colliding: Option<[f64; 7]>,
+}
+
+/// Conservative-advancement check of a piecewise-linear arm path (`M x 7`, flat) in world `world`:
+/// `knowdemo_bridge.planning.path_clear`. `radii` bound each joint's swept distance per radian.
+pub fn path_clear(
+    bridge: &Bridge,
+    world: u64,
+    waypoints: &[f64],
+    max_step_m: f64,
+    radii: &[f64; 7],
+) -> Result<PathClearance, BridgeError> {
+    const CALL: &str = "planning.path_clear";
+    bridge.call(CALL, |py| {
+        let m = crate::import_bridge_module(py, "planning")?;
+        let w = array2(py, CALL, waypoints, 7)?;
+        let r = numpy::PyArray1::from_slice(py, radii);
+        let out = m.getattr("path_clear")?.call1((world, w, max_step_m, r))?;
+        let (free, evaluations, _edge, q): (bool, usize, i64, Option<Vec<f64>>) = out.extract()?;
+        let colliding = q.and_then(|v| <[f64; 7]>::try_from(v.as_slice()).ok());
+        Ok(PathClearance {
+            free,
+            evaluations,
+            colliding,
+        })
+    })
+}

@@ -331,3 +331,52 @@ def min_clearance(request: dict) -> dict:
         if c.size():
             best = min(best, float(np.min(c.distances())))
     return {"min_clearance_m": best}
+
+
+def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.ndarray, influence_m: float = 0.04) -> tuple:
+    """Whether the piecewise-linear arm path through ``waypoints`` ``(M, 7)`` is collision-free, by
+    conservative advancement: at each evaluated configuration the robot clearance ``d`` (over every checked
+    pair, padding included) bounds how far any robot point may move before the next evaluation; the step
+    is ``max(d, max_step_m)`` of swept distance, where a joint step ``dq`` sweeps at most
+    ``sum(radii * |dq|)`` metres. So no point moves more than ``max_step_m`` through unseen space, as with
+    dense checking, but free space is crossed in far fewer evaluations.
+
+    Returns ``(free, evaluations, index of the first colliding configuration's edge or -1, q or None)``."""
+    world = _world(wid)
+    pts = np.asarray(waypoints, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 7 or pts.shape[0] < 1:
+        raise ValueError(f"waypoints must have shape (M, 7), got {pts.shape}")
+    radii = np.asarray(radii, dtype=np.float64)
+    checker = world.checker
+    base = world.state.get("q", world.base_q)
+    full = base.copy()
+    evaluations = 0
+
+    def clearance(q_arm: np.ndarray) -> float:
+        full[world.arm_index] = q_arm
+        c = checker.CalcRobotClearance(full, influence_m)
+        return float(np.min(c.distances())) if c.size() else influence_m
+
+    d = clearance(pts[0])
+    evaluations += 1
+    if d <= 0.0:
+        return False, evaluations, 0, pts[0].tolist()
+    for k in range(pts.shape[0] - 1):
+        a, b = pts[k], pts[k + 1]
+        sweep = float(np.sum(radii * np.abs(b - a)))
+        s = 0.0
+        while True:
+            step = max(d, max_step_m)
+            if sweep <= 1e-12 or s + step >= sweep:
+                s = sweep
+                q = b
+            else:
+                s += step
+                q = a + (b - a) * (s / sweep)
+            d = clearance(q)
+            evaluations += 1
+            if d <= 0.0:
+                return False, evaluations, k, q.tolist()
+            if s >= sweep:
+                break
+    return True, evaluations, -1, None

@@ -151,6 +151,23 @@ impl TaskBackend for DrakeTaskBackend {
             .collect())
     }
 
+    fn path_clear(
+        &mut self,
+        path: &[ArmQ],
+        max_step_m: f64,
+    ) -> Result<(bool, usize, Option<ArmQ>), BackendError> {
+        let world = self.world()?;
+        let flat: Vec<f64> = path.iter().flatten().copied().collect();
+        let r = knowdemo_ffi::planning::path_clear(
+            self.backend.bridge(),
+            world,
+            &flat,
+            max_step_m,
+            &crate::plan::freespace::SWEEP_RADII_M,
+        )?;
+        Ok((r.free, r.evaluations, r.colliding))
+    }
+
     fn is_interrupt(error: &BackendError) -> bool {
         error.is_interrupt()
     }

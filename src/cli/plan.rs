@@ -85,6 +85,14 @@ pub(crate) fn print_summary(summary: &PlanSummary) {
     println!("collision checks: {}", summary.collision_checks);
 }
 
+/// Prints the calls into Python by name: count and seconds (the time spent crossing into Python).
+pub(crate) fn print_bridge_stats(bridge: &knowdemo_ffi::Bridge) {
+    println!("calls into Python (name: calls, seconds):");
+    for (name, stat) in bridge.stats() {
+        println!("  {name:<36} {:>8} {:>9.3}", stat.calls, stat.total_s);
+    }
+}
+
 /// Samples and plans the candidates.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !(args.speed > 0.0 && args.speed <= 1.0) {
@@ -135,5 +143,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
     }
     print_summary(&summary);
+    print_bridge_stats(backend.backend().bridge());
     Ok(ExitCode::SUCCESS)
 }

@@ -24,6 +24,20 @@ pub trait CollisionOracle {
     type Error;
     /// `true` where the configuration is collision-free.
     fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, Self::Error>;
+
+    /// Whether the edge `a -> b` (excluding `a`) is free with no robot point moving more than
+    /// `max_step_m` between evaluated configurations; returns `(free, evaluations)`. The default checks
+    /// the dense interpolation.
+    fn edge_free(
+        &mut self,
+        a: &ArmQ,
+        b: &ArmQ,
+        max_step_m: f64,
+    ) -> Result<(bool, usize), Self::Error> {
+        let points = interpolate(a, b, max_step_m);
+        let free = self.free(&points)?;
+        Ok((free.iter().all(|f| *f), points.len()))
+    }
 }
 
 /// Box bounds on the arm joints, radians.
@@ -134,11 +148,12 @@ struct Search<'o, O: CollisionOracle> {
 
 impl<O: CollisionOracle> Search<'_, O> {
     fn edge_free(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
-        let points = interpolate(a, b, self.params.max_step_m);
-        // Check the far end first, then the rest in one batch: most rejected edges fail early.
-        self.checks += points.len();
-        let free = self.oracle.free(&points).map_err(FreeSpaceError::Oracle)?;
-        Ok(free.iter().all(|f| *f))
+        let (free, evaluations) = self
+            .oracle
+            .edge_free(a, b, self.params.max_step_m)
+            .map_err(FreeSpaceError::Oracle)?;
+        self.checks += evaluations;
+        Ok(free)
     }
 
     fn budget_left(&self) -> bool {

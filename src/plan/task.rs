@@ -78,6 +78,26 @@ pub trait TaskBackend: ToppraSolver {
         target: &Isometry3<f64>,
         seeds: &[ArmQ],
     ) -> Result<Vec<(ArmQ, bool)>, Self::Error>;
+    /// Whether the piecewise-linear path through `path` is collision-free with no robot point moving more
+    /// than `max_step_m` between evaluated configurations; returns `(free, evaluations, first colliding
+    /// configuration)`. The default checks the dense interpolation with [`TaskBackend::free`]; a backend
+    /// with clearance queries can advance conservatively instead.
+    fn path_clear(
+        &mut self,
+        path: &[ArmQ],
+        max_step_m: f64,
+    ) -> Result<(bool, usize, Option<ArmQ>), Self::Error> {
+        let mut qs: Vec<ArmQ> = path.first().copied().into_iter().collect();
+        for w in path.windows(2) {
+            qs.extend(freespace::interpolate(&w[0], &w[1], max_step_m));
+        }
+        let free = self.free(&qs)?;
+        let first = free
+            .iter()
+            .position(|f| !*f)
+            .and_then(|i| qs.get(i).copied());
+        Ok((first.is_none(), qs.len(), first))
+    }
     /// Whether a fault is the user's Ctrl-C (the run stops) rather than a failure of this candidate.
     fn is_interrupt(_error: &Self::Error) -> bool {
         false
@@ -248,6 +268,20 @@ impl<B: TaskBackend> CollisionOracle for Oracle<'_, B> {
         self.collision_s += t.elapsed().as_secs_f64();
         r
     }
+
+    fn edge_free(
+        &mut self,
+        a: &ArmQ,
+        b: &ArmQ,
+        max_step_m: f64,
+    ) -> Result<(bool, usize), B::Error> {
+        let t = Instant::now();
+        let r = self.backend.path_clear(&[*a, *b], max_step_m);
+        self.collision_s += t.elapsed().as_secs_f64();
+        let (free, evaluations, _) = r?;
+        self.checks += evaluations;
+        Ok((free, evaluations))
+    }
 }
 
 struct Planner<'b, B: TaskBackend> {
@@ -302,7 +336,8 @@ impl<B: TaskBackend> Planner<'_, B> {
         r
     }
 
-    /// Checks every densely interpolated configuration of a path (and of a moving joint, if any).
+    /// Checks a path: conservatively (see [`TaskBackend::path_clear`]) when nothing moves with it, densely
+    /// with the joint values interpolated alongside when an articulated joint moves with the gripper.
     fn path_free(
         &mut self,
         subtask: &str,
@@ -310,30 +345,34 @@ impl<B: TaskBackend> Planner<'_, B> {
         path: &[ArmQ],
         moving: Option<(&str, &[f64])>,
     ) -> Result<bool, PlanFailure> {
+        let step = self.options.free_space.max_step_m;
+        let t = Instant::now();
+        let Some((joint, vals)) = moving else {
+            let r = self.backend.path_clear(path, step);
+            let (free, evaluations, first) = r.map_err(|e| self.fault(subtask, segment, e))?;
+            self.add_time("collision", t);
+            self.checks += evaluations;
+            self.last_collision = first;
+            return Ok(free);
+        };
         let mut qs = Vec::new();
         let mut values = Vec::new();
         for (k, w) in path.windows(2).enumerate() {
-            let pts = freespace::interpolate(&w[0], &w[1], self.options.free_space.max_step_m);
-            if let Some((_, vals)) = moving {
-                let (a, b) = (
-                    vals.get(k).copied().unwrap_or(0.0),
-                    vals.get(k + 1).copied().unwrap_or(0.0),
-                );
-                let n = pts.len() as f64;
-                values.extend((1..=pts.len()).map(|i| a + (b - a) * i as f64 / n));
-            }
+            let pts = freespace::interpolate(&w[0], &w[1], step);
+            let (a, b) = (
+                vals.get(k).copied().unwrap_or(0.0),
+                vals.get(k + 1).copied().unwrap_or(0.0),
+            );
+            let n = pts.len() as f64;
+            values.extend((1..=pts.len()).map(|i| a + (b - a) * i as f64 / n));
             qs.extend(pts);
         }
         if qs.is_empty() {
             return Ok(true);
         }
-        let t = Instant::now();
         self.checks += qs.len();
-        let r = match moving {
-            Some((joint, _)) => self.backend.free_moving(&qs, joint, &values),
-            None => self.backend.free(&qs),
-        }
-        .map_err(|e| self.fault(subtask, segment, e))?;
+        let r = self.backend.free_moving(&qs, joint, &values);
+        let r = r.map_err(|e| self.fault(subtask, segment, e))?;
         self.add_time("collision", t);
         self.last_collision = r.iter().position(|f| !*f).and_then(|i| qs.get(i).copied());
         Ok(self.last_collision.is_none())
@@ -591,6 +630,31 @@ impl<B: TaskBackend> Planner<'_, B> {
             if upright && self.path_free(sub, "transfer", &path, None)? {
                 self.push(sub, SegmentKind::Transfer, path, closed, None);
                 transferred = true;
+            }
+        }
+        if !transferred {
+            // Up, over and down: raise to a safe height, move above the pre-place pose, descend.
+            let safe_z = lift.translation.z.max(preplace.translation.z) + 0.10;
+            let up = Isometry3::from_parts(
+                Translation3::new(lift.translation.x, lift.translation.y, safe_z),
+                lift.rotation,
+            );
+            let over = Isometry3::from_parts(
+                Translation3::new(preplace.translation.x, preplace.translation.y, safe_z),
+                preplace.rotation,
+            );
+            let mut targets = cartesian_line(&lift, &up, 0.02, 0.1);
+            targets.extend(cartesian_line(&up, &over, 0.02, 0.1));
+            targets.extend(cartesian_line(&over, &preplace, 0.02, 0.1));
+            if let Ok(path) = self.follow(sub, "transfer", &targets) {
+                let upright = match tol {
+                    Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
+                    None => true,
+                };
+                if upright && self.path_free(sub, "transfer", &path, None)? {
+                    self.push(sub, SegmentKind::Transfer, path, closed, None);
+                    transferred = true;
+                }
             }
         }
         if !transferred {
