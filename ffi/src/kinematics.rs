@@ -112,19 +112,7 @@ pub fn ik(
         let t = numpy::PyArray1::from_slice(py, &flat).reshape([n, 4, 4])?;
         let s = array2(py, "kinematics.ik", seeds, seed_dof)?;
         let out = m.getattr("ik")?.call1((frame, t, s))?;
-        let (q, solved, error): (Bound<PyAny>, Bound<PyAny>, Bound<PyAny>) = out.extract()?;
-        let (_, q) = extract_f64("kinematics.ik", &q, &[Some(n), Some(NQ)])?;
-        let solved = extract_bool("kinematics.ik", &solved, &[Some(n)])?;
-        let (_, error) = extract_f64("kinematics.ik", &error, &[Some(n)])?;
-        let q = q
-            .chunks_exact(NQ)
-            .map(|c| {
-                let mut a = [0.0; NQ];
-                a.copy_from_slice(c);
-                a
-            })
-            .collect();
-        Ok::<_, CallError>(IkSolutions { q, solved, error })
+        ik_result("kinematics.ik", &out, n)
     })
 }
 
@@ -146,18 +134,23 @@ pub fn ik_sequence(
         let t = numpy::PyArray1::from_slice(py, &flat).reshape([n, 4, 4])?;
         let s = numpy::PyArray1::from_slice(py, seed);
         let out = m.getattr("ik_sequence")?.call1((frame, t, s))?;
-        let (q, solved, error): (Bound<PyAny>, Bound<PyAny>, Bound<PyAny>) = out.extract()?;
-        let (_, q) = extract_f64(CALL, &q, &[Some(n), Some(NQ)])?;
-        let solved = extract_bool(CALL, &solved, &[Some(n)])?;
-        let (_, error) = extract_f64(CALL, &error, &[Some(n)])?;
-        let q = q
-            .chunks_exact(NQ)
-            .map(|c| {
-                let mut a = [0.0; NQ];
-                a.copy_from_slice(c);
-                a
-            })
-            .collect();
-        Ok::<_, CallError>(IkSolutions { q, solved, error })
+        ik_result(CALL, &out, n)
     })
+}
+
+/// Converts an IK function's `(q, solved, error)` tuple for `n` targets.
+fn ik_result(call: &str, out: &Bound<'_, PyAny>, n: usize) -> Result<IkSolutions, CallError> {
+    let (q, solved, error): (Bound<PyAny>, Bound<PyAny>, Bound<PyAny>) = out.extract()?;
+    let (_, q) = extract_f64(call, &q, &[Some(n), Some(NQ)])?;
+    let solved = extract_bool(call, &solved, &[Some(n)])?;
+    let (_, error) = extract_f64(call, &error, &[Some(n)])?;
+    let q = q
+        .chunks_exact(NQ)
+        .map(|c| {
+            let mut a = [0.0; NQ];
+            a.copy_from_slice(c);
+            a
+        })
+        .collect();
+    Ok(IkSolutions { q, solved, error })
 }

@@ -573,6 +573,31 @@ impl<B: TaskBackend> Planner<'_, B> {
         }))
     }
 
+    /// Follows Cartesian transfer targets with the object attached; `Ok(false)` when IK, the orientation
+    /// condition or a collision rules this route out (another route may still work).
+    fn try_transfer(
+        &mut self,
+        sub: &str,
+        targets: &[Isometry3<f64>],
+        tcp_from_object: &Isometry3<f64>,
+        upright_tolerance_rad: Option<f64>,
+        gripper: GripperCommand,
+    ) -> Result<bool, PlanFailure> {
+        let Ok(path) = self.follow(sub, "transfer", targets) else {
+            return Ok(false);
+        };
+        if let Some(t) = upright_tolerance_rad {
+            if !self.upright_ok(sub, &path, tcp_from_object, t)? {
+                return Ok(false);
+            }
+        }
+        if !self.path_free(sub, "transfer", &path, None)? {
+            return Ok(false);
+        }
+        self.push(sub, SegmentKind::Transfer, path, gripper, None);
+        Ok(true)
+    }
+
     fn transport(&mut self, step: &TransportStep, rng: &mut ChaCha8Rng) -> Result<(), PlanFailure> {
         let sub = step.subtask.as_str();
         let o = &self.options;
@@ -621,17 +646,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         }
         targets.extend(cartesian_line(&from, &preplace, 0.02, 0.1));
         let tol = step.upright_tolerance_rad;
-        let mut transferred = false;
-        if let Ok(path) = self.follow(sub, "transfer", &targets) {
-            let upright = match tol {
-                Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
-                None => true,
-            };
-            if upright && self.path_free(sub, "transfer", &path, None)? {
-                self.push(sub, SegmentKind::Transfer, path, closed, None);
-                transferred = true;
-            }
-        }
+        let mut transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
         if !transferred {
             // Up, over and down: raise to a safe height, move above the pre-place pose, descend.
             let safe_z = lift.translation.z.max(preplace.translation.z) + 0.10;
@@ -646,16 +661,7 @@ impl<B: TaskBackend> Planner<'_, B> {
             let mut targets = cartesian_line(&lift, &up, 0.02, 0.1);
             targets.extend(cartesian_line(&up, &over, 0.02, 0.1));
             targets.extend(cartesian_line(&over, &preplace, 0.02, 0.1));
-            if let Ok(path) = self.follow(sub, "transfer", &targets) {
-                let upright = match tol {
-                    Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
-                    None => true,
-                };
-                if upright && self.path_free(sub, "transfer", &path, None)? {
-                    self.push(sub, SegmentKind::Transfer, path, closed, None);
-                    transferred = true;
-                }
-            }
+            transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
         }
         if !transferred {
             let q_goal = self.goal_q(sub, "transfer", &preplace)?;
