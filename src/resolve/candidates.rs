@@ -920,7 +920,8 @@ fn transport(
         ));
     };
     let world = WorldGeometry::new(index, current);
-    let obstacles = world.grasp_obstacles(&[object]);
+    let object_box = world.entity_aabb(object);
+    let obstacles = world.grasp_obstacles(&[object], object_box.as_ref());
     let contact = contact_constraint(index, object, &alt.part);
     // The approach rules: all of the alternative's (guided), or one drawn uniformly (guidance off).
     let rules: Vec<&ApproachRule> = if let Some(k) = drawn_rule {
@@ -1002,7 +1003,6 @@ fn transport(
             dest,
             &world_from_object,
             &world,
-            &obstacles,
             &grasps,
             current,
             rng,
@@ -1133,7 +1133,6 @@ fn place_on(
     dest_entity: &str,
     world_from_object: &Isometry3<f64>,
     world: &WorldGeometry,
-    obstacles: &[crate::sampling::Obstacle],
     grasps: &[(Grasp, ApproachCone, &'static str)],
     current: &Layout,
     rng: &mut ChaCha8Rng,
@@ -1199,11 +1198,14 @@ fn place_on(
         height + reach,
         &near,
     );
+    let mut above = near;
+    above.max.z += height + reach;
+    let release_obstacles = world.grasp_obstacles(&[object], Some(&above));
     let release_filter = GraspFilter {
         gripper: ctx.gripper,
         contact: ContactConstraint::any(),
         cone: None,
-        obstacles,
+        obstacles: &release_obstacles,
         clearance_m: 0.0,
         check_pregrasp: true,
     };
@@ -1582,7 +1584,9 @@ fn articulate(
     let world = WorldGeometry::new(index, current);
     let mut except: Vec<&str> = vec![entity];
     except.extend(riding.keys().map(String::as_str));
-    let others = world.grasp_obstacles(&except);
+    let at = Point3::from(first.translation.vector);
+    let contact_box = crate::geometry::Aabb { min: at, max: at };
+    let others = world.grasp_obstacles(&except, Some(&contact_box));
     let width = 2.0 * fingers_m;
     let clear = GraspFilter {
         gripper: ctx.gripper,

@@ -320,8 +320,7 @@ pub fn select(
                     ));
                     continue;
                 }
-                (InteractionMode::GraspedArticulation, Some(h)) => {
-                    let _ = h;
+                (InteractionMode::GraspedArticulation, Some(_)) => {
                     vec![ApproachChoice {
                         rule: make_rule(KRule::SurfaceNormal, HANDLE_HALF_ANGLE_RAD, normal),
                         why: "against the handle's outward normal".into(),

@@ -27,6 +27,10 @@ pub struct Piece {
     pub mesh: TriMesh,
 }
 
+/// How far from a grasped object (or a release pose) the gripper's boxes can reach, metres: the hand
+/// behind the TCP plus the pre-grasp retreat, with margin.
+pub const GRIPPER_REACH_M: f64 = 0.35;
+
 /// The collision pieces of a layout.
 #[derive(Debug, Clone)]
 pub struct WorldGeometry {
@@ -128,11 +132,14 @@ impl WorldGeometry {
         f64::from(free) / f64::from(n * n)
     }
 
-    /// Grasp obstacles: every piece except those of `except` entities, as solid meshes.
-    pub fn grasp_obstacles(&self, except: &[&str]) -> Vec<Obstacle> {
+    /// Grasp obstacles: every piece except those of `except` entities, as solid meshes; with `near`, only
+    /// pieces within [`GRIPPER_REACH_M`] of that world box (the hand and its pre-grasp retreat cannot reach
+    /// farther).
+    pub fn grasp_obstacles(&self, except: &[&str], near: Option<&Aabb>) -> Vec<Obstacle> {
         self.pieces
             .iter()
             .filter(|p| !except.contains(&p.entity.as_str()))
+            .filter(|p| near.is_none_or(|b| p.aabb.overlaps(b, -GRIPPER_REACH_M)))
             .map(|p| {
                 Obstacle::Mesh(Arc::new(MeshObstacle::new(
                     &p.mesh,
