@@ -263,6 +263,35 @@ pub fn attempt_seed(seed: u64, i: usize) -> u64 {
 struct ObjectModel {
     sampler: AntipodalSampler,
     mesh: TriMesh,
+    /// The boxes of the object's collision pieces (object frame), for exact-ish placement overlap tests.
+    boxes: Vec<crate::geometry::Aabb>,
+}
+
+impl ObjectModel {
+    /// Whether the object at `world_from_object` meets any obstacle.
+    fn overlaps(
+        &self,
+        world_from_object: &Isometry3<f64>,
+        obstacles: &[crate::sampling::Obstacle],
+    ) -> bool {
+        self.boxes.iter().any(|b| {
+            let body = Obb::from_aabb(b).transformed(world_from_object);
+            obstacles.iter().any(|o| o.overlaps(&body))
+        })
+    }
+}
+
+fn piece_boxes(index: &SceneIndex, entity: &str, mesh: &TriMesh) -> Vec<crate::geometry::Aabb> {
+    let boxes: Vec<crate::geometry::Aabb> = index
+        .entity(entity)
+        .and_then(|e| e.asset.links.get(&e.asset.root_link))
+        .map(|l| l.collisions.iter().filter_map(|c| c.mesh.aabb()).collect())
+        .unwrap_or_default();
+    if boxes.is_empty() {
+        mesh.aabb().into_iter().collect()
+    } else {
+        boxes
+    }
 }
 
 fn object_mesh(index: &SceneIndex, entity: &str) -> Option<TriMesh> {
@@ -555,7 +584,15 @@ pub fn generate_candidates_with_clips(
         }
         if let Some(mesh) = object_mesh(index, &e) {
             if let Ok(sampler) = AntipodalSampler::new(&mesh, gripper, AntipodalParams::default()) {
-                models.insert(e, ObjectModel { sampler, mesh });
+                let boxes = piece_boxes(index, &e, &mesh);
+                models.insert(
+                    e,
+                    ObjectModel {
+                        sampler,
+                        mesh,
+                        boxes,
+                    },
+                );
             }
         }
     }
@@ -1218,6 +1255,7 @@ fn place_on(
             Some(r) => sample_on_disc(
                 &world_from_support,
                 r - pc.margin_m,
+                model,
                 &footprint,
                 &rule,
                 pc.max_height_m,
@@ -1231,8 +1269,7 @@ fn place_on(
                     let (p, s) = sampler.sample(&[], rng, 1);
                     stats.merge(&s);
                     let Some(p) = p else { continue };
-                    let body = sampler.placed_box(&p);
-                    if place_obstacles.iter().any(|o| o.overlaps(&body)) {
+                    if model.overlaps(&p.world_from_object, &place_obstacles) {
                         stats.accepted = stats.accepted.saturating_sub(1);
                         stats.reject(crate::sampling::RejectReason::Overlap);
                         continue;
@@ -1270,6 +1307,7 @@ fn place_on(
 fn sample_on_disc(
     world_from_surface: &Isometry3<f64>,
     radius: f64,
+    model: &ObjectModel,
     footprint: &Footprint,
     rule: &OrientationRule,
     max_height_m: Option<f64>,
@@ -1319,18 +1357,18 @@ fn sample_on_disc(
         let surface_from_rest =
             Isometry3::from_parts(nalgebra::Translation3::new(x, y, 0.002 - aabb.min.z), rot);
         let world_from_rest = world_from_surface * surface_from_rest;
-        let body = Obb::from_aabb(&aabb).transformed(&world_from_rest);
-        if obstacles.iter().any(|o| o.overlaps(&body)) {
+        let world_from_object = world_from_rest
+            * Isometry3::from_parts(
+                nalgebra::Translation3::identity(),
+                rule.surface_from_object_rest,
+            );
+        if model.overlaps(&world_from_object, obstacles) {
             stats.reject(RejectReason::Overlap);
             continue;
         }
         stats.accepted += 1;
         return Some(crate::sampling::Placement {
-            world_from_object: world_from_rest
-                * Isometry3::from_parts(
-                    nalgebra::Translation3::identity(),
-                    rule.surface_from_object_rest,
-                ),
+            world_from_object,
             yaw_rad: yaw,
             surface_xy_m: nalgebra::Point2::new(x, y),
         });

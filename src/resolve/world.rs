@@ -31,6 +31,9 @@ pub struct Piece {
 /// behind the TCP plus the pre-grasp retreat, with margin.
 pub const GRIPPER_REACH_M: f64 = 0.35;
 
+/// A piece whose bottom lies more than this above a support overhangs it (metres).
+pub const OVERHANG_MIN_M: f64 = 0.01;
+
 /// The collision pieces of a layout.
 #[derive(Debug, Clone)]
 pub struct WorldGeometry {
@@ -151,8 +154,8 @@ impl WorldGeometry {
     }
 
     /// Placement obstacles over a support at height `support_z`: every piece (except `except` entities)
-    /// that reaches above the support layer, as its exact mesh, with pieces wholly above the layer
-    /// extruded down to it as boxes (an overhang blocks the column below it, since the object must be
+    /// that reaches above the support layer, as its exact mesh, with pieces more than [`OVERHANG_MIN_M`]
+    /// above the support extruded down to it as boxes (an overhang blocks the column below it, since the object must be
     /// lowered in from above); limited to pieces within `reach_m` above the support and near the region
     /// `near` (a world box).
     pub fn placement_obstacles(
@@ -169,7 +172,9 @@ impl WorldGeometry {
             .filter(|p| p.aabb.max.z > layer && p.aabb.min.z <= support_z + reach_m)
             .filter(|p| xy_overlap(&p.aabb, near, -0.05))
             .map(|p| {
-                if p.aabb.min.z > layer {
+                // Things resting on the support (bottom within 1 cm of it) are tested exactly; only
+                // pieces higher up are overhangs.
+                if p.aabb.min.z > support_z + OVERHANG_MIN_M {
                     let mut b = p.aabb;
                     b.min = Point3::new(b.min.x, b.min.y, layer);
                     Obstacle::Box(Obb::from_aabb(&b))
