@@ -167,6 +167,16 @@ fn two_fruit_placement_yields_both_orders() {
         let order: Vec<&str> = c.request.steps.iter().map(Step::subtask).collect();
         assert_eq!(order.join(","), c.request.labels["order"]);
     }
+    // Both orders give candidates, including both fruits on one plate.
+    let r = run("two_fruit_placement", 20, 1, true, false);
+    let mut same_plate_orders = BTreeSet::new();
+    for (_, c) in r.candidates() {
+        let l = &c.request.labels;
+        if l["destination.place_banana"] == l["destination.place_orange"] {
+            same_plate_orders.insert(l["order"].clone());
+        }
+    }
+    assert_eq!(same_plate_orders.len(), 2, "{same_plate_orders:?}");
 }
 
 fn check_transport_grasps(r: &CandidateRun, min_candidates: usize) -> Vec<(f64, [f64; 3])> {
