@@ -1,6 +1,6 @@
 //! `knowdemo check` and `knowdemo schema` through the real binary: one crafted bad task folder per structural
 //! check (exit 2, errors naming file and JSON path), golden summaries of the five bundled tasks
-//! (regenerate with `KNOWDEMO_UPDATE_GOLDEN=1 cargo test --test check_cli`), and the schema.
+//! (regenerate with `scripts/update-golden`, which sets KNOWDEMO_UPDATE_GOLDEN=1), and the schema.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -193,7 +193,7 @@ fn bundled_tasks_match_their_golden_summaries() {
     assert!(
         mismatches.is_empty(),
         "check output differs from tests/golden/check for {mismatches:?}; if the change is intended, \
-         regenerate with KNOWDEMO_UPDATE_GOLDEN=1 cargo test --test check_cli"
+         regenerate with scripts/update-golden (KNOWDEMO_UPDATE_GOLDEN=1)"
     );
 }
 
@@ -244,4 +244,33 @@ fn schema_is_printed_from_the_types() {
     let track = knowdemo(&["schema", "--track"]);
     let track: serde_json::Value = serde_json::from_slice(&track.stdout).unwrap();
     assert_eq!(track["title"], "PoseTrackFile");
+}
+
+#[test]
+fn the_documented_example_is_the_bundled_file_and_its_check_output() {
+    let doc = std::fs::read_to_string(root().join("docs/knowledge-format.md")).unwrap();
+    let file = std::fs::read_to_string(root().join("models/tasks/close_microwave/knowledge.json"))
+        .unwrap();
+    assert!(
+        doc.contains(&file),
+        "docs/knowledge-format.md must embed models/tasks/close_microwave/knowledge.json verbatim"
+    );
+    let out = knowdemo(&["check", "models/tasks/close_microwave"]);
+    assert!(
+        doc.contains(String::from_utf8_lossy(&out.stdout).as_ref()),
+        "docs/knowledge-format.md must show the current `knowdemo check models/tasks/close_microwave` output; run scripts/update-golden"
+    );
+}
+
+#[test]
+fn check_accepts_a_knowledge_file_path() {
+    let out = knowdemo(&["check", "models/tasks/cup_in_drawer/knowledge.json"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout)
+        .contains("cup_into_drawer (place_cup_in_drawer): 217 samples"));
 }

@@ -10,7 +10,9 @@ use clap::{Parser, Subcommand};
 
 mod candidates;
 mod check;
+mod dataset;
 mod doctor;
+mod plan;
 mod scene;
 mod schema;
 
@@ -40,8 +42,12 @@ enum Command {
     Schema(schema::Args),
     /// Print a scene's index and an initial state x0; render it from the task camera.
     Scene(scene::Args),
+    /// Inspect a dataset directory: list episodes with their labels, select episodes by execution mode.
+    Dataset(dataset::Args),
     /// Resolve a task against its scene and generate candidates (Algorithm 1 up to planning).
     Candidates(candidates::Args),
+    /// Plan N sampled candidates completely; print complete-task plans / N, failures and time per stage.
+    Plan(plan::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -52,7 +58,9 @@ pub fn main() -> ExitCode {
         Command::Check(args) => check::run(args),
         Command::Schema(args) => schema::run(args),
         Command::Scene(args) => scene::run(args),
+        Command::Dataset(args) => dataset::run(args),
         Command::Candidates(args) => candidates::run(args),
+        Command::Plan(args) => plan::run(args),
     };
     match result {
         Ok(code) => code,

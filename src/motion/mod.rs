@@ -159,6 +159,13 @@ pub enum MotionError {
     BadExtent { extent: [f64; 3] },
     #[error("motion {motion:?}: {message}")]
     Link { motion: String, message: String },
+    /// An error about a motion reference of a knowledge file, placed at its JSON path.
+    #[error("{}: {path}: {error}", file.display())]
+    Reference {
+        file: PathBuf,
+        path: String,
+        error: Box<MotionError>,
+    },
 }
 
 fn at(position: &Option<(usize, usize)>) -> String {
@@ -658,21 +665,30 @@ pub fn load_task_motions(
         }
     }
     let mut clips = Vec::new();
+    let knowledge_file = task_dir.join(crate::knowledge::KNOWLEDGE_FILE);
+    let at = |i: usize, error: MotionError| MotionError::Reference {
+        file: knowledge_file.clone(),
+        path: format!("$.references.motions[{i}]"),
+        error: Box::new(error),
+    };
     if errors.is_empty() {
-        for m in &knowledge.references.motions {
+        for (i, m) in knowledge.references.motions.iter().enumerate() {
             let (Some(moving), Some(reference)) = (
                 tracks.iter().find(|t| t.id == m.moving),
                 tracks.iter().find(|t| t.id == m.relative_to),
             ) else {
-                errors.push(MotionError::Link {
-                    motion: m.id.clone(),
-                    message: "a track it names is missing".into(),
-                });
+                errors.push(at(
+                    i,
+                    MotionError::Link {
+                        motion: m.id.clone(),
+                        message: "a track it names is missing".into(),
+                    },
+                ));
                 continue;
             };
             match link_motion(m, moving, reference, rate_hz) {
                 Ok(c) => clips.push(c),
-                Err(e) => errors.push(e),
+                Err(e) => errors.push(at(i, e)),
             }
         }
     }
@@ -810,5 +826,103 @@ mod tests {
         let t = PoseTrack::from_json_str(&ok, Path::new("t.json")).unwrap();
         let q = t.camera_from_object.samples()[1].pose.rotation;
         assert!((q.into_inner().norm() - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn empty_tracks_and_bad_frames_are_rejected() {
+        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"world",
+"extent_m":[0.1,0.0,0.1],"samples":[]}"#;
+        let errors = PoseTrack::from_json_str(empty, Path::new("e.json")).unwrap_err();
+        let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
+        assert_eq!(text.len(), 3, "{text:?}");
+        assert!(text[0].contains("$.frame: poses must be in the `camera` frame"));
+        assert!(text[1].contains("$.extent_m: extent must be positive"));
+        assert!(text[2].contains("$.samples: the track has no samples"));
+        let malformed =
+            PoseTrack::from_json_str("{\"format\": 1}", Path::new("m.json")).unwrap_err();
+        assert!(
+            malformed[0].to_string().starts_with("m.json:1:"),
+            "{}",
+            malformed[0]
+        );
+    }
+
+    fn bundled(task: &str) -> (Vec<PoseTrack>, Vec<MotionClip>) {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("models/tasks")
+            .join(task);
+        let k = Knowledge::load(&dir.join("knowledge.json")).unwrap();
+        load_task_motions(&dir, &k, 30.0).unwrap()
+    }
+
+    #[test]
+    fn drawer_opening_retargets_to_a_larger_cabinet() {
+        let (_, clips) = bundled("drawer_storage");
+        let open = clips.iter().find(|c| c.id == "drawer_opening").unwrap();
+        let s = open.reference_from_object.samples();
+        let d = s.last().unwrap().pose.translation.vector - s[0].pose.translation.vector;
+        // The drawer slides 0.25 m toward the camera along the cabinet's -y axis, without turning.
+        assert!((d - Vector3::new(0.0, -0.25, 0.0)).norm() < 1e-4, "{d:?}");
+        let target = Vector3::new(0.5, 0.6, 0.5);
+        let r = open
+            .reference_from_object
+            .retargeted(&open.reference_extent_m, &target)
+            .unwrap();
+        let rs = r.samples();
+        let dr = rs.last().unwrap().pose.translation.vector - rs[0].pose.translation.vector;
+        assert!((dr.y + 0.25 * 0.6 / 0.4).abs() < 1e-4, "{dr:?}");
+    }
+
+    #[test]
+    fn bundled_tracks_are_smooth_and_human_scale() {
+        for task in [
+            "drawer_storage",
+            "two_fruit_placement",
+            "close_microwave",
+            "cup_in_drawer",
+            "cup_to_cabinet",
+        ] {
+            let (tracks, clips) = bundled(task);
+            assert!(!clips.is_empty(), "{task}");
+            for t in &tracks {
+                let s = t.camera_from_object.samples();
+                let z = s[0].pose.translation.vector.z;
+                assert!(
+                    (0.7..1.4).contains(&z),
+                    "{task}/{}: camera distance {z}",
+                    t.id
+                );
+                let mut peak_speed: f64 = 0.0;
+                let mut peak_accel: f64 = 0.0;
+                for w in s.windows(3) {
+                    let dt = w[1].t_s - w[0].t_s;
+                    let v0 = (w[1].pose.translation.vector - w[0].pose.translation.vector) / dt;
+                    let v1 = (w[2].pose.translation.vector - w[1].pose.translation.vector) / dt;
+                    peak_speed = peak_speed.max(v1.norm());
+                    peak_accel = peak_accel.max(((v1 - v0) / dt).norm());
+                }
+                assert!(
+                    peak_speed < 1.0,
+                    "{task}/{}: peak speed {peak_speed} m/s",
+                    t.id
+                );
+                assert!(
+                    peak_accel < 4.0,
+                    "{task}/{}: peak acceleration {peak_accel} m/s^2",
+                    t.id
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn motion_clips_outside_their_tracks_name_the_knowledge_path() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/tasks/drawer_storage");
+        let mut k = Knowledge::load(&dir.join("knowledge.json")).unwrap();
+        k.references.motions[1].end_s = 20.0;
+        let errors = load_task_motions(&dir, &k, 30.0).unwrap_err();
+        assert_eq!(errors.len(), 1);
+        let text = errors[0].to_string();
+        assert!(text.contains("drawer_storage/knowledge.json: $.references.motions[1]: motion \"banana_insertion\": the clip [4, 20] s is not covered by track \"banana\" [0, 16] s"), "{text}");
     }
 }

@@ -1117,6 +1117,9 @@ fn transport(
         lift_m: LIFT_M,
         withdraw_m,
         support,
+        // The knowledge's orientation conditions hold after placement (checked in simulation), not
+        // while carrying.
+        upright_tolerance_rad: None,
     };
     // The object now rests at the goal; on a moving link it rides along with later joint motion.
     current.world_from_entity.insert(object.to_string(), goal);
