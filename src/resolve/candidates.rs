@@ -1119,7 +1119,7 @@ fn transport(
         support,
         // The knowledge's orientation conditions hold after placement (checked in simulation), not
         // while carrying.
-        upright_tolerance_rad: None,
+        upright_tolerance_rad: pc.upright_tolerance_rad,
     };
     // The object now rests at the goal; on a moving link it rides along with later joint motion.
     current.world_from_entity.insert(object.to_string(), goal);
