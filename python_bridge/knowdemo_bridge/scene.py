@@ -248,9 +248,21 @@ class Built:
         return self.scene_graph.get_query_output_port().Eval(sg_context)
 
 
-def build(scene_path, layout: dict | None = None, robot: bool = False, renderer: bool = False, time_step: float = 1e-3) -> Built:
+def build(
+    scene_path,
+    layout: dict | None = None,
+    robot: bool = False,
+    renderer: bool = False,
+    time_step: float = 1e-3,
+    plant_config: dict | None = None,
+    before_finalize=None,
+) -> Built:
     """The diagram of the scene (present entities of ``layout``; all entities for the nominal layout), with
-    the Panda welded at the origin when ``robot``; a VTK renderer named ``vtk`` when ``renderer``."""
+    the Panda welded at the origin when ``robot``; a VTK renderer named ``vtk`` when ``renderer``.
+
+    ``plant_config`` overrides fields of the ``MultibodyPlantConfig`` (e.g. ``sap_near_rigid_threshold``);
+    ``before_finalize(plant, scene_graph, robot_instance, instances)`` runs just before ``plant.Finalize()``
+    (actuator gains, gravity per model instance, joint damping: what the contact simulation sets)."""
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
@@ -264,6 +276,8 @@ def build(scene_path, layout: dict | None = None, robot: bool = False, renderer:
     config = MultibodyPlantConfig(
         time_step=time_step, discrete_contact_approximation="sap", contact_model="hydroelastic_with_fallback", penetration_allowance=PENETRATION_ALLOWANCE_M
     )
+    for key, value in (plant_config or {}).items():
+        setattr(config, key, value)
     plant, scene_graph = AddMultibodyPlant(config, builder)
     if renderer:
         from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
@@ -291,6 +305,8 @@ def build(scene_path, layout: dict | None = None, robot: bool = False, renderer:
             X_LR = _pose(region.get("frame", {})) if region.get("frame") else RigidTransform()
             frames[f"{e.id}/{name}"] = plant.AddFrame(FixedOffsetFrame(f"part:{name}", link_frame, X_LR))
     robot_instance = _add_robot(plant, scene_graph, spec) if robot else None
+    if before_finalize is not None:
+        before_finalize(plant, scene_graph, robot_instance, instances)
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()

@@ -1,0 +1,342 @@
+"""Contact simulation of one timed plan in Drake (the paper's "Simulation Validation", Drake for Isaac Sim).
+
+The scene is :func:`knowdemo_bridge.scene.build` with the Panda (discrete SAP plant, hydroelastic with point
+fallback). The Panda is driven as a real Franka is: joint-space PD through the plant's built-in PD controllers
+(implicit in SAP) with gravity compensated (gravity disabled on the robot's model instance), tracking the
+trajectory's q/qd samples (linearly interpolated at the control period). The gripper follows its command:
+a width puts both fingers at ``width / 2`` with stiff gains; ``close`` squeezes with a bounded force
+(``grasp_force_n`` per finger, the desired position kept ``F / kp`` inside the measured one, so the PD
+pushes with ``F`` whatever the object's width). Articulated joints of the assets are free with damping
+(``joint_damping`` unless the asset sets more); objects are dynamic. Each call starts from ``x0``: the
+request's layout, the robot at the trajectory's first configuration.
+
+Recorded at ``rate_hz`` (default 10 Hz): time, arm q and qd, finger positions, ``world_from_tcp``, every
+entity's root pose and articulated joint positions, and the contacts since the previous frame aggregated per
+pair of geometries labelled ``model/body/geometry`` (``robot/...`` for the Panda; max normal force), optionally RGB images from a camera (base64 rgb8). After the trajectory
+the arm holds its last configuration for ``settle_s`` (default 1 s).
+
+A diverging simulation (NaN, a body flying off, a Drake exception) is ``status: "diverged"`` with its
+``reason``; the frames recorded so far are returned.
+
+JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``).
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+import time
+
+import numpy as np
+
+from . import scene as scene_mod
+
+ARM_KP = [4000.0, 4000.0, 4000.0, 3000.0, 1500.0, 1000.0, 600.0]
+ARM_KD = [160.0, 160.0, 140.0, 110.0, 50.0, 35.0, 20.0]
+FINGER_KP = 4e4
+FINGER_KD = 150.0
+#: Damping (N s/m or N m s/rad) given to articulated asset joints with less.
+JOINT_DAMPING = 2.0
+#: Speeds above this (m/s or rad/s) mean the simulation blew up.
+MAX_SPEED = 50.0
+#: Point-contact penetrations deeper than this (m) mean the simulation blew up.
+MAX_PENETRATION_M = 0.03
+TCP_FRAME = "panda_hand_tcp"
+#: Effort limits (N m, N) of actuators this module adds (the Panda's datasheet values).
+EFFORT_LIMITS = {**{f"panda_joint{i}": 87.0 for i in range(1, 5)}, **{f"panda_joint{i}": 12.0 for i in range(5, 8)}}
+EFFORT_LIMITS.update({"panda_finger_joint1": 100.0, "panda_finger_joint2": 100.0})
+
+_CACHE: dict = {}
+
+
+def _configure(joint_damping: float):
+    def configure(plant, scene_graph, robot, instances):
+        from pydrake.multibody.tree import PdControllerGains
+
+        plant.set_gravity_enabled(robot, False)
+        for i, name in enumerate(scene_mod.ARM_JOINTS):
+            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
+        for name in scene_mod.FINGER_JOINTS:
+            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=FINGER_KP, d=FINGER_KD))
+        for inst in instances.values():
+            for j in plant.GetJointIndices(inst):
+                joint = plant.get_joint(j)
+                if joint.num_velocities() == 1 and joint.type_name() in ("prismatic", "revolute"):
+                    if joint.default_damping() < joint_damping:
+                        joint.set_default_damping(joint_damping)
+
+    return configure
+
+
+def _actuator_of(plant, robot, joint_name: str):
+    joint = plant.GetJointByName(joint_name, robot)
+    if plant.HasJointActuatorNamed(f"{joint_name}_motor", robot):
+        return plant.GetJointActuatorByName(f"{joint_name}_motor", robot)
+    for a in plant.GetJointActuatorIndices(robot):
+        act = plant.get_joint_actuator(a)
+        if act.joint().index() == joint.index():
+            return act
+    # the URDF's transmissions were not parsed as actuators: add one with the joint's effort limit
+    limit = EFFORT_LIMITS.get(joint_name, 100.0)
+    return plant.AddJointActuator(f"{joint_name}_motor", joint, limit)
+
+
+class _Sim:
+    """A built plant kept across calls (same scene, present entities, renderer and step)."""
+
+    def __init__(self, request: dict):
+        time_step = float(request.get("time_step", 2e-3))
+        plant_config = {"sap_near_rigid_threshold": float(request.get("sap_near_rigid_threshold", 0.0))}
+        self.built = scene_mod.build(
+            request["scene"],
+            request.get("layout"),
+            robot=True,
+            renderer=bool(request.get("render", False)),
+            time_step=time_step,
+            plant_config=plant_config,
+            before_finalize=_configure(float(request.get("joint_damping", JOINT_DAMPING))),
+        )
+        b = self.built
+        plant = b.plant
+        self.time_step = time_step
+        self.default_context = b.context.Clone()
+        self.arm = [plant.GetJointByName(n, b.robot) for n in scene_mod.ARM_JOINTS]
+        self.fingers = [plant.GetJointByName(n, b.robot) for n in scene_mod.FINGER_JOINTS]
+        # desired-state layout of the robot instance's actuated joints (actuator order)
+        self.actuated = [int(plant.get_joint_actuator(a).joint().index()) for a in plant.GetJointActuatorIndices(b.robot)]
+        self.tcp = plant.GetFrameByName(TCP_FRAME, b.robot)
+        self.entity_joints = []
+        for eid, inst in sorted(b.instances.items()):
+            for j in plant.GetJointIndices(inst):
+                joint = plant.get_joint(j)
+                if joint.num_positions() == 1 and joint.type_name() in ("prismatic", "revolute"):
+                    self.entity_joints.append((f"{eid}/{joint.name()}", joint))
+        self.body_label = {}
+        robot_name = plant.GetModelInstanceName(b.robot)
+        for bi in range(plant.num_bodies()):
+            body = plant.get_body(_body_index(bi))
+            model = plant.GetModelInstanceName(body.model_instance())
+            if model == robot_name:
+                label = f"robot/{body.name()}"
+            elif model == "WorldModelInstance":
+                label = f"world/{body.name()}"
+            else:
+                label = f"{model.split('::')[0]}/{body.name()}"
+            self.body_label[int(bi)] = label
+        self.geometry_label = {}
+        inspector = b.scene_graph.model_inspector()
+        for gid in inspector.GetAllGeometryIds():
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            if body is not None:
+                name = inspector.GetName(gid).split("::")[-1]
+                self.geometry_label[gid] = f"{self.body_label[int(body.index())]}/{name}"
+
+
+def _body_index(i: int):
+    from pydrake.multibody.tree import BodyIndex
+
+    return BodyIndex(i)
+
+
+def _sim_for(request: dict) -> _Sim:
+    from pathlib import Path
+
+    path = Path(request["scene"]).resolve()
+    layout = request.get("layout") or {}
+    present = tuple(sorted((layout.get("world_from_entity") or {}).keys()))
+    key = (
+        str(path),
+        path.stat().st_mtime_ns,
+        present,
+        bool(request.get("render", False)),
+        float(request.get("time_step", 2e-3)),
+        float(request.get("sap_near_rigid_threshold", 0.0)),
+        float(request.get("joint_damping", JOINT_DAMPING)),
+    )
+    sim = _CACHE.get(key)
+    if sim is None:
+        if len(_CACHE) > 4:
+            _CACHE.clear()
+        sim = _Sim(request)
+        _CACHE[key] = sim
+    return sim
+
+
+def _interp(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:
+    if t <= times[0]:
+        return values[0]
+    if t >= times[-1]:
+        return values[-1]
+    k = int(np.searchsorted(times, t, side="right")) - 1
+    k = min(max(k, 0), len(times) - 2)
+    a = (t - times[k]) / max(times[k + 1] - times[k], 1e-12)
+    return (1 - a) * values[k] + a * values[k + 1]
+
+
+def _contacts(sim: _Sim, results, acc: dict) -> float:
+    """Adds this step's contacts to ``acc`` ((a, b) -> max normal force); returns the deepest point penetration."""
+    deepest = 0.0
+    labels = sim.geometry_label
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        pp = info.point_pair()
+        f = float(abs(np.dot(info.contact_force(), pp.nhat_BA_W)))
+        deepest = max(deepest, float(pp.depth))
+        a, b = labels.get(pp.id_A), labels.get(pp.id_B)
+        if a is not None and b is not None:
+            _add(acc, a, b, f)
+    for i in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        a = labels.get(surface.id_M())
+        b = labels.get(surface.id_N())
+        if a is None or b is None:
+            continue
+        F = info.F_Ac_W().translational()
+        n = surface.face_normal(0) if surface.num_faces() > 0 else F
+        nn = np.linalg.norm(n)
+        f = float(abs(np.dot(F, n / nn))) if nn > 0 else float(np.linalg.norm(F))
+        _add(acc, a, b, f)
+    return deepest
+
+
+def _add(acc: dict, a: str, b: str, f: float) -> None:
+    if a.split("/")[0] != "robot" and (b.split("/")[0] == "robot" or b < a):
+        a, b = b, a
+    key = (a, b)
+    acc[key] = max(acc.get(key, 0.0), f)
+
+
+def _matrix_list(X) -> list:
+    return [float(x) for x in X.GetAsMatrix4().reshape(-1)]
+
+
+def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None) -> None:
+    b = sim.built
+    plant, ctx = b.plant, b.plant_context
+    out["time_s"].append(float(t))
+    out["q"].append([float(j.get_angle(ctx)) for j in sim.arm])
+    out["qd"].append([float(j.get_angular_rate(ctx)) for j in sim.arm])
+    out["fingers_m"].append([float(j.get_translation(ctx)) for j in sim.fingers])
+    out["world_from_tcp"].append(_matrix_list(sim.tcp.CalcPoseInWorld(ctx)))
+    for eid, root in sorted(b.roots.items()):
+        out["entities"].setdefault(eid, []).append(_matrix_list(plant.EvalBodyPoseInWorld(ctx, root)))
+    for name, joint in sim.entity_joints:
+        out["joints"].setdefault(name, []).append(float(joint.GetOnePosition(ctx)))
+    out["contacts"].append([{"a": a, "b": b_, "max_normal_force_n": f} for (a, b_), f in sorted(acc.items())])
+    if camera is not None:
+        rgb = scene_mod.render_rgb(b, camera)
+        out["images"].append(base64.b64encode(np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()).decode("ascii"))
+
+
+def simulate(request: dict) -> dict:
+    """Simulates ``trajectory`` (``time_s``, ``q``, ``qd``, ``gripper_width_m``, ``gripper_close`` per sample)
+    from the layout; see the module docstring for the reply."""
+    from pydrake.systems.analysis import Simulator
+
+    wall0 = time.perf_counter()
+    traj = request["trajectory"]
+    times = np.asarray(traj["time_s"], float)
+    qs = np.asarray(traj["q"], float).reshape(-1, 7)
+    qds = np.asarray(traj["qd"], float).reshape(-1, 7)
+    widths = np.asarray(traj["gripper_width_m"], float)
+    closes = [bool(c) for c in traj["gripper_close"]]
+    if len(times) == 0 or not (len(times) == len(qs) == len(qds) == len(widths) == len(closes)):
+        raise ValueError("trajectory: time_s, q, qd, gripper_width_m and gripper_close must be equally long and non-empty")
+    rate = float(request.get("rate_hz", 10.0))
+    settle = float(request.get("settle_s", 1.0))
+    force = float(request.get("grasp_force_n", 50.0))
+    control_dt = float(request.get("control_dt", 4e-3))
+    sim = _sim_for(request)
+    b = sim.built
+    plant = b.plant
+    # x0: a fresh context at the layout, the robot at the trajectory's start
+    b.context.SetTimeStateAndParametersFrom(sim.default_context)
+    scene_mod.set_layout(b, request.get("layout") or scene_mod.nominal_layout(b.spec))
+    ctx = b.plant_context
+    for j, q in zip(sim.arm, qs[0]):
+        j.set_angle(ctx, float(q))
+    w0 = 0.0 if closes[0] else min(max(widths[0], 0.0), 0.08)
+    for j in sim.fingers:
+        j.set_translation(ctx, w0 / 2)
+    camera = None
+    if request.get("render"):
+        camera = request.get("camera") or scene_mod.camera_from_spec(b.spec)
+    out = {k: [] for k in ("time_s", "q", "qd", "fingers_m", "world_from_tcp", "contacts", "images")}
+    out["entities"], out["joints"] = {}, {}
+    port = plant.get_desired_state_input_port(b.robot)
+    n_act = len(sim.actuated)
+    arm_slot = [sim.actuated.index(int(j.index())) for j in sim.arm]
+    finger_slot = [sim.actuated.index(int(j.index())) for j in sim.fingers]
+    xd = np.zeros(2 * n_act)
+
+    def set_desired(t: float) -> None:
+        tt = min(t, times[-1])
+        q = _interp(times, qs, tt)
+        qd = _interp(times, qds, tt) if t < times[-1] else np.zeros(7)
+        k = min(int(np.searchsorted(times, tt, side="right")) - 1, len(times) - 1)
+        k = max(k, 0)
+        for i, s in enumerate(arm_slot):
+            xd[s], xd[n_act + s] = q[i], qd[i]
+        for j, s in zip(sim.fingers, finger_slot):
+            if closes[k]:
+                xd[s] = float(j.get_translation(ctx)) - force / FINGER_KP
+            else:
+                xd[s] = min(max(widths[k], 0.0), 0.08) / 2
+            xd[n_act + s] = 0.0
+        port.FixValue(ctx, xd)
+
+    simulator = Simulator(b.diagram, b.context)
+    set_desired(0.0)
+    simulator.Initialize()
+    end = float(times[-1] - times[0]) + settle
+    t0 = float(times[0])
+    times = times - t0
+    frame_dt = 1.0 / rate
+    next_frame = 0.0
+    acc: dict = {}
+    status, reason = "ok", None
+    t = 0.0
+    steps = 0
+    try:
+        while True:
+            if t >= next_frame - 1e-9:
+                _record(sim, out, t, acc, camera)
+                acc = {}
+                next_frame += frame_dt
+            if t >= end - 1e-9:
+                break
+            set_desired(t)
+            t = min(t + control_dt, end)
+            simulator.AdvanceTo(t)
+            steps += 1
+            v = plant.GetVelocities(ctx)
+            qpos = plant.GetPositions(ctx)
+            if not (np.all(np.isfinite(v)) and np.all(np.isfinite(qpos))):
+                status, reason = "diverged", f"non-finite state at t = {t:.3f} s"
+                break
+            vmax = float(np.max(np.abs(v))) if len(v) else 0.0
+            if vmax > MAX_SPEED:
+                status, reason = "diverged", f"speed {vmax:.1f} exceeds {MAX_SPEED} at t = {t:.3f} s"
+                break
+            deepest = _contacts(sim, plant.get_contact_results_output_port().Eval(ctx), acc)
+            if deepest > MAX_PENETRATION_M:
+                status, reason = "diverged", f"penetration {deepest * 1000:.1f} mm at t = {t:.3f} s"
+                break
+    except RuntimeError as e:  # Drake's solver or geometry failures
+        status, reason = "diverged", f"drake: {str(e).splitlines()[0] if str(e) else type(e).__name__}"
+    wall = time.perf_counter() - wall0
+    out.update(
+        {
+            "status": status,
+            "reason": reason,
+            "sim_time_s": float(t),
+            "wall_time_s": float(wall),
+            "rate_hz": rate,
+            "time_step": sim.time_step,
+            "image_width": int(camera["width"]) if camera else 0,
+            "image_height": int(camera["height"]) if camera else 0,
+            "control_steps": steps,
+        }
+    )
+    return out
