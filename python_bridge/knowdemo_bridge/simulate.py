@@ -4,9 +4,12 @@ The scene is :func:`knowdemo_bridge.scene.build` with the Panda (discrete SAP pl
 fallback). The Panda is driven as a real Franka is: joint-space PD through the plant's built-in PD controllers
 (implicit in SAP) with gravity compensated (gravity disabled on the robot's model instance), tracking the
 trajectory's q/qd samples (linearly interpolated at the control period). The gripper follows its command:
-a width puts both fingers at ``width / 2`` with stiff gains; ``close`` squeezes with a bounded force
-(``grasp_force_n`` per finger, the desired position kept ``F / kp`` inside the measured one, so the PD
-pushes with ``F`` whatever the object's width). Articulated joints of the assets are free with damping
+a width puts both fingers at ``width / 2`` with stiff gains; ``close`` starts a force grasp that squeezes
+with a bounded force (``grasp_force_n`` per finger, the desired position kept ``F / kp`` inside the
+measured one, so the PD pushes with ``F`` whatever the object's width). As on a Franka, the grasp lasts
+through later width commands narrower than the fingers' opening (the planner's "hold at grasp width") and
+ends with a wider one (release); each frame records whether the grasp is on (``grasping``).
+Articulated joints of the assets are free with damping
 (``joint_damping`` unless the asset sets more); objects are dynamic. Each call starts from ``x0``: the
 request's layout, the robot at the trajectory's first configuration.
 
@@ -42,6 +45,10 @@ MAX_SPEED = 50.0
 #: Point-contact penetrations deeper than this (m) mean the simulation blew up.
 MAX_PENETRATION_M = 0.03
 TCP_FRAME = "panda_hand_tcp"
+#: Speed of each finger under position commands, m/s (0.1 m/s of width: the Franka Hand's maximum).
+FINGER_SPEED_M_S = 0.05
+#: A width command wider than the fingers' opening by more than this (m) ends a force grasp.
+GRASP_RELEASE_MARGIN_M = 1e-3
 #: Effort limits (N m, N) of actuators this module adds (the Panda's datasheet values).
 EFFORT_LIMITS = {**{f"panda_joint{i}": 87.0 for i in range(1, 5)}, **{f"panda_joint{i}": 12.0 for i in range(5, 8)}}
 EFFORT_LIMITS.update({"panda_finger_joint1": 100.0, "panda_finger_joint2": 100.0})
@@ -262,13 +269,16 @@ def simulate(request: dict) -> dict:
     camera = None
     if request.get("render"):
         camera = request.get("camera") or scene_mod.camera_from_spec(b.spec)
-    out = {k: [] for k in ("time_s", "q", "qd", "fingers_m", "world_from_tcp", "contacts", "images")}
+    out = {k: [] for k in ("time_s", "q", "qd", "fingers_m", "world_from_tcp", "contacts", "images", "grasping")}
     out["entities"], out["joints"] = {}, {}
     port = plant.get_desired_state_input_port(b.robot)
     n_act = len(sim.actuated)
     arm_slot = [sim.actuated.index(int(j.index())) for j in sim.arm]
     finger_slot = [sim.actuated.index(int(j.index())) for j in sim.fingers]
     xd = np.zeros(2 * n_act)
+
+    grip = {"grasping": False}
+    finger_cmd = [w0 / 2, w0 / 2]
 
     def set_desired(t: float) -> None:
         tt = min(t, times[-1])
@@ -278,12 +288,24 @@ def simulate(request: dict) -> dict:
         k = max(k, 0)
         for i, s in enumerate(arm_slot):
             xd[s], xd[n_act + s] = q[i], qd[i]
-        for j, s in zip(sim.fingers, finger_slot):
-            if closes[k]:
-                xd[s] = float(j.get_translation(ctx)) - force / FINGER_KP
+        measured = sum(float(j.get_translation(ctx)) for j in sim.fingers)
+        target = min(max(widths[k], 0.0), 0.08)
+        # A Franka-style grasp: `close` starts a force grasp; it lasts through width commands narrower than
+        # the fingers' opening (the object is in the way) and ends with a wider command (open, release).
+        if closes[k]:
+            grip["grasping"] = True
+        elif grip["grasping"] and target > measured + GRASP_RELEASE_MARGIN_M:
+            grip["grasping"] = False
+        for i, (j, s) in enumerate(zip(sim.fingers, finger_slot)):
+            now = float(j.get_translation(ctx))
+            if grip["grasping"]:
+                xd[s], xd[n_act + s] = now - force / FINGER_KP, 0.0
+                finger_cmd[i] = now
             else:
-                xd[s] = min(max(widths[k], 0.0), 0.08) / 2
-            xd[n_act + s] = 0.0
+                # position moves at the gripper's speed (a Franka opens at up to 0.1 m/s in width)
+                step = float(np.clip(target / 2 - finger_cmd[i], -FINGER_SPEED_M_S * control_dt, FINGER_SPEED_M_S * control_dt))
+                finger_cmd[i] += step
+                xd[s], xd[n_act + s] = finger_cmd[i], step / control_dt
         port.FixValue(ctx, xd)
 
     simulator = Simulator(b.diagram, b.context)
@@ -302,6 +324,7 @@ def simulate(request: dict) -> dict:
         while True:
             if t >= next_frame - 1e-9:
                 _record(sim, out, t, acc, camera)
+                out["grasping"].append(bool(grip["grasping"]))
                 acc = {}
                 next_frame += frame_dt
             if t >= end - 1e-9:

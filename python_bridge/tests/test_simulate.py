@@ -1,0 +1,67 @@
+"""The contact simulation call on short synthetic trajectories (the full plan is simulated by the Rust
+integration test tests/validate_sim.rs)."""
+
+import base64
+import math
+
+import numpy as np
+import pytest
+
+from knowdemo_bridge import scene, simulate
+
+
+SCENE = str(scene.PROJECT_ROOT / "models" / "tasks" / "cup_in_drawer" / "scene.json")
+HOME = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
+
+
+def hold(duration=0.3, close_from=None, q=HOME):
+    times = list(np.arange(0.0, duration + 1e-9, 0.01))
+    return {
+        "time_s": times,
+        "q": [list(q)] * len(times),
+        "qd": [[0.0] * 7] * len(times),
+        "gripper_width_m": [0.08] * len(times),
+        "gripper_close": [close_from is not None and t >= close_from for t in times],
+    }
+
+
+pytestmark = pytest.mark.skipif(not scene.robot_available(), reason="the prepared Panda is missing (scripts/setup)")
+
+
+def test_holding_home_records_frames_and_leaves_the_scene_at_rest():
+    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.3), "settle_s": 0.2, "rate_hz": 10})
+    assert out["status"] == "ok", out["reason"]
+    assert len(out["time_s"]) == 6  # 0.0 .. 0.5 s at 10 Hz
+    q = np.array(out["q"])
+    assert np.abs(q - np.array(HOME)).max() < 0.01  # PD holds the arm
+    cup = np.array(out["entities"]["cup"]).reshape(-1, 4, 4)
+    assert np.linalg.norm(cup[-1][:3, 3] - cup[0][:3, 3]) < 0.002
+    assert "cabinet/drawer_joint" in out["joints"]
+    assert np.allclose(out["fingers_m"][-1], [0.04, 0.04], atol=1e-3)
+
+
+def test_close_squeezes_the_fingers_shut_with_nothing_between():
+    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
+    assert out["status"] == "ok", out["reason"]
+    assert out["grasping"][-1]
+    assert max(out["fingers_m"][-1]) < 0.005
+
+
+def test_a_non_finite_command_is_a_divergence_status_not_an_exception():
+    traj = hold(0.2)
+    traj["q"] = [[float("nan")] * 7] * len(traj["time_s"])
+    out = simulate.simulate({"scene": SCENE, "trajectory": traj, "settle_s": 0.0})
+    assert out["status"] == "diverged"
+    assert out["reason"]
+
+
+def test_images_cross_as_base64_rgb8_of_the_camera_size():
+    cam = scene.camera_from_spec(scene.load_scene(SCENE))
+    cam.update(width=32, height=24, fx=30.0, fy=30.0, cx=16.0, cy=12.0)
+    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.1), "settle_s": 0.0, "render": True, "camera": cam})
+    assert out["status"] == "ok", out["reason"]
+    assert (out["image_width"], out["image_height"]) == (32, 24)
+    assert len(out["images"]) == len(out["time_s"])
+    img = np.frombuffer(base64.b64decode(out["images"][0]), dtype=np.uint8)
+    assert img.size == 32 * 24 * 3
+    assert img.std() > 0  # not a blank image
