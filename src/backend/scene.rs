@@ -16,6 +16,13 @@ use crate::scene::{pose_from_row_major, Layout, SceneIndex};
 /// a VTK render concurrent with another Drake call crashed the process (SIGSEGV) in tests.
 static DRAKE_SCENE: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// Holds the one-at-a-time lock of the Drake scene calls (the contact simulation takes it too).
+pub(crate) fn drake_lock() -> std::sync::MutexGuard<'static, ()> {
+    DRAKE_SCENE
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn call(name: &'static str, function: &str, req: &Value) -> Result<Value, SceneBackendError> {
     let bridge = Bridge::get()?;
     let _one_at_a_time = DRAKE_SCENE

@@ -1,1 +1,23 @@
-//! Simulation requests, subtask predicate monitors and execution-label verification.
+//! Simulation validation (the paper's "Simulation Validation", with Drake in place of Isaac Sim): a timed
+//! plan is simulated with contact ([`rollout`], through [`crate::backend::simulation`]), subtask predicate
+//! monitors decide acceptance ([`monitor`]), execution labels are verified against the contacts
+//! ([`labels`]), and an accepted rollout becomes a dataset episode ([`episode`]).
+
+pub mod episode;
+pub mod labels;
+pub mod monitor;
+pub mod rollout;
+
+pub use episode::{episode_from_rollout, EpisodeContext};
+pub use labels::verify_labels;
+pub use monitor::{
+    conditions_from_request, evaluate, goal_conditions, Check, Condition, Goal, MonitorOptions,
+    PredicateFailure, Verdict, FINAL_GOAL,
+};
+pub use rollout::{
+    square_camera, Contact, GeometryRef, Rollout, RolloutFrame, SimStatus, SimulationOptions,
+    SimulationRequest,
+};
+
+#[cfg(test)]
+mod tests;

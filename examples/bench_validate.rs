@@ -1,0 +1,124 @@
+//! Benchmark of the simulation validation: plans the Cup-in-Drawer candidate of tests/plan_task.rs once,
+//! then simulates it in Drake (SAP, 2 ms step, joint PD) without images and with 224x224 RGB images at
+//! 10 Hz, and prints the real-time factor (simulated / wall seconds), rollouts per minute and, for images,
+//! the JSON transfer overhead (the call's wall time minus the simulation's own). Asserts nothing about speed.
+//!
+//! Run: `scripts/bench-validate [rollouts=2]` (or `cargo run --release --example bench_validate -- [n]`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use knowdemo::backend::planning::DrakeTaskBackend;
+use knowdemo::backend::simulation::simulate;
+use knowdemo::plan::limits::JointLimits;
+use knowdemo::plan::request::{PlanRequest, Step, TransportStep};
+use knowdemo::plan::task::{plan_task, tcp_rotation, TaskPlanOptions, HOME};
+use knowdemo::scene::SceneIndex;
+use knowdemo::validate::{
+    conditions_from_request, evaluate, square_camera, MonitorOptions, SimulationRequest,
+};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn cup_in_drawer_request() -> PlanRequest {
+    let scene =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_in_drawer/scene.json");
+    let index = SceneIndex::load(&scene).expect("scene loads");
+    let layout = index.nominal_layout().clone();
+    let cup = layout.world_from_entity["cup"];
+    // Rim grasp from above on the cup's -y wall: fingers close across the wall (along y).
+    let down =
+        tcp_rotation(&Vector3::new(0.0, 0.0, -1.0), &Vector3::y()).expect("cup-in-drawer scene");
+    let rim = cup.translation.vector + Vector3::new(0.0, -0.033, 0.085 - 0.012);
+    let world_from_tcp = Isometry3::from_parts(Translation3::from(rim), down);
+    let object_from_gripper = cup.inverse() * world_from_tcp;
+    let bottom = index
+        .world_from_part(&layout, "cabinet", "drawer_bottom")
+        .expect("cup-in-drawer scene");
+    let goal = Isometry3::from_parts(
+        // The front of the drawer (towards the robot), clear of the cabinet body above the drawer's back.
+        Translation3::from(bottom.translation.vector + Vector3::new(-0.07, 0.0, 0.001)),
+        UnitQuaternion::identity(),
+    );
+    PlanRequest {
+        task: "cup_in_drawer".into(),
+        candidate: 0,
+        scene,
+        layout: layout.to_json(),
+        start_q: HOME,
+        steps: vec![Step::Transport(TransportStep {
+            subtask: "cup_into_drawer".into(),
+            object: "cup".into(),
+            object_from_gripper,
+            grasp_width_m: 0.004,
+            world_from_object_start: cup,
+            world_from_object_waypoints: vec![],
+            world_from_object_goal: goal,
+            lift_m: 0.12,
+            withdraw_m: 0.12,
+            support: vec!["cabinet".into()],
+            upright_tolerance_rad: Some(0.5),
+        })],
+        labels: Default::default(),
+    }
+}
+
+fn main() {
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(2)
+        .max(1);
+    let mut backend = DrakeTaskBackend::start().expect("bridge");
+    let request = cup_in_drawer_request();
+    let index = SceneIndex::load(&request.scene).expect("scene loads");
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let plan = plan_task(
+        &mut backend,
+        &request,
+        &JointLimits::panda(),
+        &TaskPlanOptions::default(),
+        &mut rng,
+    )
+    .expect("the cup-in-drawer candidate plans");
+    let conditions = conditions_from_request(&request);
+    println!(
+        "trajectory {:.2} s + 1.0 s settling, {n} rollout(s) per setting, 2 ms SAP step, 10 Hz recording",
+        plan.trajectory.duration_s()
+    );
+    for render in [false, true] {
+        let mut sim = SimulationRequest::new(
+            request.scene.clone(),
+            request.layout.clone(),
+            plan.trajectory.clone(),
+        );
+        sim.render = render;
+        sim.camera = render.then(|| square_camera(&index.camera, 224));
+        // warm-up: builds (and caches) the plant for this setting
+        let warm = Instant::now();
+        let _ = simulate(&sim).expect("simulation runs");
+        let warm_s = warm.elapsed().as_secs_f64();
+        let (mut sim_s, mut wall_s, mut python_s, mut accepted) = (0.0, 0.0, 0.0, 0);
+        for _ in 0..n {
+            let t = Instant::now();
+            let rollout = simulate(&sim).expect("simulation runs");
+            wall_s += t.elapsed().as_secs_f64();
+            sim_s += rollout.sim_time_s;
+            python_s += rollout.wall_time_s;
+            if evaluate(&index, &rollout, &conditions, &MonitorOptions::default()).accepted {
+                accepted += 1;
+            }
+        }
+        println!(
+            "{:<22} real-time factor {:.2}, {:.2} rollouts/min, {:.2} s per rollout (first call {:.2} s), \
+             JSON transfer {:.3} s per rollout, {accepted}/{n} accepted",
+            if render { "render 224x224 10 Hz:" } else { "no rendering:" },
+            sim_s / wall_s,
+            60.0 * n as f64 / wall_s,
+            wall_s / n as f64,
+            warm_s,
+            (wall_s - python_s) / n as f64,
+        );
+    }
+}

@@ -1,0 +1,231 @@
+//! The contact simulation through the bridge (`knowdemo_bridge.simulate.simulate`, a JSON call): a
+//! [`SimulationRequest`] out, a [`Rollout`] back. Poses cross as row-major 4x4 lists in the world frame,
+//! images as base64 rgb8. A diverging simulation is a [`SimStatus::Diverged`] rollout, not an error.
+
+use std::collections::BTreeMap;
+
+use knowdemo_ffi::{Bridge, BridgeError};
+use serde::Deserialize;
+use serde_json::json;
+
+use crate::dataset::RgbImage;
+use crate::plan::trajectory::{GripperCommand, JointTrajectory, SegmentKind};
+use crate::scene::pose_from_row_major;
+use crate::validate::rollout::{
+    Contact, GeometryRef, Rollout, RolloutFrame, SimStatus, SimulationRequest,
+};
+
+/// Errors of the simulation call: the bridge failed (bad request, Python fault) or the reply is malformed.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulationBackendError {
+    #[error(transparent)]
+    Bridge(#[from] BridgeError),
+    #[error("simulate: unexpected reply: {0}")]
+    Reply(String),
+    #[error("simulate: the trajectory is empty")]
+    EmptyTrajectory,
+}
+
+#[derive(Deserialize)]
+struct RawContact {
+    a: String,
+    b: String,
+    max_normal_force_n: f64,
+}
+
+#[derive(Deserialize)]
+struct Reply {
+    status: String,
+    reason: Option<String>,
+    sim_time_s: f64,
+    wall_time_s: f64,
+    rate_hz: f64,
+    time_step: f64,
+    image_width: u32,
+    image_height: u32,
+    time_s: Vec<f64>,
+    q: Vec<[f64; 7]>,
+    qd: Vec<[f64; 7]>,
+    fingers_m: Vec<[f64; 2]>,
+    world_from_tcp: Vec<Vec<f64>>,
+    entities: BTreeMap<String, Vec<Vec<f64>>>,
+    joints: BTreeMap<String, Vec<f64>>,
+    contacts: Vec<Vec<RawContact>>,
+    images: Vec<String>,
+    grasping: Vec<bool>,
+}
+
+fn trajectory_json(t: &JointTrajectory) -> serde_json::Value {
+    json!({
+        "time_s": t.samples.iter().map(|s| s.time_s).collect::<Vec<_>>(),
+        "q": t.samples.iter().map(|s| s.q.to_vec()).collect::<Vec<_>>(),
+        "qd": t.samples.iter().map(|s| s.qd.to_vec()).collect::<Vec<_>>(),
+        "gripper_width_m": t.samples.iter().map(|s| s.gripper.width_m()).collect::<Vec<_>>(),
+        "gripper_close": t
+            .samples
+            .iter()
+            .map(|s| matches!(s.gripper, GripperCommand::Close))
+            .collect::<Vec<_>>(),
+    })
+}
+
+/// The request as the bridge reads it.
+pub fn request_json(request: &SimulationRequest) -> serde_json::Value {
+    let scene = std::fs::canonicalize(&request.scene).unwrap_or_else(|_| request.scene.clone());
+    let o = &request.options;
+    let mut v = json!({
+        "scene": scene.to_string_lossy(),
+        "layout": request.layout,
+        "trajectory": trajectory_json(&request.trajectory),
+        "rate_hz": request.rate_hz,
+        "render": request.render,
+        "time_step": o.time_step_s,
+        "control_dt": o.control_dt_s,
+        "settle_s": o.settle_s,
+        "grasp_force_n": o.grasp_force_n,
+    });
+    if let Some(camera) = &request.camera {
+        v["camera"] = camera.to_json();
+    }
+    v
+}
+
+fn pose(v: &[f64], what: &str) -> Result<nalgebra::Isometry3<f64>, SimulationBackendError> {
+    pose_from_row_major(v)
+        .ok_or_else(|| SimulationBackendError::Reply(format!("{what} is not a 4x4 pose")))
+}
+
+/// The trajectory sample at or last before `t` (relative to the first sample).
+fn command_at(t: &JointTrajectory, time_s: f64) -> (GripperCommand, Option<SegmentKind>) {
+    let t0 = t.samples.first().map(|s| s.time_s).unwrap_or(0.0);
+    let end = t.samples.last().map(|s| s.time_s - t0).unwrap_or(0.0);
+    let k = t
+        .samples
+        .partition_point(|s| s.time_s - t0 <= time_s + 1e-9)
+        .saturating_sub(1);
+    match t.samples.get(k) {
+        Some(s) => (
+            s.gripper,
+            if time_s > end + 1e-9 { None } else { s.segment },
+        ),
+        None => (GripperCommand::Open, None),
+    }
+}
+
+/// Simulates the request's trajectory in Drake (SAP) and records it.
+///
+/// Errors: [`SimulationBackendError::EmptyTrajectory`]; the bridge's errors (a missing scene file, a Python
+/// fault); a malformed reply. A diverged simulation is `Ok` with [`SimStatus::Diverged`].
+pub fn simulate(request: &SimulationRequest) -> Result<Rollout, SimulationBackendError> {
+    if request.trajectory.is_empty() {
+        return Err(SimulationBackendError::EmptyTrajectory);
+    }
+    let bridge = Bridge::get()?;
+    let reply = {
+        let _one_at_a_time = super::scene::drake_lock();
+        knowdemo_ffi::json::call(
+            bridge,
+            "simulate.simulate",
+            "simulate",
+            "simulate",
+            &request_json(request),
+        )?
+    };
+    let r: Reply =
+        serde_json::from_value(reply).map_err(|e| SimulationBackendError::Reply(e.to_string()))?;
+    let n = r.time_s.len();
+    if r.q.len() != n || r.qd.len() != n || r.fingers_m.len() != n || r.contacts.len() != n {
+        return Err(SimulationBackendError::Reply(format!(
+            "streams of unequal length (time_s has {n})"
+        )));
+    }
+    let mut frames = Vec::with_capacity(n);
+    for (k, contacts) in r.contacts.into_iter().enumerate() {
+        let (Some(&time_s), Some(&q), Some(&qd), Some(&fingers), Some(tcp)) = (
+            r.time_s.get(k),
+            r.q.get(k),
+            r.qd.get(k),
+            r.fingers_m.get(k),
+            r.world_from_tcp.get(k),
+        ) else {
+            return Err(SimulationBackendError::Reply(format!("frame {k} missing")));
+        };
+        let mut world_from_entity = BTreeMap::new();
+        for (id, poses) in &r.entities {
+            let Some(m) = poses.get(k) else {
+                return Err(SimulationBackendError::Reply(format!(
+                    "entities.{id}[{k}] missing"
+                )));
+            };
+            world_from_entity.insert(id.clone(), pose(m, &format!("entities.{id}[{k}]"))?);
+        }
+        let mut joint_positions: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+        for (name, values) in &r.joints {
+            let (Some((entity, joint)), Some(&q)) = (name.split_once('/'), values.get(k)) else {
+                return Err(SimulationBackendError::Reply(format!("joints.{name}[{k}]")));
+            };
+            joint_positions
+                .entry(entity.to_string())
+                .or_default()
+                .insert(joint.to_string(), q);
+        }
+        let contacts = contacts
+            .into_iter()
+            .map(
+                |c| match (GeometryRef::parse(&c.a), GeometryRef::parse(&c.b)) {
+                    (Some(a), Some(b)) => Ok(Contact {
+                        a,
+                        b,
+                        max_normal_force_n: c.max_normal_force_n,
+                    }),
+                    _ => Err(SimulationBackendError::Reply(format!(
+                        "contacts[{k}]: {} / {} are not model/link/geometry",
+                        c.a, c.b
+                    ))),
+                },
+            )
+            .collect::<Result<Vec<_>, _>>()?;
+        let image = match r.images.get(k) {
+            None => None,
+            Some(text) => {
+                let data = crate::dataset::base64::decode(text)
+                    .ok_or_else(|| SimulationBackendError::Reply(format!("images[{k}]")))?;
+                Some(RgbImage {
+                    width: r.image_width,
+                    height: r.image_height,
+                    data,
+                })
+            }
+        };
+        let (gripper, segment) = command_at(&request.trajectory, time_s);
+        frames.push(RolloutFrame {
+            time_s,
+            q,
+            qd,
+            finger_positions_m: fingers,
+            gripper,
+            grasping: r.grasping.get(k).copied().unwrap_or(false),
+            segment,
+            world_from_tcp: pose(tcp, &format!("world_from_tcp[{k}]"))?,
+            world_from_entity,
+            joint_positions,
+            contacts,
+            image,
+        });
+    }
+    let status = match r.status.as_str() {
+        "ok" => SimStatus::Completed,
+        _ => SimStatus::Diverged {
+            reason: r.reason.unwrap_or_else(|| r.status.clone()),
+        },
+    };
+    Ok(Rollout {
+        status,
+        rate_hz: r.rate_hz,
+        time_step_s: r.time_step,
+        sim_time_s: r.sim_time_s,
+        wall_time_s: r.wall_time_s,
+        trajectory_end_s: request.trajectory.duration_s(),
+        frames,
+    })
+}

@@ -1,0 +1,121 @@
+//! Verification of execution labels against a rollout's contacts: the labelled target entity was touched,
+//! the labelled contact part was touched (a handle grasp touched the handle), a surface push touched the
+//! part and not the handle, and the subtasks' first contacts come in the labelled order.
+
+use crate::dataset::ExecutionLabels;
+use crate::scene::SceneIndex;
+
+use super::monitor::PredicateFailure;
+use super::rollout::{Contact, Rollout};
+
+/// Whether a robot contact is with `entity`'s `part` (its collision pieces; a part without named pieces is
+/// its whole link).
+pub fn touches_part(index: &SceneIndex, contact: &Contact, entity: &str, part: &str) -> bool {
+    if !contact.a.is_robot() || contact.b.model != entity {
+        return false;
+    }
+    let Ok(p) = index.part(entity, part) else {
+        return false;
+    };
+    if contact.b.link != p.part.link {
+        return false;
+    }
+    if p.part.collisions.is_empty() {
+        return true;
+    }
+    let Some(link) = p.entity.asset.links.get(&p.part.link) else {
+        return false;
+    };
+    p.part
+        .collisions
+        .iter()
+        .filter_map(|k| link.collisions.get(*k))
+        .any(|c| c.name == contact.b.geometry)
+}
+
+fn first_touch(
+    index: &SceneIndex,
+    rollout: &Rollout,
+    entity: &str,
+    part: Option<&str>,
+) -> Option<f64> {
+    rollout
+        .frames
+        .iter()
+        .find(|f| {
+            f.contacts.iter().any(|c| match part {
+                Some(p) => touches_part(index, c, entity, p),
+                None => c.a.is_robot() && c.b.model == entity,
+            })
+        })
+        .map(|f| f.time_s)
+}
+
+/// Checks each subtask label against the rollout; an empty list means the labels are verified.
+pub fn verify_labels(
+    index: &SceneIndex,
+    labels: &ExecutionLabels,
+    rollout: &Rollout,
+) -> Vec<PredicateFailure> {
+    let mut failures = Vec::new();
+    let mut fail = |subtask: &str, predicate: &str, detail: String| {
+        failures.push(PredicateFailure {
+            subtask: subtask.to_string(),
+            predicate: predicate.to_string(),
+            detail,
+        })
+    };
+    let mut previous: Option<(String, f64)> = None;
+    for label in &labels.subtasks {
+        let Some(entity) = label.target_entities.first() else {
+            fail(&label.subtask, "label_target", "no target entity".into());
+            continue;
+        };
+        let Some(t_entity) = first_touch(index, rollout, entity, None) else {
+            fail(
+                &label.subtask,
+                "label_target",
+                format!("the robot never touched {entity}"),
+            );
+            continue;
+        };
+        let has_part = index.part(entity, &label.contact_part).is_ok();
+        let t_part = if has_part {
+            first_touch(index, rollout, entity, Some(&label.contact_part))
+        } else {
+            None
+        };
+        if has_part && t_part.is_none() {
+            fail(
+                &label.subtask,
+                "label_contact_part",
+                format!("the robot never touched {entity}/{}", label.contact_part),
+            );
+        }
+        if label.interaction_mode == "surface_push" && label.contact_part != "handle" {
+            if let Some(t) = index
+                .part(entity, "handle")
+                .ok()
+                .and_then(|_| first_touch(index, rollout, entity, Some("handle")))
+            {
+                fail(
+                    &label.subtask,
+                    "label_interaction_mode",
+                    format!("a surface push touched {entity}/handle at t = {t:.2} s"),
+                );
+            }
+        }
+        let t = t_part.unwrap_or(t_entity);
+        if let Some((prev, t_prev)) = &previous {
+            if t + 1e-9 < *t_prev {
+                fail(
+                    &label.subtask,
+                    "label_subtask_order",
+                    format!("first contact at t = {t:.2} s, before {prev}'s at {t_prev:.2} s"),
+                );
+            }
+        }
+        previous = Some((label.subtask.clone(), t));
+    }
+    failures
+}

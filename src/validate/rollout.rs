@@ -1,0 +1,220 @@
+//! Simulation requests and their results as plain data: a [`SimulationRequest`] (scene, layout, timed
+//! trajectory, recording rate, render flag) goes to the contact simulation
+//! ([`crate::backend::simulation::simulate`]); a [`Rollout`] comes back with frames at the recording rate.
+//!
+//! Frames: every pose is `world_from_<thing>` in the world frame `W` (the robot base `panda_link0`); metres,
+//! radians, seconds, newtons.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Point3};
+
+use crate::dataset::RgbImage;
+use crate::plan::trajectory::{GripperCommand, JointTrajectory, SegmentKind};
+use crate::scene::Camera;
+
+/// Physics and control settings of one simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulationOptions {
+    /// The discrete plant's step (SAP), s: 1e-3 or 2e-3.
+    pub time_step_s: f64,
+    /// The control period at which the desired joint state is updated, s.
+    pub control_dt_s: f64,
+    /// How long the arm holds its last configuration after the trajectory, s (placement stability).
+    pub settle_s: f64,
+    /// The squeeze force of each finger while the gripper command is `Close`, N.
+    pub grasp_force_n: f64,
+}
+
+impl Default for SimulationOptions {
+    fn default() -> Self {
+        SimulationOptions {
+            time_step_s: 2e-3,
+            control_dt_s: 4e-3,
+            settle_s: 1.0,
+            grasp_force_n: 50.0,
+        }
+    }
+}
+
+/// One simulation: the scene file, the initial state x0 (`Layout::to_json`), the timed plan, the recording.
+#[derive(Debug, Clone)]
+pub struct SimulationRequest {
+    pub scene: PathBuf,
+    /// The layout in the `Layout::to_json` form (as in `PlanRequest::layout`).
+    pub layout: serde_json::Value,
+    pub trajectory: JointTrajectory,
+    /// Recording rate (frames per second), the dataset rate (default 10 Hz).
+    pub rate_hz: f64,
+    /// Render an RGB image per frame from `camera`.
+    pub render: bool,
+    /// The camera to render from (`None`: the scene file's camera at its own size).
+    pub camera: Option<Camera>,
+    pub options: SimulationOptions,
+}
+
+impl SimulationRequest {
+    /// A request at 10 Hz without images and with default physics.
+    pub fn new(
+        scene: PathBuf,
+        layout: serde_json::Value,
+        trajectory: JointTrajectory,
+    ) -> SimulationRequest {
+        SimulationRequest {
+            scene,
+            layout,
+            trajectory,
+            rate_hz: 10.0,
+            render: false,
+            camera: None,
+            options: SimulationOptions::default(),
+        }
+    }
+}
+
+/// The scene camera rendered at `size` x `size` pixels: the focal length is scaled so that the wider image
+/// side keeps its field of view (the other side sees more); the principal point is centred.
+pub fn square_camera(camera: &Camera, size: u32) -> Camera {
+    let scale = f64::from(size) / f64::from(camera.width.max(camera.height).max(1));
+    Camera {
+        name: camera.name.clone(),
+        width: size,
+        height: size,
+        fx: camera.fx * scale,
+        fy: camera.fy * scale,
+        cx: f64::from(size) / 2.0,
+        cy: f64::from(size) / 2.0,
+        world_from_camera: camera.world_from_camera,
+    }
+}
+
+/// How a simulation ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimStatus {
+    /// The trajectory and the settling time were simulated.
+    Completed,
+    /// The simulation diverged (non-finite state, a body flying off, deep penetration, a Drake failure);
+    /// the frames up to then are kept.
+    Diverged { reason: String },
+}
+
+/// A collision geometry in a contact: `model` is `robot` for the Panda, an entity id, or `world`.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct GeometryRef {
+    pub model: String,
+    /// The link (Drake body) name.
+    pub link: String,
+    /// The collision geometry's name (the URDF `<collision name>`).
+    pub geometry: String,
+}
+
+impl GeometryRef {
+    /// Parses `model/link/geometry` (the geometry name may contain `/`); `None` when fewer parts.
+    pub fn parse(label: &str) -> Option<GeometryRef> {
+        let mut it = label.splitn(3, '/');
+        let model = it.next()?.to_string();
+        let link = it.next()?.to_string();
+        let geometry = it.next().unwrap_or("").to_string();
+        Some(GeometryRef {
+            model,
+            link,
+            geometry,
+        })
+    }
+
+    /// Whether this is a geometry of the Panda.
+    pub fn is_robot(&self) -> bool {
+        self.model == "robot"
+    }
+}
+
+/// A pair of geometries in contact at some step since the previous frame, with the largest normal force.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    /// The robot's geometry when the robot is involved.
+    pub a: GeometryRef,
+    pub b: GeometryRef,
+    /// The largest normal force over the steps since the previous frame, N.
+    pub max_normal_force_n: f64,
+}
+
+/// The simulated state at one recording time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutFrame {
+    /// Time since the start of the trajectory, s.
+    pub time_s: f64,
+    /// Arm joint positions (rad) and velocities (rad/s), `panda_joint1..7`.
+    pub q: [f64; 7],
+    pub qd: [f64; 7],
+    /// Each finger's position (m, 0 = closed, 0.04 = open).
+    pub finger_positions_m: [f64; 2],
+    /// The command of the trajectory sample at (or last before) this time.
+    pub gripper: GripperCommand,
+    /// Whether the gripper's force grasp is on: from a `Close` command through narrower width commands
+    /// (the object in the way) until a wider command releases it.
+    pub grasping: bool,
+    /// The segment of that sample (`None` past the end of the trajectory).
+    pub segment: Option<SegmentKind>,
+    /// The TCP frame `panda_hand_tcp`.
+    pub world_from_tcp: Isometry3<f64>,
+    /// Every present entity's root link.
+    pub world_from_entity: BTreeMap<String, Isometry3<f64>>,
+    /// Articulated joint positions by entity, then joint (m or rad).
+    pub joint_positions: BTreeMap<String, BTreeMap<String, f64>>,
+    /// Contacts since the previous frame.
+    pub contacts: Vec<Contact>,
+    pub image: Option<RgbImage>,
+}
+
+impl RolloutFrame {
+    /// The distance between the fingers, m.
+    pub fn gripper_width_m(&self) -> f64 {
+        self.finger_positions_m[0] + self.finger_positions_m[1]
+    }
+
+    /// The TCP position.
+    pub fn tcp_point(&self) -> Point3<f64> {
+        Point3::from(self.world_from_tcp.translation.vector)
+    }
+
+    /// Whether the robot touched any geometry of `entity` (optionally only of `link`).
+    pub fn robot_touches(&self, entity: &str, link: Option<&str>) -> bool {
+        self.contacts
+            .iter()
+            .any(|c| c.a.is_robot() && c.b.model == entity && link.is_none_or(|l| c.b.link == l))
+    }
+}
+
+/// The result of one simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rollout {
+    pub status: SimStatus,
+    /// Recording rate, frames per second.
+    pub rate_hz: f64,
+    /// The plant's step, s.
+    pub time_step_s: f64,
+    /// Simulated time (trajectory plus settling, less when diverged), s.
+    pub sim_time_s: f64,
+    /// Wall-clock time of the simulation call (building the plant the first time included), s.
+    pub wall_time_s: f64,
+    /// When the trajectory ended (the settling phase follows), s.
+    pub trajectory_end_s: f64,
+    pub frames: Vec<RolloutFrame>,
+}
+
+impl Rollout {
+    /// Simulated seconds per wall-clock second.
+    pub fn real_time_factor(&self) -> f64 {
+        if self.wall_time_s > 0.0 {
+            self.sim_time_s / self.wall_time_s
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The last frame, if any.
+    pub fn last(&self) -> Option<&RolloutFrame> {
+        self.frames.last()
+    }
+}

@@ -1,0 +1,267 @@
+//! Unit tests of the monitors and label verification on synthetic rollouts over the Cup-in-Drawer scene.
+
+use std::path::PathBuf;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+
+use super::labels::verify_labels;
+use super::monitor::{
+    evaluate, goal_conditions, grasp_windows, joint_fraction, Check, Condition, Goal,
+    MonitorOptions,
+};
+use super::rollout::{Contact, GeometryRef, Rollout, RolloutFrame, SimStatus};
+use crate::dataset::{ExecutionLabels, SubtaskLabel};
+use crate::plan::trajectory::GripperCommand;
+use crate::scene::SceneIndex;
+
+fn index() -> SceneIndex {
+    let scene =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_in_drawer/scene.json");
+    SceneIndex::load(&scene).expect("scene loads")
+}
+
+fn at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::identity())
+}
+
+fn contact(model: &str, link: &str, geometry: &str) -> Contact {
+    Contact {
+        a: GeometryRef::parse("robot/panda_leftfinger/Box_3").expect("label"),
+        b: GeometryRef {
+            model: model.into(),
+            link: link.into(),
+            geometry: geometry.into(),
+        },
+        max_normal_force_n: 30.0,
+    }
+}
+
+/// 30 frames at 10 Hz: grasp on for frames 5..15, the cup carried with the TCP (plus `slip` m per frame
+/// along x while held), then left where it was released.
+fn rollout(index: &SceneIndex, slip: f64, touch_after_release: bool) -> Rollout {
+    let layout = index.nominal_layout();
+    let cup0 = layout.world_from_entity["cup"];
+    let mut frames = Vec::new();
+    let mut cup = cup0;
+    for k in 0..30usize {
+        let t = k as f64 * 0.1;
+        let grasping = (5..15).contains(&k);
+        let tcp = if k < 5 {
+            at(0.4, 0.0, 0.5)
+        } else if k < 15 {
+            cup0 * at(0.0, 0.0, 0.08) * at(0.0, 0.01 * (k - 5) as f64, 0.0)
+        } else {
+            at(0.4, 0.0, 0.6)
+        };
+        if grasping {
+            cup = tcp * at(0.0, 0.0, -0.08) * at(slip * (k - 5) as f64, 0.0, 0.0);
+        }
+        let mut contacts = Vec::new();
+        if grasping || (touch_after_release && k == 25) {
+            contacts.push(contact("cup", "cup", "cup_wall_1"));
+        }
+        let mut world_from_entity = layout.world_from_entity.clone();
+        world_from_entity.insert("cup".into(), cup);
+        frames.push(RolloutFrame {
+            time_s: t,
+            q: [0.0; 7],
+            qd: [0.0; 7],
+            finger_positions_m: if grasping { [0.002; 2] } else { [0.04; 2] },
+            gripper: if grasping {
+                GripperCommand::Close
+            } else {
+                GripperCommand::Open
+            },
+            grasping,
+            segment: None,
+            world_from_tcp: tcp,
+            world_from_entity,
+            joint_positions: layout.joint_positions.clone(),
+            contacts,
+            image: None,
+        });
+    }
+    Rollout {
+        status: SimStatus::Completed,
+        rate_hz: 10.0,
+        time_step_s: 2e-3,
+        sim_time_s: 2.9,
+        wall_time_s: 1.0,
+        trajectory_end_s: 1.9,
+        frames,
+    }
+}
+
+fn transport_conditions() -> Vec<Condition> {
+    vec![
+        Condition {
+            subtask: "move".into(),
+            check: Check::GraspHeld {
+                object: "cup".into(),
+                grasp: 0,
+            },
+        },
+        Condition {
+            subtask: "move".into(),
+            check: Check::ReleasedAfter {
+                object: "cup".into(),
+                grasp: 0,
+            },
+        },
+        Condition {
+            subtask: "move".into(),
+            check: Check::Withdrawn {
+                object: "cup".into(),
+            },
+        },
+    ]
+}
+
+fn predicates(index: &SceneIndex, r: &Rollout, c: &[Condition]) -> Vec<(String, String)> {
+    evaluate(index, r, c, &MonitorOptions::default())
+        .failures
+        .into_iter()
+        .map(|f| (f.subtask, f.predicate))
+        .collect()
+}
+
+#[test]
+fn grasp_windows_follow_the_grasp_flag() {
+    let index = index();
+    assert_eq!(grasp_windows(&rollout(&index, 0.0, false)), vec![(5, 15)]);
+}
+
+#[test]
+fn a_held_released_withdrawn_transport_passes() {
+    let index = index();
+    let r = rollout(&index, 0.0, false);
+    assert_eq!(
+        predicates(&index, &r, &transport_conditions()),
+        Vec::<(String, String)>::new()
+    );
+}
+
+#[test]
+fn slip_and_late_contact_fail_their_predicates() {
+    let index = index();
+    // 5 mm per frame relative to the TCP: 25 mm over the checked window
+    let r = rollout(&index, 0.005, false);
+    assert_eq!(
+        predicates(&index, &r, &transport_conditions()),
+        vec![("move".to_string(), "grasp_held".to_string())]
+    );
+    let r = rollout(&index, 0.0, true);
+    assert_eq!(
+        predicates(&index, &r, &transport_conditions()),
+        vec![("move".to_string(), "released".to_string())]
+    );
+}
+
+#[test]
+fn a_diverged_rollout_is_not_accepted() {
+    let index = index();
+    let mut r = rollout(&index, 0.0, false);
+    r.status = SimStatus::Diverged {
+        reason: "non-finite state".into(),
+    };
+    let v = evaluate(
+        &index,
+        &r,
+        &transport_conditions(),
+        &MonitorOptions::default(),
+    );
+    assert!(!v.accepted);
+    assert_eq!(v.counts().get("simulation/completed"), Some(&1));
+}
+
+#[test]
+fn goals_check_joint_state_support_and_clearance() {
+    let index = index();
+    let r = rollout(&index, 0.0, false);
+    let q = r.frames[0].joint_positions["cabinet"]["drawer_joint"];
+    let ok = goal_conditions(&[
+        Goal::JointState {
+            entity: "cabinet".into(),
+            joint: "drawer_joint".into(),
+            target: q,
+            tolerance: 0.01,
+        },
+        Goal::Released {
+            object: "cup".into(),
+        },
+        Goal::GripperClear {
+            entity: "cup".into(),
+            part: "body".into(),
+            distance_m: 0.03,
+        },
+    ]);
+    assert_eq!(predicates(&index, &r, &ok), Vec::<(String, String)>::new());
+    let bad = goal_conditions(&[
+        Goal::JointState {
+            entity: "cabinet".into(),
+            joint: "drawer_joint".into(),
+            target: q + 0.1,
+            tolerance: 0.01,
+        },
+        Goal::Contained {
+            object: "cup".into(),
+            entity: "cabinet".into(),
+            volume_part: "interior".into(),
+        },
+        Goal::GripperClear {
+            entity: "cup".into(),
+            part: "body".into(),
+            distance_m: 1.0,
+        },
+    ]);
+    assert_eq!(
+        predicates(&index, &r, &bad),
+        vec![
+            ("final_goal".to_string(), "joint_state".to_string()),
+            ("final_goal".to_string(), "contained".to_string()),
+            ("final_goal".to_string(), "gripper_clear".to_string()),
+        ]
+    );
+    let f = joint_fraction(&index, "cabinet", "drawer_joint", q).expect("limits");
+    assert!(f > 0.0 && f <= 1.0, "{f}");
+}
+
+#[test]
+fn a_push_touching_the_handle_is_not_a_panel_push() {
+    let index = index();
+    let mut r = rollout(&index, 0.0, false);
+    r.frames[3]
+        .contacts
+        .push(contact("cabinet", "drawer", "drawer_front"));
+    let label = |part: &str, mode: &str| ExecutionLabels {
+        subtasks: vec![SubtaskLabel {
+            subtask: "close".into(),
+            target_entities: vec!["cabinet".into()],
+            contact_part: part.into(),
+            interaction_mode: mode.into(),
+            grasp_strategy: None,
+        }],
+    };
+    assert!(verify_labels(&index, &label("front_panel", "surface_push"), &r).is_empty());
+    let failures = verify_labels(&index, &label("handle", "grasped_articulation"), &r);
+    assert_eq!(failures.len(), 1);
+    assert_eq!(failures[0].predicate, "label_contact_part");
+    r.frames[4]
+        .contacts
+        .push(contact("cabinet", "drawer", "handle_bar"));
+    let failures = verify_labels(&index, &label("front_panel", "surface_push"), &r);
+    assert_eq!(failures.len(), 1);
+    assert_eq!(failures[0].predicate, "label_interaction_mode");
+    assert!(verify_labels(&index, &label("handle", "grasped_articulation"), &r).is_empty());
+}
+
+#[test]
+fn geometry_labels_parse() {
+    let g = GeometryRef::parse("cabinet/drawer/handle_bar").expect("three parts");
+    assert_eq!(
+        (g.model.as_str(), g.link.as_str(), g.geometry.as_str()),
+        ("cabinet", "drawer", "handle_bar")
+    );
+    assert!(!g.is_robot());
+    assert!(GeometryRef::parse("robot").is_none());
+}
