@@ -1,6 +1,6 @@
 //! Benchmark of the simulation validation: plans the Cup-in-Drawer candidate of tests/plan_task.rs once,
 //! then simulates it in Drake (SAP, 2 ms step, joint PD) without images and with 224x224 RGB images at
-//! 10 Hz, and prints the real-time factor (simulated / wall seconds), rollouts per minute and, for images,
+//! 10 Hz (hydroelastic with point fallback, the default), and without images with point contact, and prints the real-time factor (simulated / wall seconds), rollouts per minute and, for images,
 //! the JSON transfer overhead (the call's wall time minus the simulation's own). Asserts nothing about speed.
 //!
 //! Run: `scripts/bench-validate [rollouts=2]` (or `cargo run --release --example bench_validate -- [n]`).
@@ -15,7 +15,8 @@ use knowdemo::plan::request::{PlanRequest, Step, TransportStep};
 use knowdemo::plan::task::{plan_task, tcp_rotation, TaskPlanOptions, HOME};
 use knowdemo::scene::SceneIndex;
 use knowdemo::validate::{
-    conditions_from_request, evaluate, square_camera, MonitorOptions, SimulationRequest,
+    conditions_from_request, evaluate, square_camera, ContactModel, MonitorOptions,
+    SimulationRequest,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -87,13 +88,18 @@ fn main() {
         "trajectory {:.2} s + 1.0 s settling, {n} rollout(s) per setting, 2 ms SAP step, 10 Hz recording",
         plan.trajectory.duration_s()
     );
-    for render in [false, true] {
+    for (render, contact_model) in [
+        (false, ContactModel::HydroelasticWithFallback),
+        (true, ContactModel::HydroelasticWithFallback),
+        (false, ContactModel::Point),
+    ] {
         let mut sim = SimulationRequest::new(
             request.scene.clone(),
             request.layout.clone(),
             plan.trajectory.clone(),
         );
         sim.render = render;
+        sim.options.contact_model = contact_model;
         sim.camera = render.then(|| square_camera(&index.camera, 224));
         // warm-up: builds (and caches) the plant for this setting
         let warm = Instant::now();
@@ -111,8 +117,9 @@ fn main() {
             }
         }
         println!(
-            "{:<22} real-time factor {:.2}, {:.2} rollouts/min, {:.2} s per rollout (first call {:.2} s), \
+            "{:<12} {:<22} real-time factor {:.2}, {:.2} rollouts/min, {:.2} s per rollout (first call {:.2} s), \
              JSON transfer {:.3} s per rollout, {accepted}/{n} accepted",
+            contact_model.as_str().split('_').next().unwrap_or("contact"),
             if render { "render 224x224 10 Hz:" } else { "no rendering:" },
             sim_s / wall_s,
             60.0 * n as f64 / wall_s,

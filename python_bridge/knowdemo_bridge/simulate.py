@@ -21,6 +21,11 @@ the arm holds its last configuration for ``settle_s`` (default 1 s).
 A diverging simulation (NaN, a body flying off, a Drake exception) is ``status: "diverged"`` with its
 ``reason``; the frames recorded so far are returned.
 
+Request keys besides the trajectory: ``scene``, ``layout``, ``rate_hz``, ``render``, ``camera``,
+``time_step`` (2e-3), ``control_dt`` (4e-3), ``settle_s``, ``grasp_force_n``, ``sap_near_rigid_threshold``
+(0), ``joint_damping``, ``contact_model`` (the scene builder's ``hydroelastic_with_fallback`` unless given,
+e.g. ``point``).
+
 JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``).
 """
 
@@ -94,6 +99,8 @@ class _Sim:
     def __init__(self, request: dict):
         time_step = float(request.get("time_step", 2e-3))
         plant_config = {"sap_near_rigid_threshold": float(request.get("sap_near_rigid_threshold", 0.0))}
+        if request.get("contact_model"):
+            plant_config["contact_model"] = str(request["contact_model"])
         self.built = scene_mod.build(
             request["scene"],
             request.get("layout"),
@@ -159,6 +166,7 @@ def _sim_for(request: dict) -> _Sim:
         float(request.get("time_step", 2e-3)),
         float(request.get("sap_near_rigid_threshold", 0.0)),
         float(request.get("joint_damping", JOINT_DAMPING)),
+        str(request.get("contact_model") or ""),
     )
     sim = _CACHE.get(key)
     if sim is None:

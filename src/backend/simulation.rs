@@ -24,6 +24,8 @@ pub enum SimulationBackendError {
     Reply(String),
     #[error("simulate: the trajectory is empty")]
     EmptyTrajectory,
+    #[error("simulate: {field} must be a positive finite number, got {value}")]
+    BadOption { field: &'static str, value: f64 },
 }
 
 #[derive(Deserialize)]
@@ -83,6 +85,7 @@ pub fn request_json(request: &SimulationRequest) -> serde_json::Value {
         "control_dt": o.control_dt_s,
         "settle_s": o.settle_s,
         "grasp_force_n": o.grasp_force_n,
+        "contact_model": o.contact_model.as_str(),
     });
     if let Some(camera) = &request.camera {
         v["camera"] = camera.to_json();
@@ -114,11 +117,30 @@ fn command_at(t: &JointTrajectory, time_s: f64) -> (GripperCommand, Option<Segme
 
 /// Simulates the request's trajectory in Drake (SAP) and records it.
 ///
-/// Errors: [`SimulationBackendError::EmptyTrajectory`]; the bridge's errors (a missing scene file, a Python
+/// Errors: [`SimulationBackendError::EmptyTrajectory`], [`SimulationBackendError::BadOption`] (a rate or
+/// step that is not positive, a negative settling time or force); the bridge's errors (a missing scene file, a Python
 /// fault); a malformed reply. A diverged simulation is `Ok` with [`SimStatus::Diverged`].
 pub fn simulate(request: &SimulationRequest) -> Result<Rollout, SimulationBackendError> {
     if request.trajectory.is_empty() {
         return Err(SimulationBackendError::EmptyTrajectory);
+    }
+    let o = &request.options;
+    for (field, value) in [
+        ("rate_hz", request.rate_hz),
+        ("options.time_step_s", o.time_step_s),
+        ("options.control_dt_s", o.control_dt_s),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(SimulationBackendError::BadOption { field, value });
+        }
+    }
+    for (field, value) in [
+        ("options.settle_s", o.settle_s),
+        ("options.grasp_force_n", o.grasp_force_n),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(SimulationBackendError::BadOption { field, value });
+        }
     }
     let bridge = Bridge::get()?;
     let reply = {
@@ -228,4 +250,70 @@ pub fn simulate(request: &SimulationRequest) -> Result<Rollout, SimulationBacken
         trajectory_end_s: request.trajectory.duration_s(),
         frames,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::trajectory::TrajectorySample;
+
+    fn request(rate_hz: f64) -> SimulationRequest {
+        let sample = TrajectorySample {
+            time_s: 0.0,
+            q: [0.0; 7],
+            qd: [0.0; 7],
+            qdd: [0.0; 7],
+            gripper: GripperCommand::Open,
+            segment: None,
+        };
+        let mut r = SimulationRequest::new(
+            "scene.json".into(),
+            serde_json::Value::Null,
+            JointTrajectory::new(vec![sample]),
+        );
+        r.rate_hz = rate_hz;
+        r
+    }
+
+    #[test]
+    fn bad_requests_fail_before_the_bridge() {
+        let mut empty = request(10.0);
+        empty.trajectory.samples.clear();
+        assert!(matches!(
+            simulate(&empty),
+            Err(SimulationBackendError::EmptyTrajectory)
+        ));
+        assert!(matches!(
+            simulate(&request(0.0)),
+            Err(SimulationBackendError::BadOption {
+                field: "rate_hz",
+                ..
+            })
+        ));
+        let mut r = request(10.0);
+        r.options.settle_s = -1.0;
+        assert!(matches!(
+            simulate(&r),
+            Err(SimulationBackendError::BadOption {
+                field: "options.settle_s",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn commands_are_looked_up_at_or_before_the_frame_time() {
+        let mut a = request(10.0).trajectory;
+        let mut b = a.samples[0].clone();
+        b.time_s = 0.5;
+        b.gripper = GripperCommand::Close;
+        b.segment = Some(SegmentKind::Hold);
+        a.samples.push(b);
+        assert_eq!(command_at(&a, 0.2).0, GripperCommand::Open);
+        assert_eq!(
+            command_at(&a, 0.5),
+            (GripperCommand::Close, Some(SegmentKind::Hold))
+        );
+        assert_eq!(command_at(&a, 1.5), (GripperCommand::Close, None));
+    }
 }

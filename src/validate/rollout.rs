@@ -14,6 +14,27 @@ use crate::dataset::RgbImage;
 use crate::plan::trajectory::{GripperCommand, JointTrajectory, SegmentKind};
 use crate::scene::Camera;
 
+/// Drake's contact model for the simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ContactModel {
+    /// The scene builder's model: hydroelastic where both geometries have hydroelastic properties (the
+    /// assets' objects and furniture), point contact otherwise (the Panda). Objects rest on flat faces.
+    #[default]
+    HydroelasticWithFallback,
+    /// Point contact everywhere: about twice as fast.
+    Point,
+}
+
+impl ContactModel {
+    /// Drake's `MultibodyPlantConfig.contact_model` string.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ContactModel::HydroelasticWithFallback => "hydroelastic_with_fallback",
+            ContactModel::Point => "point",
+        }
+    }
+}
+
 /// Physics and control settings of one simulation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulationOptions {
@@ -25,6 +46,7 @@ pub struct SimulationOptions {
     pub settle_s: f64,
     /// The squeeze force of each finger while the gripper command is `Close`, N.
     pub grasp_force_n: f64,
+    pub contact_model: ContactModel,
 }
 
 impl Default for SimulationOptions {
@@ -34,6 +56,7 @@ impl Default for SimulationOptions {
             control_dt_s: 4e-3,
             settle_s: 1.0,
             grasp_force_n: 50.0,
+            contact_model: ContactModel::default(),
         }
     }
 }
