@@ -11,58 +11,20 @@ use std::time::Instant;
 use knowdemo::backend::planning::DrakeTaskBackend;
 use knowdemo::backend::simulation::simulate;
 use knowdemo::plan::limits::JointLimits;
-use knowdemo::plan::request::{PlanRequest, Step, TransportStep};
-use knowdemo::plan::task::{plan_task, tcp_rotation, TaskPlanOptions, HOME};
+use knowdemo::plan::request::PlanRequest;
+use knowdemo::plan::task::{plan_task, TaskPlanOptions};
 use knowdemo::scene::SceneIndex;
 use knowdemo::validate::{
     conditions_from_request, evaluate, square_camera, ContactModel, MonitorOptions,
     SimulationRequest,
 };
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 fn cup_in_drawer_request() -> PlanRequest {
     let scene =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_in_drawer/scene.json");
-    let index = SceneIndex::load(&scene).expect("scene loads");
-    let layout = index.nominal_layout().clone();
-    let cup = layout.world_from_entity["cup"];
-    // Rim grasp from above on the cup's -y wall: fingers close across the wall (along y).
-    let down =
-        tcp_rotation(&Vector3::new(0.0, 0.0, -1.0), &Vector3::y()).expect("cup-in-drawer scene");
-    let rim = cup.translation.vector + Vector3::new(0.0, -0.033, 0.085 - 0.012);
-    let world_from_tcp = Isometry3::from_parts(Translation3::from(rim), down);
-    let object_from_gripper = cup.inverse() * world_from_tcp;
-    let bottom = index
-        .world_from_part(&layout, "cabinet", "drawer_bottom")
-        .expect("cup-in-drawer scene");
-    let goal = Isometry3::from_parts(
-        // The front of the drawer (towards the robot), clear of the cabinet body above the drawer's back.
-        Translation3::from(bottom.translation.vector + Vector3::new(-0.07, 0.0, 0.001)),
-        UnitQuaternion::identity(),
-    );
-    PlanRequest {
-        task: "cup_in_drawer".into(),
-        candidate: 0,
-        scene,
-        layout: layout.to_json(),
-        start_q: HOME,
-        steps: vec![Step::Transport(TransportStep {
-            subtask: "cup_into_drawer".into(),
-            object: "cup".into(),
-            object_from_gripper,
-            grasp_width_m: 0.004,
-            world_from_object_start: cup,
-            world_from_object_waypoints: vec![],
-            world_from_object_goal: goal,
-            lift_m: 0.12,
-            withdraw_m: 0.12,
-            support: vec!["cabinet".into()],
-            upright_tolerance_rad: Some(0.5),
-        })],
-        labels: Default::default(),
-    }
+    knowdemo::plan::reference::cup_in_drawer_rim_request(&scene).expect("the reference candidate")
 }
 
 fn main() {
