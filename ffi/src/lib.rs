@@ -324,27 +324,6 @@ impl Bridge {
         })
     }
 
-    /// Calls `knowdemo_bridge.<module>.<function>(*args)` through the choke point and hands the result to
-    /// `convert` with the GIL held.
-    pub fn call_function<A, R>(
-        &self,
-        name: &'static str,
-        module: &str,
-        function: &str,
-        args: impl for<'py> FnOnce(Python<'py>) -> PyResult<A>,
-        convert: impl for<'py> FnOnce(&Bound<'py, PyAny>) -> Result<R, CallError>,
-    ) -> Result<R, BridgeError>
-    where
-        A: for<'py> pyo3::call::PyCallArgs<'py>,
-    {
-        self.call(name, |py| {
-            let module = import_bridge_module(py, module)?;
-            let args = args(py)?;
-            let out = module.getattr(function)?.call1(args)?;
-            convert(&out)
-        })
-    }
-
     fn record(&self, name: &'static str, elapsed: Duration) {
         if let Ok(mut stats) = self.stats.lock() {
             let s = stats.entry(name).or_default();

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -14,24 +15,26 @@ from .robot import ARM_JOINTS, panda
 FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 
 
-def add_panda(plant, parser=None):
-    """Adds the prepared Panda to ``plant`` with ``panda_link0`` welded at the world origin; applies the
-    SRDF's disabled collision pairs once the plant has a SceneGraph. Returns the model instance."""
+def add_panda(plant, parser=None, urdf=None, base_link: str = "panda_link0"):
+    """Adds the prepared Panda (or ``urdf``) to ``plant`` with ``base_link`` welded at the world origin;
+    returns the model instance. Apply the SRDF's pairs with :func:`apply_disabled_pairs`."""
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
 
-    urdf = paths.require(paths.panda_urdf(), "the prepared Panda URDF")
+    urdf = paths.require(Path(urdf) if urdf else paths.panda_urdf(), "the prepared Panda URDF")
     parser = parser or Parser(plant)
     (instance,) = parser.AddModels(str(urdf))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", instance), RigidTransform())
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base_link, instance), RigidTransform())
     return instance
 
 
-def apply_disabled_pairs(plant, scene_graph, instance) -> int:
-    """Excludes collisions between the SRDF's disabled link pairs; returns how many pairs were applied."""
+def apply_disabled_pairs(plant, scene_graph, instance, pairs_file=None) -> int:
+    """Excludes collisions between the SRDF's disabled link pairs (``pairs_file``, default the prepared
+    Panda's); returns how many pairs were applied."""
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 
-    pairs = json.loads(paths.require(paths.panda_dir() / "disabled_pairs.json", "SRDF pairs").read_text())
+    pairs_file = Path(pairs_file) if pairs_file else paths.panda_dir() / "disabled_pairs.json"
+    pairs = json.loads(paths.require(pairs_file, "SRDF pairs").read_text())
     manager = scene_graph.collision_filter_manager()
     applied = 0
     for a, b in pairs:

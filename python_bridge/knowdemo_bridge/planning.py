@@ -106,6 +106,8 @@ _BY_SCENE: dict = {}
 def _build_world(spec, edge_step: float) -> int:
     from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
+    from . import scene as scene_mod
+
     from .drake_robot import add_panda, apply_disabled_pairs
 
     builder = RobotDiagramBuilder(time_step=0.0)
@@ -116,9 +118,7 @@ def _build_world(spec, edge_step: float) -> int:
     for e in spec.entities:
         (inst,) = parser.AddModels(str(e.urdf))
         plant.RenameModelInstance(inst, e.id)
-        bodies = [plant.get_body(b) for b in plant.GetBodyIndices(inst)]
-        children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(inst)}
-        (root,) = [b for b in bodies if b.index() not in children]
+        root = scene_mod.root_body(plant, inst)
         instances[e.id], roots[e.id] = inst, root
     robot = add_panda(plant, parser)
     apply_disabled_pairs(plant, scene_graph, robot)

@@ -176,25 +176,25 @@ def robot_available(spec: SceneSpec | None = None) -> bool:
 
 
 def _add_robot(plant, scene_graph, spec):
-    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.parsing import Parser
+    from .drake_robot import add_panda, apply_disabled_pairs
 
     urdf = robot_urdf(spec)
     if not urdf.is_file():
         raise FileNotFoundError(f"the prepared Panda URDF is missing: {urdf} (fix: run scripts/setup)")
-    (instance,) = Parser(plant).AddModels(str(urdf))
     base = (spec.robot or {}).get("base_link", "panda_link0")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base, instance), RigidTransform())
+    instance = add_panda(plant, urdf=urdf, base_link=base)
     pairs_file = urdf.parent / "disabled_pairs.json"
     if pairs_file.is_file():
-        manager = scene_graph.collision_filter_manager()
-        for a, b in json.loads(pairs_file.read_text()):
-            ga = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(a, instance))
-            gb = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(b, instance))
-            if ga and gb:
-                manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(ga), GeometrySet(gb)))
+        apply_disabled_pairs(plant, scene_graph, instance, pairs_file)
     return instance
+
+
+def root_body(plant, instance):
+    """The body of a model instance that is no joint's child (the asset's root link)."""
+    bodies = [plant.get_body(b) for b in plant.GetBodyIndices(instance)]
+    children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(instance)}
+    (root,) = [b for b in bodies if b.index() not in children]
+    return root
 
 
 #: Hydroelastic modulus (Pa) given to free-body geometry whose asset declares none.
@@ -288,9 +288,7 @@ def build(
         if e.id not in poses:
             continue
         (inst,) = Parser(plant, e.id).AddModels(str(e.urdf))
-        bodies = [plant.get_body(b) for b in plant.GetBodyIndices(inst)]
-        children = {plant.get_joint(j).child_body().index() for j in plant.GetJointIndices(inst)}
-        (root,) = [b for b in bodies if b.index() not in children]
+        root = root_body(plant, inst)
         if e.fixed:
             plant.WeldFrames(plant.world_frame(), root.body_frame(), _matrix(poses[e.id]))
         instances[e.id], roots[e.id] = inst, root
