@@ -8,6 +8,7 @@ pub mod backend;
 pub mod cli;
 pub mod dataset;
 pub mod fsutil;
+pub mod generate;
 pub mod geometry;
 pub mod knowledge;
 pub mod motion;

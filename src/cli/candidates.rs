@@ -41,6 +41,15 @@ pub(crate) fn load_run(
     task: &std::path::Path,
     config: &CandidateConfig,
 ) -> anyhow::Result<crate::resolve::CandidateRun> {
+    load_task_run(task, config).map(|(_, _, run)| run)
+}
+
+/// Loads a task folder's knowledge and scene (bad files are input errors naming the file and field) and
+/// runs the candidates.
+pub(crate) fn load_task_run(
+    task: &std::path::Path,
+    config: &CandidateConfig,
+) -> anyhow::Result<(Knowledge, SceneIndex, crate::resolve::CandidateRun)> {
     let kfile = task.join(KNOWLEDGE_FILE);
     let knowledge =
         Knowledge::load(&kfile).map_err(|e| anyhow::Error::new(InputError(e.to_string())))?;
@@ -50,13 +59,14 @@ pub(crate) fn load_run(
         | crate::scene::SceneError::Syntax { .. }
         | crate::scene::SceneError::Invalid { .. } => anyhow::Error::new(InputError(e.to_string())),
     })?;
-    generate_candidates(&knowledge, &index, config).map_err(|e| {
+    let run = generate_candidates(&knowledge, &index, config).map_err(|e| {
         anyhow::Error::new(InputError(format!(
             "{}: cannot resolve the task against {}:\n{e}",
             kfile.display(),
             sfile.display()
         )))
-    })
+    })?;
+    Ok((knowledge, index, run))
 }
 
 /// Loads the task, runs the candidates, prints them.

@@ -12,6 +12,7 @@ mod candidates;
 mod check;
 mod dataset;
 mod doctor;
+mod generate;
 mod plan;
 mod scene;
 mod schema;
@@ -48,6 +49,8 @@ enum Command {
     Candidates(candidates::Args),
     /// Plan N sampled candidates completely; print complete-task plans / N, failures and time per stage.
     Plan(plan::Args),
+    /// The main job: plan, simulate, verify and record demonstrations of a task as an MCAP dataset.
+    Generate(generate::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Dataset(args) => dataset::run(args),
         Command::Candidates(args) => candidates::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Generate(args) => generate::run(args),
     };
     match result {
         Ok(code) => code,

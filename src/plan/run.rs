@@ -165,6 +165,75 @@ pub fn write_summary(dir: &Path, summary: &PlanSummary) -> Result<(), ExportErro
     crate::fsutil::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))
 }
 
+/// Why one candidate has no complete plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanFailure {
+    /// `segment:reason` from the planner, or `check:limits` from the independent checker.
+    pub key: String,
+    pub detail: Option<String>,
+    /// The user pressed Ctrl-C: the run should stop.
+    pub interrupted: bool,
+}
+
+/// One candidate planned: the checked plan or why not, the wall time, the planner's time per stage and
+/// its collision evaluations.
+#[derive(Debug, Clone)]
+pub struct PlanAttempt {
+    pub result: Result<TaskPlan, PlanFailure>,
+    pub planning_s: f64,
+    pub time_s: BTreeMap<String, f64>,
+    pub checks: usize,
+}
+
+/// Plans one candidate with randomness derived from the run seed and the candidate index alone, then
+/// runs the independent limit checker on the timed trajectory (it has the last word).
+pub fn plan_one<B: TaskBackend>(
+    backend: &mut B,
+    request: &PlanRequest,
+    limits: &JointLimits,
+    options: &TaskPlanOptions,
+    seed: u64,
+) -> PlanAttempt {
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        seed ^ (request.candidate as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+    );
+    let t = Instant::now();
+    let result = plan_task(backend, request, limits, options, &mut rng);
+    let planning_s = t.elapsed().as_secs_f64();
+    match result {
+        Ok(plan) => {
+            let time_s = plan.time_s.clone();
+            let checks = plan.checks;
+            let report = check_trajectory(&plan.trajectory, limits, &CheckOptions::default());
+            let result = if report.is_ok() {
+                Ok(plan)
+            } else {
+                Err(PlanFailure {
+                    key: "check:limits".into(),
+                    detail: Some(report.to_string()),
+                    interrupted: false,
+                })
+            };
+            PlanAttempt {
+                result,
+                planning_s,
+                time_s,
+                checks,
+            }
+        }
+        Err(f) => PlanAttempt {
+            result: Err(PlanFailure {
+                key: f.key(),
+                detail: f.detail.clone(),
+                interrupted: f.reason == super::task::INTERRUPTED,
+            }),
+            planning_s,
+            time_s: BTreeMap::new(),
+            checks: 0,
+        },
+    }
+}
+
 /// How a run plans and where it writes.
 #[derive(Debug, Clone, Copy)]
 pub struct RunSettings<'a> {
@@ -213,69 +282,50 @@ pub fn plan_run<B: TaskBackend>(
                 });
             }
             RunItem::Plan(request) => {
-                // Each candidate's randomness comes from the run seed and its index alone.
-                let mut rng = ChaCha8Rng::seed_from_u64(
-                    seed ^ (request.candidate as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-                );
-                let t = Instant::now();
-                let result = plan_task(backend, request, limits, options, &mut rng);
-                let elapsed = t.elapsed().as_secs_f64();
-                planning_times.push(elapsed);
+                let attempt = plan_one(backend, request, limits, options, seed);
+                planning_times.push(attempt.planning_s);
                 let mut outcome = CandidateOutcome {
                     candidate: request.candidate,
                     failure: None,
                     detail: None,
-                    planning_s: elapsed,
+                    planning_s: attempt.planning_s,
                     trajectory: None,
                     duration_s: None,
                     labels: request.labels.clone(),
                 };
-                match result {
+                for (stage, s) in &attempt.time_s {
+                    *summary.time_s.entry(stage.clone()).or_default() += s;
+                }
+                summary.collision_checks += attempt.checks;
+                match attempt.result {
                     Ok(plan) => {
-                        // The independent checker has the last word before export.
-                        let report =
-                            check_trajectory(&plan.trajectory, limits, &CheckOptions::default());
-                        for (stage, s) in &plan.time_s {
-                            *summary.time_s.entry(stage.clone()).or_default() += s;
+                        summary.complete_plans += 1;
+                        outcome.duration_s = Some(plan.trajectory.duration_s());
+                        let p = PlannedCandidate {
+                            request: (**request).clone(),
+                            plan,
+                        };
+                        if let Some(dir) = out {
+                            let te = Instant::now();
+                            outcome.trajectory = Some(export_plan(backend, dir, &p)?);
+                            *summary.time_s.entry("export".into()).or_default() +=
+                                te.elapsed().as_secs_f64();
                         }
-                        summary.collision_checks += plan.checks;
-                        if report.is_ok() {
-                            summary.complete_plans += 1;
-                            outcome.duration_s = Some(plan.trajectory.duration_s());
-                            let p = PlannedCandidate {
-                                request: (**request).clone(),
-                                plan,
-                            };
-                            if let Some(dir) = out {
-                                let te = Instant::now();
-                                outcome.trajectory = Some(export_plan(backend, dir, &p)?);
-                                *summary.time_s.entry("export".into()).or_default() +=
-                                    te.elapsed().as_secs_f64();
-                            }
-                            planned.push(p);
-                        } else {
-                            outcome.failure = Some("check:limits".into());
-                            outcome.detail = Some(report.to_string());
-                            *summary.failures.entry("check:limits".into()).or_default() += 1;
-                        }
+                        planned.push(p);
+                        summary.outcomes.push(outcome);
                     }
                     Err(f) => {
-                        let key = f.key();
-                        let interrupted = f.reason == super::task::INTERRUPTED;
-                        *summary.failures.entry(key.clone()).or_default() += 1;
-                        outcome.failure = Some(key);
-                        outcome.detail = f.detail.clone();
+                        *summary.failures.entry(f.key.clone()).or_default() += 1;
+                        outcome.failure = Some(f.key);
+                        outcome.detail = f.detail;
                         summary.outcomes.push(outcome);
-                        if interrupted {
+                        if f.interrupted {
                             summary.interrupted = true;
                             summary.candidates = done + 1;
                             break;
                         }
-                        progress(done + 1, items.len(), summary.complete_plans);
-                        continue;
                     }
                 }
-                summary.outcomes.push(outcome);
             }
         }
         progress(done + 1, items.len(), summary.complete_plans);

@@ -2,7 +2,7 @@
 //! the labelled contact part was touched (a handle grasp touched the handle), a surface push touched the
 //! part and not the handle, and the subtasks' first contacts come in the labelled order.
 
-use crate::dataset::ExecutionLabels;
+use crate::dataset::{ExecutionLabels, SubtaskLabel};
 use crate::scene::SceneIndex;
 
 use super::monitor::PredicateFailure;
@@ -38,10 +38,12 @@ fn first_touch(
     rollout: &Rollout,
     entity: &str,
     part: Option<&str>,
+    after_s: f64,
 ) -> Option<f64> {
     rollout
         .frames
         .iter()
+        .filter(|f| f.time_s + 1e-9 >= after_s)
         .find(|f| {
             f.contacts.iter().any(|c| match part {
                 Some(p) => touches_part(index, c, entity, p),
@@ -71,17 +73,29 @@ pub fn verify_labels(
             fail(&label.subtask, "label_target", "no target entity".into());
             continue;
         };
-        let Some(t_entity) = first_touch(index, rollout, entity, None) else {
-            fail(
-                &label.subtask,
-                "label_target",
-                format!("the robot never touched {entity}"),
-            );
+        // A subtask's contact is looked for from the previous subtask's first contact on, so that two
+        // subtasks touching the same part (a handle opened, then closed) are told apart by time.
+        let after_s = previous.as_ref().map_or(f64::NEG_INFINITY, |(_, t)| *t);
+        let Some(t_entity) = first_touch(index, rollout, entity, None, after_s) else {
+            match (&previous, first_touch(index, rollout, entity, None, f64::NEG_INFINITY)) {
+                (Some((prev, t_prev)), Some(t)) => fail(
+                    &label.subtask,
+                    "label_subtask_order",
+                    format!(
+                        "the robot touched {entity} at t = {t:.2} s, only before {prev}'s first contact at {t_prev:.2} s"
+                    ),
+                ),
+                _ => fail(
+                    &label.subtask,
+                    "label_target",
+                    format!("the robot never touched {entity}"),
+                ),
+            }
             continue;
         };
         let has_part = index.part(entity, &label.contact_part).is_ok();
         let t_part = if has_part {
-            first_touch(index, rollout, entity, Some(&label.contact_part))
+            first_touch(index, rollout, entity, Some(&label.contact_part), after_s)
         } else {
             None
         };
@@ -96,7 +110,7 @@ pub fn verify_labels(
             if let Some(t) = index
                 .part(entity, "handle")
                 .ok()
-                .and_then(|_| first_touch(index, rollout, entity, Some("handle")))
+                .and_then(|_| first_touch(index, rollout, entity, Some("handle"), after_s))
             {
                 fail(
                     &label.subtask,
@@ -118,4 +132,56 @@ pub fn verify_labels(
         previous = Some((label.subtask.clone(), t));
     }
     failures
+}
+
+/// The execution labels a candidate claims, from its plan request: per step in execution order, the
+/// targets (a transport's object and destination entity, an articulation's entity), the contact part,
+/// interaction mode and grasp strategy of its `contact.<subtask>` label (`part/mode[/strategy]`, see
+/// `resolve::Alternative::label`). Steps without a contact label fall back to what the step itself says.
+pub fn labels_for_request(request: &crate::plan::request::PlanRequest) -> ExecutionLabels {
+    use crate::plan::request::{ArticulationMode, Step};
+    let subtasks = request
+        .steps
+        .iter()
+        .map(|step| {
+            let subtask = step.subtask().to_string();
+            let contact = request.labels.get(&format!("contact.{subtask}"));
+            let mut parts = contact.map(|c| c.split('/')).into_iter().flatten();
+            let (part, mode, strategy) = (parts.next(), parts.next(), parts.next());
+            let (targets, fallback_part, fallback_mode, fallback_strategy) = match step {
+                Step::Transport(t) => {
+                    let mut targets = vec![t.object.clone()];
+                    if let Some(d) = request.labels.get(&format!("destination.{subtask}")) {
+                        let entity = d.split('/').next().unwrap_or(d).to_string();
+                        if !targets.contains(&entity) {
+                            targets.push(entity);
+                        }
+                    }
+                    (targets, "body", "grasp_transport", Some("body"))
+                }
+                Step::Articulate(a) => match a.mode {
+                    ArticulationMode::Grasped => (
+                        vec![a.entity.clone()],
+                        "handle",
+                        "grasped_articulation",
+                        Some("handle"),
+                    ),
+                    ArticulationMode::Push => {
+                        (vec![a.entity.clone()], "front_panel", "surface_push", None)
+                    }
+                },
+            };
+            SubtaskLabel {
+                subtask,
+                target_entities: targets,
+                contact_part: part.unwrap_or(fallback_part).to_string(),
+                interaction_mode: mode.unwrap_or(fallback_mode).to_string(),
+                grasp_strategy: match (contact, strategy) {
+                    (Some(_), s) => s.map(str::to_string),
+                    (None, _) => fallback_strategy.map(str::to_string),
+                },
+            }
+        })
+        .collect();
+    ExecutionLabels { subtasks }
 }

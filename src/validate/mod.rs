@@ -4,12 +4,14 @@
 //! ([`labels`]), and an accepted rollout becomes a dataset episode ([`episode`]).
 
 pub mod episode;
+pub mod goals;
 pub mod labels;
 pub mod monitor;
 pub mod rollout;
 
 pub use episode::{episode_from_rollout, EpisodeContext};
-pub use labels::verify_labels;
+pub use goals::goals_for_request;
+pub use labels::{labels_for_request, verify_labels};
 pub use monitor::{
     conditions_from_request, evaluate, goal_conditions, Check, Condition, Goal, MonitorOptions,
     PredicateFailure, Verdict, FINAL_GOAL,

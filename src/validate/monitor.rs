@@ -83,6 +83,16 @@ pub enum Goal {
         entity: String,
         part: String,
     },
+    /// `entity`'s `joint` at the end at least `min` and at most `max` (m or rad; an open or closed joint
+    /// of the knowledge).
+    JointRange {
+        entity: String,
+        joint: String,
+        min: Option<f64>,
+        max: Option<f64>,
+    },
+    /// The object's z axis within `tolerance_rad` of the world's z axis at the end (an upright cup).
+    Upright { object: String, tolerance_rad: f64 },
     /// No robot contact with the object in the final `rest_duration_s`.
     Released { object: String },
     /// The TCP more than `distance_m` away from `entity`'s `part` at the end (its volume region or its
@@ -92,6 +102,9 @@ pub enum Goal {
         part: String,
         distance_m: f64,
     },
+    /// The TCP more than `distance_m` away from the bounding box of all of `entity`'s collision pieces at
+    /// the end (clearance from a whole object).
+    GripperClearOf { entity: String, distance_m: f64 },
 }
 
 /// What a condition checks.
@@ -144,6 +157,9 @@ impl Check {
             Check::JointReached { .. } => "joint_state",
             Check::ContactAllowed { .. } => "contact_allowed",
             Check::Goal(Goal::JointState { .. }) => "joint_state",
+            Check::Goal(Goal::JointRange { .. }) => "joint_state",
+            Check::Goal(Goal::Upright { .. }) => "orientation",
+            Check::Goal(Goal::GripperClearOf { .. }) => "gripper_clear",
             Check::Goal(Goal::Contained { .. }) => "contained",
             Check::Goal(Goal::OnSupport { .. }) => "on_support",
             Check::Goal(Goal::Released { .. }) => "released",
@@ -644,6 +660,52 @@ fn check(
                     )),
                     Err(e) => Err(e.to_string()),
                 }
+            }
+            Goal::JointRange {
+                entity,
+                joint,
+                min,
+                max,
+            } => {
+                let Some(q) = last.joint_positions.get(entity).and_then(|j| j.get(joint)) else {
+                    return Err(format!("{entity}/{joint} is not in the rollout"));
+                };
+                let q = *q;
+                if min.is_some_and(|m| q < m) || max.is_some_and(|m| q > m) {
+                    let bound = |b: &Option<f64>| b.map_or("-".to_string(), |v| format!("{v:.4}"));
+                    return Err(format!(
+                        "{entity}/{joint} ends at {q:.4}, required in [{}, {}]",
+                        bound(min),
+                        bound(max)
+                    ));
+                }
+                Ok(())
+            }
+            Goal::Upright {
+                object,
+                tolerance_rad,
+            } => {
+                let pose = object_pose(last, object)?;
+                let z = pose.rotation * nalgebra::Vector3::z();
+                let tilt = z.z.clamp(-1.0, 1.0).acos();
+                if tilt > *tolerance_rad {
+                    return Err(format!(
+                        "{object} ends tilted {tilt:.3} rad from upright (tolerance {tolerance_rad:.3} rad)"
+                    ));
+                }
+                Ok(())
+            }
+            Goal::GripperClearOf { entity, distance_m } => {
+                let aabb = entity_aabb(index, &layout_with(final_layout, entity, last)?, entity)?;
+                let d = distance_to_aabb(&last.tcp_point(), &aabb);
+                if d <= *distance_m {
+                    return Err(format!(
+                        "the TCP ends {:.1} mm from {entity} (needs > {:.1} mm)",
+                        d * 1e3,
+                        distance_m * 1e3
+                    ));
+                }
+                Ok(())
             }
             Goal::Released { object } => {
                 let t = last.time_s - o.rest_duration_s;
