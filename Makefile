@@ -7,7 +7,8 @@ setup:
 # Set up, then the main job on a bundled task.
 demo: setup
 	target/release/knowdemo doctor
-	target/release/knowdemo plan models/tasks/cup_in_drawer --candidates 5 --seed 0 --out out/cup_in_drawer
+	rm -rf out/cup_in_drawer
+	target/release/knowdemo generate models/tasks/cup_in_drawer --budget 8 --seed 3 --out out/cup_in_drawer
 
 # Set up, then every test (Rust and Python).
 test: setup

@@ -17,8 +17,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::backend::simulation::{simulate, SimulationBackendError};
-use crate::dataset::{CameraCalibration, DatasetError, DatasetWriter};
+use crate::backend::simulation::SimulationBackendError;
+use crate::backend::workers::{Simulator, WorkerError};
+use crate::dataset::{CameraCalibration, DatasetError, DatasetWriter, ExecutionLabels};
 use crate::knowledge::Knowledge;
 use crate::plan::limits::JointLimits;
 use crate::plan::request::PlanRequest;
@@ -28,7 +29,7 @@ use crate::resolve::Grounding;
 use crate::scene::SceneIndex;
 use crate::validate::{
     conditions_from_request, episode_from_rollout, evaluate, goal_conditions, goals_for_request,
-    labels_for_request, square_camera, verify_labels, EpisodeContext, MonitorOptions,
+    labels_for_request, square_camera, verify_labels, EpisodeContext, MonitorOptions, Rollout,
     SimulationOptions, SimulationRequest,
 };
 
@@ -135,18 +136,13 @@ pub struct Progress {
     pub stage: &'static str,
 }
 
-/// Errors that stop a run: the dataset cannot be written.
+/// Errors that stop a run: the dataset cannot be written, a simulation worker cannot be started.
 #[derive(Debug, thiserror::Error)]
 pub enum GenerateError {
     #[error(transparent)]
     Dataset(#[from] DatasetError),
-}
-
-fn is_interrupt(e: &SimulationBackendError) -> bool {
-    matches!(
-        e,
-        SimulationBackendError::Bridge(knowdemo_ffi::BridgeError::Interrupted)
-    )
+    #[error(transparent)]
+    Workers(#[from] WorkerError),
 }
 
 fn sim_reason(e: &SimulationBackendError) -> String {
@@ -155,6 +151,7 @@ fn sim_reason(e: &SimulationBackendError) -> String {
         SimulationBackendError::Reply(_) => "reply".into(),
         SimulationBackendError::EmptyTrajectory => "empty_trajectory".into(),
         SimulationBackendError::BadOption { field, .. } => format!("bad_option:{field}"),
+        SimulationBackendError::Worker { reason, .. } => reason.clone(),
     }
 }
 
@@ -172,15 +169,182 @@ fn bindings_json(request: &PlanRequest) -> serde_json::Value {
     serde_json::Value::Object(map)
 }
 
+/// Counts a failed attempt under `key` (under `interrupted` when Ctrl-C was pressed: an interrupt inside a
+/// call may surface as that call's failure).
+fn fail(
+    summary: &mut GenerateSummary,
+    mut outcome: AttemptOutcome,
+    key: String,
+    detail: Option<String>,
+) {
+    let key = if knowdemo_ffi::interrupted() {
+        "interrupted".to_string()
+    } else {
+        key
+    };
+    *summary.failures.entry(key.clone()).or_default() += 1;
+    outcome.failure = Some(key);
+    outcome.detail = detail;
+    summary.outcomes.push(outcome);
+}
+
+fn add_time(summary: &mut GenerateSummary, stage: &str, s: f64) {
+    *summary.time_s.entry(stage.to_string()).or_default() += s;
+}
+
+/// An attempt whose plan is being simulated.
+struct InFlight<'r> {
+    ticket: usize,
+    request: &'r PlanRequest,
+    labels: ExecutionLabels,
+    outcome: AttemptOutcome,
+    started: Instant,
+}
+
+/// What verification and recording need besides the attempt.
+struct Recorder<'a> {
+    task: TaskContext<'a>,
+    settings: &'a GenerateSettings,
+    knowledge_json: serde_json::Value,
+    calibration: CameraCalibration,
+    sim_time_s: f64,
+    sim_wall_s: f64,
+}
+
+impl Recorder<'_> {
+    /// Verifies a finished simulation and records it when accepted.
+    fn finish(
+        &mut self,
+        summary: &mut GenerateSummary,
+        dataset: &mut DatasetWriter,
+        attempt: InFlight<'_>,
+        rollout: Result<Rollout, SimulationBackendError>,
+    ) -> Result<(), GenerateError> {
+        let InFlight {
+            request,
+            labels,
+            mut outcome,
+            started,
+            ..
+        } = attempt;
+        let wall = started.elapsed().as_secs_f64();
+        outcome.simulation_s = wall;
+        add_time(summary, "simulation", wall);
+        let rollout = match rollout {
+            Ok(r) => r,
+            Err(e) => {
+                fail(
+                    summary,
+                    outcome,
+                    format!("simulate:{}", sim_reason(&e)),
+                    Some(e.to_string()),
+                );
+                return Ok(());
+            }
+        };
+        outcome.sim_time_s = rollout.sim_time_s;
+        self.sim_time_s += rollout.sim_time_s;
+        self.sim_wall_s += rollout.wall_time_s;
+        if rollout.status == crate::validate::SimStatus::Completed {
+            summary.simulated += 1;
+        }
+
+        // verify
+        let t = Instant::now();
+        let task = self.task;
+        let mut conditions = conditions_from_request(request);
+        conditions.extend(goal_conditions(&goals_for_request(
+            task.knowledge,
+            task.grounding,
+            task.index,
+            request,
+        )));
+        let verdict = evaluate(task.index, &rollout, &conditions, &self.settings.monitor);
+        for (k, n) in verdict.counts() {
+            *summary.predicate_failures.entry(k).or_default() += n as u64;
+        }
+        let label_failures = if verdict.accepted {
+            verify_labels(task.index, &labels, &rollout)
+        } else {
+            Vec::new()
+        };
+        add_time(summary, "verification", t.elapsed().as_secs_f64());
+        for (stage, failures) in [("verify", &verdict.failures), ("labels", &label_failures)] {
+            let Some(first) = failures.first() else {
+                continue;
+            };
+            if stage == "labels" {
+                for f in failures {
+                    *summary
+                        .predicate_failures
+                        .entry(format!("{}/{}", f.subtask, f.predicate))
+                        .or_default() += 1;
+                }
+            }
+            let detail = failures
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join("; ");
+            fail(
+                summary,
+                outcome,
+                format!("{stage}:{}/{}", first.subtask, first.predicate),
+                Some(detail),
+            );
+            return Ok(());
+        }
+
+        // record
+        let t = Instant::now();
+        let mode = labels.mode().id();
+        let episode = episode_from_rollout(
+            &rollout,
+            EpisodeContext {
+                task: task.knowledge.instruction.clone(),
+                labels,
+                knowledge: self.knowledge_json.clone(),
+                bindings: bindings_json(request),
+                camera: self.calibration.clone(),
+            },
+            task.index,
+        );
+        let entry = dataset.add(&episode);
+        add_time(summary, "recording", t.elapsed().as_secs_f64());
+        match entry {
+            Ok(entry) => {
+                summary.verified += 1;
+                *summary.modes.entry(mode).or_default() += 1;
+                outcome.episode = Some(entry.file);
+                summary.outcomes.push(outcome);
+            }
+            Err(e @ DatasetError::InvalidEpisode { .. }) => {
+                fail(
+                    summary,
+                    outcome,
+                    "record:invalid_episode".into(),
+                    Some(e.to_string()),
+                );
+            }
+            Err(e) => return Err(e.into()),
+        }
+        Ok(())
+    }
+}
+
 /// Runs every item to a verified, recorded demonstration or a counted failure.
 ///
-/// `progress` is called when an attempt changes stage and after each attempt. Errors: only writing the
-/// dataset ([`GenerateError::Dataset`]); the summary is the caller's to write.
+/// Plans run here one after another; simulations run on `simulator` (in this process, or on worker
+/// processes while the next attempts are planned). Attempts are verified and recorded in attempt order,
+/// so the dataset does not depend on which simulation finished first. `progress` is called when an
+/// attempt changes stage and after each attempt finishes. Errors: only writing the dataset
+/// ([`GenerateError::Dataset`]) and a worker that cannot be started; the summary is the caller's to write.
 pub fn generate<B: TaskBackend>(
     backend: &mut B,
     task: TaskContext<'_>,
     items: &[RunItem],
     dataset: &mut DatasetWriter,
+    simulator: &mut Simulator,
     settings: &GenerateSettings,
     mut progress: impl FnMut(&Progress),
 ) -> Result<GenerateSummary, GenerateError> {
@@ -194,16 +358,22 @@ pub fn generate<B: TaskBackend>(
         dataset: dataset.dir().to_path_buf(),
         ..GenerateSummary::default()
     };
-    let knowledge_json = serde_json::to_value(task.knowledge).unwrap_or(serde_json::Value::Null);
     let camera = settings
         .image_size
         .map(|size| square_camera(&task.index.camera, size));
-    let calibration = CameraCalibration::from_scene_camera(camera.as_ref().unwrap_or(&task.index.camera));
-    let mut planning_times = Vec::new();
-    let (mut sim_time, mut sim_wall) = (0.0, 0.0);
-    let add_time = |summary: &mut GenerateSummary, stage: &str, s: f64| {
-        *summary.time_s.entry(stage.to_string()).or_default() += s;
+    let mut recorder = Recorder {
+        task,
+        settings,
+        knowledge_json: serde_json::to_value(task.knowledge).unwrap_or(serde_json::Value::Null),
+        calibration: CameraCalibration::from_scene_camera(
+            camera.as_ref().unwrap_or(&task.index.camera),
+        ),
+        sim_time_s: 0.0,
+        sim_wall_s: 0.0,
     };
+    let mut planning_times = Vec::new();
+    let mut in_flight: std::collections::VecDeque<InFlight<'_>> = Default::default();
+    let mut finished = 0usize;
     let mut report = |summary: &GenerateSummary, done: usize, stage: &'static str| {
         progress(&Progress {
             done,
@@ -213,21 +383,30 @@ pub fn generate<B: TaskBackend>(
             stage,
         })
     };
-    for (done, item) in items.iter().enumerate() {
+    for item in items {
+        if knowdemo_ffi::interrupted() {
+            summary.interrupted = true;
+            break;
+        }
         let request = match item {
             RunItem::Rejected(r) => {
-                *summary.failures.entry(r.key.clone()).or_default() += 1;
-                summary.outcomes.push(AttemptOutcome {
-                    attempt: r.candidate,
-                    failure: Some(r.key.clone()),
-                    detail: Some(r.detail.clone()),
-                    mode: None,
-                    episode: None,
-                    planning_s: 0.0,
-                    simulation_s: 0.0,
-                    sim_time_s: 0.0,
-                });
-                report(&summary, done + 1, "done");
+                fail(
+                    &mut summary,
+                    AttemptOutcome {
+                        attempt: r.candidate,
+                        failure: None,
+                        detail: None,
+                        mode: None,
+                        episode: None,
+                        planning_s: 0.0,
+                        simulation_s: 0.0,
+                        sim_time_s: 0.0,
+                    },
+                    r.key.clone(),
+                    Some(r.detail.clone()),
+                );
+                finished += 1;
+                report(&summary, finished, "done");
                 continue;
             }
             RunItem::Plan(request) => request,
@@ -244,18 +423,9 @@ pub fn generate<B: TaskBackend>(
             simulation_s: 0.0,
             sim_time_s: 0.0,
         };
-        let fail = |summary: &mut GenerateSummary,
-                        mut outcome: AttemptOutcome,
-                        key: String,
-                        detail: Option<String>| {
-            *summary.failures.entry(key.clone()).or_default() += 1;
-            outcome.failure = Some(key);
-            outcome.detail = detail;
-            summary.outcomes.push(outcome);
-        };
 
         // plan
-        report(&summary, done, "planning");
+        report(&summary, finished, "planning");
         let attempt = plan_one(
             backend,
             request,
@@ -272,158 +442,73 @@ pub fn generate<B: TaskBackend>(
         let plan = match attempt.result {
             Ok(plan) => plan,
             Err(f) => {
-                let interrupted = f.interrupted;
                 fail(&mut summary, outcome, format!("plan:{}", f.key), f.detail);
-                if interrupted {
-                    summary.interrupted = true;
-                    summary.attempts = done + 1;
-                    break;
-                }
-                report(&summary, done + 1, "done");
+                finished += 1;
+                report(&summary, finished, "done");
                 continue;
             }
         };
         summary.planned += 1;
 
-        // simulate
-        report(&summary, done, "simulating");
+        // simulate: make room, then start (or run) this attempt's simulation
+        while in_flight.len() >= simulator.capacity() {
+            let Some(oldest) = in_flight.pop_front() else {
+                break;
+            };
+            report(&summary, finished, "simulating");
+            let result = simulator.take(oldest.ticket)?;
+            recorder.finish(&mut summary, dataset, oldest, result)?;
+            finished += 1;
+            report(&summary, finished, "done");
+        }
         let mut sim = SimulationRequest::new(
             request.scene.clone(),
             request.layout.clone(),
-            plan.trajectory.clone(),
+            plan.trajectory,
         );
         sim.rate_hz = settings.rate_hz;
         sim.options = settings.sim;
         sim.render = camera.is_some();
         sim.camera = camera.clone();
-        let t = Instant::now();
-        let rollout = simulate(&sim);
-        let wall = t.elapsed().as_secs_f64();
-        outcome.simulation_s = wall;
-        add_time(&mut summary, "simulation", wall);
-        let rollout = match rollout {
-            Ok(r) => r,
-            Err(e) => {
-                let interrupted = is_interrupt(&e);
-                fail(
-                    &mut summary,
-                    outcome,
-                    format!("simulate:{}", sim_reason(&e)),
-                    Some(e.to_string()),
-                );
-                if interrupted {
-                    summary.interrupted = true;
-                    summary.attempts = done + 1;
-                    break;
-                }
-                report(&summary, done + 1, "done");
-                continue;
-            }
-        };
-        outcome.sim_time_s = rollout.sim_time_s;
-        sim_time += rollout.sim_time_s;
-        sim_wall += rollout.wall_time_s;
-        if rollout.status == crate::validate::SimStatus::Completed {
-            summary.simulated += 1;
-        }
-
-        // verify
-        let t = Instant::now();
-        let mut conditions = conditions_from_request(request);
-        conditions.extend(goal_conditions(&goals_for_request(
-            task.knowledge,
-            task.grounding,
-            task.index,
+        let flight = InFlight {
+            ticket: request.candidate,
             request,
-        )));
-        let verdict = evaluate(task.index, &rollout, &conditions, &settings.monitor);
-        for (k, n) in verdict.counts() {
-            *summary.predicate_failures.entry(k).or_default() += n as u64;
-        }
-        let label_failures = if verdict.accepted {
-            verify_labels(task.index, &labels, &rollout)
-        } else {
-            Vec::new()
+            labels,
+            outcome,
+            started: Instant::now(),
         };
-        add_time(&mut summary, "verification", t.elapsed().as_secs_f64());
-        if let Some(first) = verdict.failures.first() {
-            let detail = verdict
-                .failures
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-                .join("; ");
-            fail(
-                &mut summary,
-                outcome,
-                format!("verify:{}/{}", first.subtask, first.predicate),
-                Some(detail),
-            );
-            report(&summary, done + 1, "done");
-            continue;
-        }
-        if let Some(first) = label_failures.first() {
-            for f in &label_failures {
-                *summary
-                    .predicate_failures
-                    .entry(format!("{}/{}", f.subtask, f.predicate))
-                    .or_default() += 1;
+        report(&summary, finished, "simulating");
+        match simulator.start(flight.ticket, sim)? {
+            Some(result) => {
+                recorder.finish(&mut summary, dataset, flight, result)?;
+                finished += 1;
+                report(&summary, finished, "done");
             }
-            let detail = label_failures
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-                .join("; ");
-            fail(
-                &mut summary,
-                outcome,
-                format!("labels:{}/{}", first.subtask, first.predicate),
-                Some(detail),
-            );
-            report(&summary, done + 1, "done");
-            continue;
+            None => in_flight.push_back(flight),
         }
-
-        // record
-        let t = Instant::now();
-        let mode = labels.mode().id();
-        let episode = episode_from_rollout(
-            &rollout,
-            EpisodeContext {
-                task: task.knowledge.instruction.clone(),
-                labels,
-                knowledge: knowledge_json.clone(),
-                bindings: bindings_json(request),
-                camera: calibration.clone(),
-            },
-            task.index,
-        );
-        let entry = dataset.add(&episode);
-        add_time(&mut summary, "recording", t.elapsed().as_secs_f64());
-        match entry {
-            Ok(entry) => {
-                summary.verified += 1;
-                *summary.modes.entry(mode).or_default() += 1;
-                outcome.episode = Some(entry.file);
-                summary.outcomes.push(outcome);
-            }
-            Err(e @ DatasetError::InvalidEpisode { .. }) => {
-                fail(
-                    &mut summary,
-                    outcome,
-                    "record:invalid_episode".into(),
-                    Some(e.to_string()),
-                );
-            }
-            Err(e) => return Err(e.into()),
-        }
-        report(&summary, done + 1, "done");
     }
+    // the simulations still running: finished unless interrupted (then they are dropped, not counted)
+    while let Some(oldest) = in_flight.pop_front() {
+        if summary.interrupted || knowdemo_ffi::interrupted() {
+            summary.interrupted = true;
+            break;
+        }
+        let result = simulator.take(oldest.ticket)?;
+        recorder.finish(&mut summary, dataset, oldest, result)?;
+        finished += 1;
+        report(&summary, finished, "done");
+    }
+    if knowdemo_ffi::interrupted() {
+        summary.interrupted = true;
+    }
+    summary.attempts = finished;
+    summary.outcomes.sort_by_key(|o| o.attempt);
     let total = run_start.elapsed().as_secs_f64();
     summary.planning_median_s = quantile(&planning_times, 0.5);
     summary.verified_fraction_of_plans =
         (summary.planned > 0).then(|| summary.verified as f64 / summary.planned as f64);
     summary.verified_per_minute = (total > 0.0).then(|| summary.verified as f64 * 60.0 / total);
-    summary.real_time_factor = (sim_wall > 0.0).then(|| sim_time / sim_wall);
+    summary.real_time_factor =
+        (recorder.sim_wall_s > 0.0).then(|| recorder.sim_time_s / recorder.sim_wall_s);
     Ok(summary)
 }

@@ -213,6 +213,40 @@ fn init_interpreter(python: &Path) -> Result<(), String> {
     Ok(())
 }
 
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether the user pressed Ctrl-C since the bridge started. Long runs check this between work items, so
+/// that an interrupt is honoured even when the `KeyboardInterrupt` it raised was reported as some other
+/// failure of the call it interrupted.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+extern "C" fn on_sigint(signum: libc::c_int) {
+    if INTERRUPTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+        // A second Ctrl-C: stop now. Files are written atomically, so nothing half-written stays.
+        // SAFETY: _exit is async-signal-safe.
+        unsafe { libc::_exit(130) };
+    }
+    // SAFETY: PyErr_SetInterruptEx is async-signal-safe (CPython documents it for signal handlers); it
+    // makes the interpreter raise KeyboardInterrupt at its next check, as Python's own handler would.
+    unsafe {
+        pyo3::ffi::PyErr_SetInterruptEx(signum);
+    }
+}
+
+/// Replaces Python's SIGINT handler with one that also records the interrupt for [`interrupted`].
+fn install_interrupt_handler() {
+    // SAFETY: a plain sigaction with an async-signal-safe handler, installed once after initialisation.
+    unsafe {
+        let mut action: libc::sigaction = std::mem::zeroed();
+        action.sa_sigaction = on_sigint as extern "C" fn(libc::c_int) as usize;
+        libc::sigemptyset(&mut action.sa_mask);
+        action.sa_flags = libc::SA_RESTART;
+        libc::sigaction(libc::SIGINT, &action, std::ptr::null_mut());
+    }
+}
+
 fn status_message(status: &pyo3::ffi::PyStatus) -> String {
     if status.err_msg.is_null() {
         return "unknown initialisation error".into();
@@ -257,6 +291,7 @@ impl Bridge {
             path: venv.clone(),
             message,
         })?;
+        install_interrupt_handler();
         let bridge_dir = Path::new(PROJECT_ROOT).join("python_bridge");
         let env = Environment {
             venv: venv.clone(),

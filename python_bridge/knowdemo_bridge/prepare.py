@@ -5,7 +5,9 @@ for a URDF without ``<transmission>``. So this writes, into ``models/prepared/pa
 
 - ``meshes/collision/*.obj``: the STL collision meshes as OBJ;
 - ``meshes/visual/*.gltf``: the DAE visuals as embedded glTF, rotated -90 deg about x (Drake reads glTF
-  as y-up);
+  as y-up), each part decimated to about 1/8 of its triangles (quadric decimation, keeping its colour):
+  Drake's VTK renderer runs on Mesa's software rasteriser here, and the Panda's 134k visual triangles
+  made a 224x224 frame cost ~60 ms; collision geometry is untouched;
 - ``panda.urdf``: the URDF with absolute paths to those meshes and a ``SimpleTransmission`` per joint;
 - ``disabled_pairs.json``: the SRDF's disabled collision pairs (link names);
 - ``manifest.json``: the inputs' digest and this preparer's version, so a second run changes nothing.
@@ -27,7 +29,12 @@ from pathlib import Path
 from . import paths
 
 #: Bump when the outputs change for the same inputs.
-PREPARE_VERSION = 4
+PREPARE_VERSION = 5
+
+#: Visual decimation: keep this fraction of each visual part's triangles, but at least the floor (parts
+#: below the floor are kept whole).
+VISUAL_KEEP_FRACTION = 0.125
+VISUAL_MIN_FACES = 200
 
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
@@ -77,11 +84,30 @@ def _convert_visual(dae: Path, gltf: Path) -> None:
     import trimesh
 
     scene = trimesh.load(dae, force="scene")
+    for name, mesh in list(scene.geometry.items()):
+        scene.geometry[name] = _decimated(mesh)
     # Drake reads glTF as y-up and rotates it to z-up: pre-rotate by -90 deg about x to cancel.
     rot = trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0])
     scene.apply_transform(rot)
     data = trimesh.exchange.gltf.export_gltf(scene, embed_buffers=True)
     gltf.write_bytes(data["model.gltf"])
+
+
+def _decimated(mesh):
+    """The mesh with about ``VISUAL_KEEP_FRACTION`` of its faces, coloured like the original."""
+    import trimesh
+
+    target = max(int(len(mesh.faces) * VISUAL_KEEP_FRACTION), VISUAL_MIN_FACES)
+    if len(mesh.faces) <= target:
+        return mesh
+    material = getattr(mesh.visual, "material", None)
+    color = None
+    if material is not None:
+        color = getattr(material, "main_color", None)
+    out = mesh.simplify_quadric_decimation(face_count=target)
+    if color is not None:
+        out.visual = trimesh.visual.ColorVisuals(out, face_colors=color)
+    return out
 
 
 def _disabled_pairs(srdf: Path) -> list[list[str]]:

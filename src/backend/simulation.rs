@@ -26,6 +26,9 @@ pub enum SimulationBackendError {
     EmptyTrajectory,
     #[error("simulate: {field} must be a positive finite number, got {value}")]
     BadOption { field: &'static str, value: f64 },
+    /// The simulation failed inside a worker process (`reason` as [`BridgeError::reason`]).
+    #[error("simulate (worker): {message}")]
+    Worker { reason: String, message: String },
 }
 
 #[derive(Deserialize)]
@@ -121,6 +124,26 @@ fn command_at(t: &JointTrajectory, time_s: f64) -> (GripperCommand, Option<Segme
 /// step that is not positive, a negative settling time or force); the bridge's errors (a missing scene file, a Python
 /// fault); a malformed reply. A diverged simulation is `Ok` with [`SimStatus::Diverged`].
 pub fn simulate(request: &SimulationRequest) -> Result<Rollout, SimulationBackendError> {
+    check_request(request)?;
+    let bridge = Bridge::get()?;
+    let reply = {
+        let _one_at_a_time = super::scene::drake_lock();
+        knowdemo_ffi::json::call(
+            bridge,
+            "simulate.simulate",
+            "simulate",
+            "simulate",
+            &request_json(request),
+        )?
+    };
+    rollout_from_reply(request, reply)
+}
+
+/// The request's own checks, before any simulation: a non-empty trajectory, positive rates and steps,
+/// non-negative settling time and force.
+///
+/// Errors: [`SimulationBackendError::EmptyTrajectory`], [`SimulationBackendError::BadOption`].
+pub fn check_request(request: &SimulationRequest) -> Result<(), SimulationBackendError> {
     if request.trajectory.is_empty() {
         return Err(SimulationBackendError::EmptyTrajectory);
     }
@@ -142,17 +165,16 @@ pub fn simulate(request: &SimulationRequest) -> Result<Rollout, SimulationBacken
             return Err(SimulationBackendError::BadOption { field, value });
         }
     }
-    let bridge = Bridge::get()?;
-    let reply = {
-        let _one_at_a_time = super::scene::drake_lock();
-        knowdemo_ffi::json::call(
-            bridge,
-            "simulate.simulate",
-            "simulate",
-            "simulate",
-            &request_json(request),
-        )?
-    };
+    Ok(())
+}
+
+/// The rollout of the bridge's reply (`knowdemo_bridge.simulate.simulate`'s dict as JSON) to `request`.
+///
+/// Errors: [`SimulationBackendError::Reply`] for a malformed reply.
+pub fn rollout_from_reply(
+    request: &SimulationRequest,
+    reply: serde_json::Value,
+) -> Result<Rollout, SimulationBackendError> {
     let r: Reply =
         serde_json::from_value(reply).map_err(|e| SimulationBackendError::Reply(e.to_string()))?;
     let n = r.time_s.len();

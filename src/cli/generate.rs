@@ -13,10 +13,12 @@ use std::time::Instant;
 use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
+use crate::backend::workers::Simulator;
 use crate::dataset::DatasetWriter;
 use crate::generate::{generate, GenerateSettings, GenerateSummary, Progress, TaskContext};
 use crate::plan::task::TaskPlanOptions;
 use crate::resolve::CandidateConfig;
+use crate::validate::{ContactModel, SimulationOptions};
 
 use super::InputError;
 
@@ -55,6 +57,17 @@ pub struct Args {
     /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
     #[arg(long, default_value_t = 0.5)]
     pub speed: f64,
+    /// Drake's contact model in simulation (point: about twice as fast as hydroelastic).
+    #[arg(long, value_enum, default_value_t = ContactModel::Point)]
+    pub contact_model: ContactModel,
+    /// Simulations run at once, each in its own worker process (1: in this process). Default: the
+    /// number of cores.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// The discrete plant's step (SAP), seconds; the controller updates at the same period or 4 ms,
+    /// whichever is longer.
+    #[arg(long, default_value_t = 2e-3)]
+    pub time_step: f64,
 }
 
 fn input(msg: String) -> anyhow::Error {
@@ -66,10 +79,25 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
         return Err(input("--budget must be at least 1".into()));
     }
     if !(args.speed > 0.0 && args.speed <= 1.0) {
-        return Err(input(format!("--speed must be in (0, 1], got {}", args.speed)));
+        return Err(input(format!(
+            "--speed must be in (0, 1], got {}",
+            args.speed
+        )));
     }
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100.0) {
-        return Err(input(format!("--rate must be in (0, 100] Hz, got {}", args.rate)));
+        return Err(input(format!(
+            "--rate must be in (0, 100] Hz, got {}",
+            args.rate
+        )));
+    }
+    if args.jobs == Some(0) {
+        return Err(input("--jobs must be at least 1".into()));
+    }
+    if !(args.time_step.is_finite() && (1e-4..=1e-2).contains(&args.time_step)) {
+        return Err(input(format!(
+            "--time-step must be between 0.0001 and 0.01 s, got {}",
+            args.time_step
+        )));
     }
     if !(16..=1024).contains(&args.image_size) {
         return Err(input(format!(
@@ -143,7 +171,10 @@ pub(crate) fn print_summary(s: &GenerateSummary) {
         if s.interrupted { " (interrupted)" } else { "" }
     );
     println!("  {:<28} {:>6}", "attempts", s.attempts);
-    println!("  {:<28} {:>6}", "candidates (reached planning)", s.candidates);
+    println!(
+        "  {:<28} {:>6}",
+        "candidates (reached planning)", s.candidates
+    );
     println!("  {:<28} {:>6}", "planned (complete task plans)", s.planned);
     println!("  {:<28} {:>6}", "simulated", s.simulated);
     println!(
@@ -215,22 +246,37 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             speed: args.speed,
             ..TaskPlanOptions::default()
         },
+        sim: SimulationOptions {
+            contact_model: args.contact_model,
+            time_step_s: args.time_step,
+            control_dt_s: args.time_step.max(4e-3),
+            ..SimulationOptions::default()
+        },
         rate_hz: args.rate,
         image_size: (!args.no_images).then_some(args.image_size),
         seed: args.seed,
         ..GenerateSettings::default()
     };
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(std::num::NonZeroUsize::get)
+            .unwrap_or(1)
+            .min(4)
+    });
+    let exe = std::env::current_exe().context("locating the knowdemo binary for the workers")?;
+    let mut simulator = Simulator::new(jobs, exe).context("starting the simulation workers")?;
     let mut bar = ProgressBar {
         tty: std::io::stderr().is_terminal(),
         start: t,
         last_done: 0,
     };
     eprintln!(
-        "generating {} attempts of {} (seed {}) into {}",
+        "generating {} attempts of {} (seed {}) into {}, {} simulation(s) at once",
         items.len(),
         run.task,
         args.seed,
-        args.out.display()
+        args.out.display(),
+        simulator.capacity()
     );
     let mut summary = generate(
         &mut backend,
@@ -241,6 +287,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         &items,
         &mut dataset,
+        &mut simulator,
         &settings,
         |p| bar.show(p),
     )

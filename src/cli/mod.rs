@@ -51,6 +51,9 @@ enum Command {
     Plan(plan::Args),
     /// The main job: plan, simulate, verify and record demonstrations of a task as an MCAP dataset.
     Generate(generate::Args),
+    /// A simulation worker of `generate --jobs` (internal: JSON lines on stdin/stdout).
+    #[command(hide = true)]
+    SimWorker,
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -65,6 +68,10 @@ pub fn main() -> ExitCode {
         Command::Candidates(args) => candidates::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Generate(args) => generate::run(args),
+        Command::SimWorker => {
+            anyhow::Context::context(crate::backend::workers::worker_main(), "simulation worker")
+                .map(|()| ExitCode::SUCCESS)
+        }
     };
     match result {
         Ok(code) => code,

@@ -268,6 +268,11 @@ pub fn plan_run<B: TaskBackend>(
     let mut planned = Vec::new();
     let mut planning_times = Vec::new();
     for (done, item) in items.iter().enumerate() {
+        if knowdemo_ffi::interrupted() {
+            summary.interrupted = true;
+            summary.candidates = done;
+            break;
+        }
         match item {
             RunItem::Rejected(r) => {
                 *summary.failures.entry(r.key.clone()).or_default() += 1;

@@ -15,13 +15,15 @@ use crate::plan::trajectory::{GripperCommand, JointTrajectory, SegmentKind};
 use crate::scene::Camera;
 
 /// Drake's contact model for the simulation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ContactModel {
     /// The scene builder's model: hydroelastic where both geometries have hydroelastic properties (the
     /// assets' objects and furniture), point contact otherwise (the Panda). Objects rest on flat faces.
     #[default]
+    #[value(name = "hydroelastic")]
     HydroelasticWithFallback,
-    /// Point contact everywhere: about twice as fast.
+    /// Point contact everywhere (meshes as their convex hulls, so the assets' concave parts are
+    /// made of convex pieces): about twice as fast, and the default of validation.
     Point,
 }
 
@@ -44,7 +46,9 @@ pub struct SimulationOptions {
     pub control_dt_s: f64,
     /// How long the arm holds its last configuration after the trajectory, s (placement stability).
     pub settle_s: f64,
-    /// The squeeze force of each finger while the gripper command is `Close`, N.
+    /// The squeeze force of each finger while the gripper command is `Close`, N. 25 N by default: SAP's
+    /// regularised friction lets a squeezed object creep, and more force creeps faster (a rim-grasped cup
+    /// turned 0.30 rad at 100 N, 0.15 rad at 25 N and fell at 10 N over one Cup-in-Drawer transport).
     pub grasp_force_n: f64,
     pub contact_model: ContactModel,
 }
@@ -55,8 +59,8 @@ impl Default for SimulationOptions {
             time_step_s: 2e-3,
             control_dt_s: 4e-3,
             settle_s: 1.0,
-            grasp_force_n: 50.0,
-            contact_model: ContactModel::default(),
+            grasp_force_n: 25.0,
+            contact_model: ContactModel::Point,
         }
     }
 }

@@ -1,0 +1,216 @@
+//! `knowdemo generate` through the real binary and the real stack (planning, Drake simulation, monitors,
+//! MCAP recording): the summary's interface fields and their consistency, the recorded episodes (with
+//! 224x224 images at 10 Hz) against the summary and `dataset ls`/`select`, Ctrl-C keeping finished
+//! episodes, and bad input refused before any work.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use knowdemo::dataset::{read_episode, read_summary};
+
+fn knowdemo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_knowdemo"))
+}
+
+const TASK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/tasks/cup_in_drawer");
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn episode_files(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(dir.join("episodes"))
+        .map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    v.retain(|p| p.extension().is_some_and(|e| e == "mcap"));
+    v.sort();
+    v
+}
+
+fn sum(v: &serde_json::Value) -> u64 {
+    v.as_object()
+        .unwrap()
+        .values()
+        .filter_map(|x| x.as_u64())
+        .sum()
+}
+
+#[test]
+fn generate_records_verified_episodes_and_a_consistent_summary() {
+    let out = tempfile::tempdir().unwrap();
+    let run = knowdemo()
+        .args(["generate", TASK, "--budget", "3", "--seed", "3", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("verified"), "{stdout}");
+    assert!(stderr.contains("3/3 attempts"), "progress: {stderr}");
+    let s = summary(out.path());
+    assert_eq!(s["task"], "cup_in_drawer");
+    assert_eq!(s["attempts"], 3);
+    for key in [
+        "planned",
+        "simulated",
+        "verified",
+        "modes",
+        "failures",
+        "time_s",
+    ] {
+        assert!(s.get(key).is_some(), "summary lacks {key}: {s:#}");
+    }
+    let (planned, simulated, verified) = (
+        s["planned"].as_u64().unwrap(),
+        s["simulated"].as_u64().unwrap(),
+        s["verified"].as_u64().unwrap(),
+    );
+    assert!(verified <= simulated && simulated <= planned && planned <= 3);
+    assert!(verified >= 1, "seed 3 verifies a demonstration: {s:#}");
+    assert_eq!(
+        sum(&s["failures"]),
+        3 - verified,
+        "each attempt is verified or counted once: {s:#}"
+    );
+    assert_eq!(sum(&s["modes"]), verified);
+    for stage in ["planning", "simulation", "total"] {
+        assert!(s["time_s"][stage].as_f64().unwrap() > 0.0, "{stage}");
+    }
+
+    // the episodes: one per verified demonstration, readable, with images and the claimed mode
+    let files = episode_files(out.path());
+    assert_eq!(files.len() as u64, verified);
+    let first = read_episode(&files[0]).unwrap();
+    assert!(first.frames.len() > 20);
+    let img = first.frames[0].image.as_ref().expect("RGB images recorded");
+    assert_eq!((img.width, img.height), (224, 224));
+    assert!(first.frames.iter().all(|f| f.image.is_some()));
+    assert!((first.rate_hz - 10.0).abs() < 1e-9);
+    assert!(first.frames.iter().any(|f| f.action.gripper_close));
+    assert_eq!(first.labels.subtasks[0].subtask, "place_cup_in_drawer");
+    let mode = read_summary(&files[0]).unwrap().mode;
+    assert!(s["modes"].get(&mode).is_some(), "{mode} not in {s:#}");
+
+    // dataset ls / select see the same episodes
+    let ls = knowdemo()
+        .args(["dataset", "ls"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(ls.status.success());
+    let ls = String::from_utf8_lossy(&ls.stdout);
+    assert!(ls.contains("episode_000000.mcap"), "{ls}");
+    let select = knowdemo()
+        .args(["dataset", "select"])
+        .arg(out.path())
+        .args(["--mode", &mode])
+        .output()
+        .unwrap();
+    assert!(select.status.success());
+    assert!(String::from_utf8_lossy(&select.stdout).contains("episode_000000.mcap"));
+
+    // a second run into the same dataset is refused without --append (nothing written)
+    let again = knowdemo()
+        .args(["generate", TASK, "--budget", "1", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--append"));
+    assert_eq!(episode_files(out.path()).len() as u64, verified);
+}
+
+#[test]
+fn ctrl_c_keeps_finished_episodes_and_writes_a_valid_summary() {
+    let out = tempfile::tempdir().unwrap();
+    let mut child = knowdemo()
+        .args([
+            "generate",
+            TASK,
+            "--budget",
+            "12",
+            "--seed",
+            "3",
+            "--no-images",
+            "--out",
+        ])
+        .arg(out.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while episode_files(out.path()).is_empty() {
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "no episode in 10 min"
+        );
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("generate ended ({status}) before the first episode");
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    let s = summary(out.path());
+    assert_eq!(s["interrupted"], true);
+    let attempts = s["attempts"].as_u64().unwrap();
+    assert!(attempts < 12, "{s:#}");
+    let files = episode_files(out.path());
+    assert_eq!(files.len() as u64, s["verified"].as_u64().unwrap());
+    for f in &files {
+        read_summary(f).unwrap_or_else(|e| panic!("{} unreadable: {e}", f.display()));
+    }
+    // no partial files left behind
+    let stray: Vec<_> = std::fs::read_dir(out.path().join("episodes"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| !e.file_name().to_string_lossy().ends_with(".mcap"))
+        .collect();
+    assert!(stray.is_empty(), "{stray:?}");
+}
+
+#[test]
+fn bad_input_is_refused_with_exit_2_before_any_work() {
+    let out = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (vec!["--budget", "0"], "--budget"),
+        (vec!["--speed", "2"], "--speed"),
+        (vec!["--time-step", "0.5"], "--time-step"),
+        (vec!["--image-size", "4"], "--image-size"),
+    ] {
+        let run = knowdemo()
+            .args(["generate", TASK, "--out"])
+            .arg(out.path().join("x"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(run.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&run.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert!(!out.path().join("x").exists(), "{args:?} wrote output");
+    }
+    let bad = tempfile::tempdir().unwrap();
+    std::fs::write(bad.path().join("knowledge.json"), "{\"format\": 3").unwrap();
+    let run = knowdemo()
+        .args(["generate"])
+        .arg(bad.path())
+        .arg("--out")
+        .arg(out.path().join("y"))
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("knowledge.json"));
+    assert!(!out.path().join("y").exists());
+}
