@@ -125,6 +125,10 @@ pub struct TaskPlanOptions {
     pub gripper_s: f64,
     /// Velocity/acceleration/jerk scaling of the Panda's limits.
     pub speed: f64,
+    /// Acceleration and jerk scaling while an object is carried (capped by `speed`): a two-finger pinch
+    /// lets a carried object swing about the closing axis when the hand accelerates hard (a body-grasped
+    /// cup swung 0.42 rad at the full `speed` of 0.5 in simulation).
+    pub carry_acceleration: f64,
     /// Sampling period of the timed trajectory (s).
     pub dt: f64,
 }
@@ -140,6 +144,7 @@ impl Default for TaskPlanOptions {
             place_clearance_m: 0.004,
             gripper_s: 0.6,
             speed: 0.5,
+            carry_acceleration: 0.25,
             dt: 0.01,
         }
     }
@@ -867,8 +872,25 @@ pub fn time_segments(
             reason: "limits".into(),
             detail: Some(e.to_string()),
         })?;
+    let carried = limits
+        .scaled(super::limits::LimitScaling {
+            velocity: options.speed,
+            acceleration: options.carry_acceleration.min(options.speed),
+            jerk: options.carry_acceleration.min(options.speed),
+        })
+        .map_err(|e| PlanFailure {
+            subtask: String::new(),
+            segment: "timing",
+            reason: "limits".into(),
+            detail: Some(e.to_string()),
+        })?;
     let mut parts = Vec::new();
     for seg in segments {
+        let scaled = if seg.attached.is_some() {
+            &carried
+        } else {
+            &scaled
+        };
         let timing_fail = |e: timing::TimingError| PlanFailure {
             subtask: seg.subtask.clone(),
             segment: "timing",
@@ -894,7 +916,7 @@ pub fn time_segments(
             [a, b] => timing::ruckig_rest_to_rest(
                 a,
                 b,
-                &scaled,
+                scaled,
                 &RuckigOptions {
                     dt: options.dt,
                     gripper: seg.gripper,
@@ -907,7 +929,7 @@ pub fn time_segments(
                 timing::parameterize_toppra(
                     solver,
                     path,
-                    &scaled,
+                    scaled,
                     &ToppraOptions {
                         dt: options.dt,
                         gridpoints: Some((path.len() * 2).clamp(20, 100)),

@@ -1,1 +1,2 @@
 //! The paper's experiments and planning-quality metrics.
+pub mod modes;
