@@ -40,6 +40,10 @@ def jacobian(frame: str, q: np.ndarray) -> np.ndarray:
     return out
 
 
+#: How far (rad) IK solutions stay inside the arm's position limits.
+LIMIT_MARGIN_RAD = 0.01
+
+
 def ik(
     frame: str,
     targets: np.ndarray,
@@ -47,8 +51,10 @@ def ik(
     max_iters: int = 200,
     tol: float = 1e-4,
     damping: float = 1e-6,
+    limit_margin: float = LIMIT_MARGIN_RAD,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Damped-least-squares 6-D pose IK of the arm joints within joint limits.
+    """Damped-least-squares 6-D pose IK of the arm joints within joint limits (kept ``limit_margin`` rad
+    inside them, so that a trajectory timed through the solutions does not overshoot a limit).
 
     ``targets``: ``(N, 4, 4)`` world-from-frame poses; ``seeds``: ``(N, 7)`` or ``(N, 9)``. Returns
     ``(q (N, 9), solved (N,) bool, error (N,))`` where error is the norm of the 6-D log error (metres and
@@ -65,7 +71,9 @@ def ik(
     if seeds.shape[0] != targets.shape[0]:
         raise ValueError(f"{targets.shape[0]} targets but {seeds.shape[0]} seeds")
     fid = robot.frame_id(frame)
-    lower, upper = robot.lower, robot.upper
+    lower, upper = robot.lower.copy(), robot.upper.copy()
+    lower[:7] += limit_margin
+    upper[:7] -= limit_margin
     qs = np.empty_like(seeds)
     solved = np.zeros(targets.shape[0], dtype=bool)
     errors = np.empty(targets.shape[0])
@@ -100,10 +108,13 @@ def ik_sequence(
     seed: np.ndarray,
     max_iters: int = 100,
     tol: float = 1e-4,
+    stop_at_failure: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sequential IK along a path of poses: each solve starts from the previous solution (the first from
-    ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``; after the
-    first unsolved target the rest are still attempted from the last solution."""
+    ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``. By default
+    the first unsolved target ends the sequence (the rest are reported unsolved at the last solution, with
+    infinite error): a path with a gap is unusable, and failing solves are the expensive ones. With
+    ``stop_at_failure=False`` the rest are still attempted from the last solution."""
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 3 or targets.shape[1:] != (4, 4):
         raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
@@ -116,4 +127,8 @@ def ik_sequence(
         q, ok, err = ik(frame, targets[n : n + 1], current, max_iters=max_iters, tol=tol)
         qs[n], solved[n], errors[n] = q[0], ok[0], err[0]
         current = q
+        if stop_at_failure and not ok[0]:
+            qs[n + 1 :] = q[0]
+            errors[n + 1 :] = np.inf
+            break
     return qs, solved, errors

@@ -52,6 +52,7 @@ class World:
     attached_ids: list = field(default_factory=list)
     filtered: list = field(default_factory=list)
     padded: list = field(default_factory=list)
+    attached_key: tuple | None = None
 
 
 _WORLDS: dict[int, World] = {}
@@ -227,9 +228,15 @@ def set_state(request: dict) -> dict:
     for a, b in world.padded:
         checker.SetPaddingBetween(a, b, 0.0)
     world.padded = []
-    if world.attached_ids:
+    attached = request.get("attached")
+    key = (attached["entity"], tuple(float(v) for v in attached["hand_from_object"])) if attached else None
+    # Re-attaching the same object at the same grasp is skipped: adding and removing shapes is the
+    # expensive part of a state change.
+    keep = key is not None and key == world.attached_key
+    if world.attached_ids and not keep:
         checker.RemoveAllAddedCollisionShapes()
         world.attached_ids = []
+        world.attached_key = None
     q = world.base_q.copy()
     for name, value in request.get("joints", {}).items():
         if name not in world.joint_index:
@@ -242,21 +249,30 @@ def set_state(request: dict) -> dict:
     fingers = float(request.get("fingers", 0.04))
     q[world.finger_index] = fingers
     gripper = [plant.GetBodyByName(n, world.robot) for n in GRIPPER_BODIES]
-    attached = request.get("attached")
-    if attached:
+    if attached and keep:
+        _park(q, world.free_index[attached["entity"]])
+    elif attached:
         eid = attached["entity"]
         if eid not in world.free_index:
             raise ValueError(f"only a free (movable) entity can be attached, not {eid!r}")
         hand = plant.GetBodyByName("panda_hand", world.robot)
         X_HO = _pose7(attached["hand_from_object"])
         inspector = world.checker.model().scene_graph().model_inspector()
+        pieces = []
         for body in _bodies(world, [eid]):
             X_OB = plant.CalcRelativeTransform(plant.CreateDefaultContext(), world.roots[eid].body_frame(), body.body_frame())
             for gid in plant.GetCollisionGeometriesForBody(body):
-                shape = inspector.GetShape(gid)
-                X_BG = inspector.GetPoseInFrame(gid)
-                checker.AddCollisionShapeToBody("attached", hand, shape, X_HO @ X_OB @ X_BG)
+                pieces.append((inspector.GetShape(gid), X_OB @ inspector.GetPoseInFrame(gid)))
+        hull = _hull_of(pieces)
+        if hull is not None:
+            # One convex hull instead of the object's pieces: it encloses them (conservative: a carried
+            # object only grows) and costs one shape per query instead of one per piece.
+            checker.AddCollisionShapeToBody("attached", hand, hull, X_HO)
+        else:
+            for shape, X_OG in pieces:
+                checker.AddCollisionShapeToBody("attached", hand, shape, X_HO @ X_OG)
         world.attached_ids.append(eid)
+        world.attached_key = key
         # Park the real body far below the world so it collides with nothing.
         _park(q, world.free_index[eid])
     for name in request.get("allowed", []):
@@ -273,6 +289,31 @@ def set_state(request: dict) -> dict:
             world.padded.append((hand_body, body))
     world.state = {"q": q}
     return {"positions": int(q.shape[0]), "attached": world.attached_ids, "allowed": len(world.filtered)}
+
+
+def _hull_of(pieces):
+    """The convex hull (a Drake ``Convex``) of shapes ``[(shape, X_OG)]`` in their common frame O, or None
+    when a shape is neither a box, a sphere, a mesh nor a convex (then the pieces are used as they are)."""
+    from pydrake.geometry import Box, Convex, Mesh, Sphere
+
+    points = []
+    for shape, X_OG in pieces:
+        if isinstance(shape, (Convex, Mesh)):
+            h = shape.GetConvexHull()
+            local = np.array([h.vertex(i) for i in range(h.num_vertices())])
+        elif isinstance(shape, Box):
+            half = np.array([shape.width(), shape.depth(), shape.height()]) / 2.0
+            local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        elif isinstance(shape, Sphere):
+            # The sphere's bounding cube: encloses it.
+            r = shape.radius()
+            local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * r
+        else:
+            return None
+        points.append(local @ X_OG.rotation().matrix().T + X_OG.translation())
+    if not points:
+        return None
+    return Convex(np.concatenate(points).T, "attached_hull")
 
 
 def _full(world: World, arm: np.ndarray) -> np.ndarray:
@@ -339,7 +380,10 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
     pair, padding included) bounds how far any robot point may move before the next evaluation; the step
     is ``max(d, max_step_m)`` of swept distance, where a joint step ``dq`` sweeps at most
     ``sum(radii * |dq|)`` metres. So no point moves more than ``max_step_m`` through unseen space, as with
-    dense checking, but free space is crossed in far fewer evaluations.
+    dense checking, but free space is crossed in far fewer evaluations. Runs of short legs (sweeping at
+    most ``DENSE_PER_CLEARANCE * max_step_m`` each, as along Cartesian interaction paths) are checked
+    densely instead, in one batch: there plain checks are cheaper than clearance queries, with the same
+    ``max_step_m`` guarantee.
 
     Returns ``(free, evaluations, index of the first colliding configuration's edge or -1, q or None)``."""
     world = _world(wid)
@@ -357,12 +401,55 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
         c = checker.CalcRobotClearance(full, influence_m)
         return float(np.min(c.distances())) if c.size() else influence_m
 
-    d = clearance(pts[0])
+    def dense_first_collision(k0: int, k1: int):
+        """Checks legs ``k0 .. k1-1`` densely (at most ``max_step_m`` of robot motion apart) in one batch;
+        returns ``(evaluations, (leg, q) of the first colliding configuration or None)``."""
+        configs, legs = [], []
+        for k in range(k0, k1):
+            a, b = pts[k], pts[k + 1]
+            n = max(1, int(np.ceil(float(np.sum(radii * np.abs(b - a))) / max_step_m)))
+            for i in range(1, n + 1):
+                q = a + (b - a) * (i / n)
+                f = base.copy()
+                f[world.arm_index] = q
+                configs.append(f)
+                legs.append((k, q))
+        if not configs:
+            return 0, None
+        free = checker.CheckConfigsCollisionFree(configs, parallelize=False)
+        for ok, leg in zip(free, legs):
+            if not ok:
+                return len(configs), leg
+        return len(configs), None
+
+    # The start: one collision check.
+    first = base.copy()
+    first[world.arm_index] = pts[0]
     evaluations += 1
-    if d <= 0.0:
+    if not checker.CheckConfigCollisionFree(first):
         return False, evaluations, 0, pts[0].tolist()
-    for k in range(pts.shape[0] - 1):
+    d = None
+    k = 0
+    m = pts.shape[0] - 1
+    while k < m:
+        # Short legs (Cartesian interaction paths, 1 cm apart) are cheaper to check densely in one batch
+        # than by clearance queries (one clearance query costs about DENSE_PER_CLEARANCE checks).
+        k1 = k
+        while k1 < m and np.sum(radii * np.abs(pts[k1 + 1] - pts[k1])) <= DENSE_PER_CLEARANCE * max_step_m:
+            k1 += 1
+        if k1 > k:
+            n, hit = dense_first_collision(k, k1)
+            evaluations += n
+            if hit is not None:
+                return False, evaluations, hit[0], hit[1].tolist()
+            k, d = k1, None
+            continue
         a, b = pts[k], pts[k + 1]
+        if d is None:
+            d = clearance(a)
+            evaluations += 1
+            if d <= 0.0:
+                return False, evaluations, k, a.tolist()
         sweep = float(np.sum(radii * np.abs(b - a)))
         s = 0.0
         while True:
@@ -379,4 +466,10 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
                 return False, evaluations, k, q.tolist()
             if s >= sweep:
                 break
+        k += 1
     return True, evaluations, -1, None
+
+
+#: Roughly how many plain collision checks one clearance query (influence 4 cm) costs, measured on the
+#: bundled scenes (a check 0.15-0.4 ms, a clearance query 0.3-0.7 ms).
+DENSE_PER_CLEARANCE = 2

@@ -58,6 +58,7 @@ pub fn cup_in_drawer_rim_request(scene: &Path) -> Result<PlanRequest, ReferenceE
             withdraw_m: 0.12,
             support: vec!["cabinet".into()],
             upright_tolerance_rad: Some(0.5),
+            alternative_grasps: Vec::new(),
         })],
         labels: Default::default(),
     })

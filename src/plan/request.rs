@@ -81,6 +81,20 @@ pub struct TransportStep {
     /// world's z axis (upright cups), checked at every planned configuration.
     #[serde(default)]
     pub upright_tolerance_rad: Option<f64>,
+    /// Further admissible grasps of the same strategy and approach rule (best first, mutually distinct),
+    /// whose release at `world_from_object_goal` was checked too: a goal set the planner tries in order
+    /// when the sampled grasp cannot be planned (out of reach, blocked pre-grasp or extraction).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternative_grasps: Vec<GraspOption>,
+}
+
+/// One grasp of a transport's goal set.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct GraspOption {
+    /// Object-from-TCP (`^oT_e(g)`).
+    pub object_from_gripper: Isometry3<f64>,
+    /// The grasp width (m) between the two contacts.
+    pub grasp_width_m: f64,
 }
 
 /// How an articulation is driven.

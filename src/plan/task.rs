@@ -8,7 +8,17 @@
 //! transit to the approach pose, approach, (close on the handle), follow the gripper path by sequential IK
 //! while the joint moves with it (the part's links allowed), (open), withdraw. Every edge between two
 //! configurations is checked densely ([`freespace::interpolate`]); joint limits hold by construction (IK
-//! and sampling stay within them) and are checked again on the timed trajectory.
+//! and sampling stay [`PLANNING_LIMIT_MARGIN_RAD`] within them) and are checked again on the timed
+//! trajectory.
+//!
+//! Within a transport: the local segments (pre-grasp IK, approach, lift) are planned before the transit
+//! to the pre-grasp, since they fail most often and cost least; the pre-grasp backs off less when the full
+//! retreat is out of reach; a side grasp under an overhang is slid out (back, sideways or diagonally)
+//! before it is lifted; the transfer tries the reference waypoints, then up-over-down routes at two
+//! heights, then the straight line, then RRT-Connect; a tilted top-down withdrawal goes straight up when
+//! its own axis is blocked. When the sampled grasp cannot be planned, the transport's goal set (further
+//! grasps of the same rule, [`TransportStep::alternative_grasps`]) is tried in order, as a goal-set
+//! planner does.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -18,7 +28,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::freespace::{self, ArmQ, CollisionOracle, FreeSpaceError, FreeSpaceParams, JointBox};
 use super::limits::JointLimits;
-use super::request::{ArticulateStep, ArticulationMode, PlanRequest, Step, TransportStep};
+use super::request::{
+    ArticulateStep, ArticulationMode, GraspOption, PlanRequest, Step, TransportStep,
+};
 use super::timing::{self, RuckigOptions, ToppraOptions, ToppraSolver};
 use super::trajectory::{GripperCommand, JointTrajectory, SegmentKind, TrajectorySample};
 
@@ -102,6 +114,15 @@ pub trait TaskBackend: ToppraSolver {
     fn is_interrupt(_error: &Self::Error) -> bool {
         false
     }
+    /// The smallest robot clearance (m) over `qs` under the current state, capped at `influence_m`
+    /// (`None` when the backend has no distance queries).
+    fn min_clearance(
+        &mut self,
+        _qs: &[ArmQ],
+        _influence_m: f64,
+    ) -> Result<Option<f64>, Self::Error> {
+        Ok(None)
+    }
     /// The colliding pairs at `q` under the current state, for failure details (`None` if unknown).
     fn explain(&mut self, _q: &ArmQ) -> Option<String> {
         None
@@ -157,6 +178,8 @@ pub struct PlannedSegment {
     pub attached: Option<String>,
     /// An articulated joint moving with the gripper: `(entity/joint, value per waypoint)`.
     pub moving_joint: Option<(String, Vec<f64>)>,
+    /// The planning world's state the segment was checked under (for metrics such as clearance).
+    pub state: WorldState,
 }
 
 /// A complete-task plan: segments and the timed trajectory.
@@ -424,6 +447,7 @@ impl<B: TaskBackend> Planner<'_, B> {
             gripper,
             attached: self.state.attached.as_ref().map(|a| a.0.clone()),
             moving_joint: moving,
+            state: self.state.clone(),
         });
     }
 
@@ -526,7 +550,11 @@ impl<B: TaskBackend> Planner<'_, B> {
         let t = Instant::now();
         let params = self.options.free_space;
         let start = self.q;
-        let bounds = self.bounds;
+        // The sampling box, widened to hold the ends (a start clamped onto a limit stays plannable).
+        let bounds = JointBox {
+            lower: std::array::from_fn(|i| self.bounds.lower[i].min(start[i]).min(goal[i])),
+            upper: std::array::from_fn(|i| self.bounds.upper[i].max(start[i]).max(goal[i])),
+        };
         let mut oracle = Oracle {
             backend: &mut *self.backend,
             checks: 0,
@@ -598,6 +626,132 @@ impl<B: TaskBackend> Planner<'_, B> {
         Ok(true)
     }
 
+    /// Follows Cartesian poses from the current TCP pose (each leg interpolated) and checks the path;
+    /// returns it without committing it. Errors: `ik`, `ik_discontinuity`, `collision` or a fault.
+    fn route(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        legs: &[Isometry3<f64>],
+    ) -> Result<Vec<ArmQ>, PlanFailure> {
+        let t = Instant::now();
+        let start = self
+            .backend
+            .tcp(&[self.q])
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        let Some(mut from) = start.first().copied() else {
+            return Err(fail(subtask, segment, "fk"));
+        };
+        let mut targets = Vec::new();
+        for leg in legs {
+            targets.extend(cartesian_line(
+                &from,
+                leg,
+                self.options.cartesian_step_m,
+                self.options.cartesian_step_rad,
+            ));
+            from = *leg;
+        }
+        let path = self.follow(subtask, segment, &targets)?;
+        if !self.path_free(subtask, segment, &path, None)? {
+            return Err(self.collision(subtask, segment));
+        }
+        Ok(path)
+    }
+
+    /// Lifts the grasped object `lift_m` straight up; when that is blocked or out of reach and the grasp
+    /// approaches from the side (an overhang above the object), raises it just off its support, slides it
+    /// out against the approach direction, then lifts. Returns the TCP pose at the end of the lift.
+    fn lift(
+        &mut self,
+        sub: &str,
+        grasp: &Isometry3<f64>,
+        lift_m: f64,
+        gripper: GripperCommand,
+    ) -> Result<Isometry3<f64>, PlanFailure> {
+        let straight = lifted(grasp, lift_m);
+        let first = match self.route(sub, "lift", &[straight]) {
+            Ok(path) => {
+                self.push(sub, SegmentKind::Lift, path, gripper, None);
+                return Ok(straight);
+            }
+            Err(f) if faulty(&f) => return Err(f),
+            Err(f) => f,
+        };
+        let approach = grasp.rotation * Vector3::z();
+        let Some(back) = Vector3::new(-approach.x, -approach.y, 0.0).try_normalize(1e-9) else {
+            return Err(first);
+        };
+        if approach.z.abs() > SIDE_APPROACH_MAX_Z {
+            return Err(first);
+        }
+        let off = lifted(grasp, LIFT_OFF_SUPPORT_M);
+        // Slide directions: straight back, then sideways (an object deep under an overhang, grasped from
+        // the robot's side, cannot come back toward the base), then back and sideways.
+        let side = Vector3::new(-back.y, back.x, 0.0);
+        let diagonal = |s: f64| (back + side * s).normalize();
+        let slides: Vec<Vector3<f64>> = EXTRACT_M
+            .iter()
+            .map(|d| back * *d)
+            .chain(EXTRACT_M.iter().flat_map(|d| [side * *d, -side * *d]))
+            .chain(
+                EXTRACT_M
+                    .iter()
+                    .flat_map(|d| [diagonal(1.0) * *d, diagonal(-1.0) * *d]),
+            )
+            .collect();
+        for slide in slides {
+            let out = Isometry3::from_parts(
+                Translation3::from(off.translation.vector + slide),
+                off.rotation,
+            );
+            let up = lifted(&out, lift_m - LIFT_OFF_SUPPORT_M);
+            match self.route(sub, "lift", &[off, out, up]) {
+                Ok(path) => {
+                    self.push(sub, SegmentKind::Lift, path, gripper, None);
+                    return Ok(up);
+                }
+                Err(f) if faulty(&f) => return Err(f),
+                Err(_) => {}
+            }
+        }
+        Err(first)
+    }
+
+    /// Plans a transport with its sampled grasp, then with each grasp of its goal set in turn (the
+    /// planner's state restored between tries) until one plans completely; the first grasp's failure is
+    /// reported when none does.
+    fn transport_goal_set(
+        &mut self,
+        step: &TransportStep,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(), PlanFailure> {
+        let (q, n, state) = (self.q, self.segments.len(), self.state.clone());
+        let mut first = None;
+        let options = std::iter::once(GraspOption {
+            object_from_gripper: step.object_from_gripper,
+            grasp_width_m: step.grasp_width_m,
+        })
+        .chain(step.alternative_grasps.iter().copied());
+        for option in options {
+            let mut tried = step.clone();
+            tried.object_from_gripper = option.object_from_gripper;
+            tried.grasp_width_m = option.grasp_width_m;
+            match self.transport(&tried, rng) {
+                Ok(()) => return Ok(()),
+                Err(f) if faulty(&f) => return Err(f),
+                Err(f) => {
+                    first.get_or_insert(f);
+                    self.q = q;
+                    self.segments.truncate(n);
+                    self.state = state.clone();
+                }
+            }
+        }
+        Err(first.unwrap_or_else(|| fail(&step.subtask, "grasp", "no_grasp")))
+    }
+
     fn transport(&mut self, step: &TransportStep, rng: &mut ChaCha8Rng) -> Result<(), PlanFailure> {
         let sub = step.subtask.as_str();
         let o = &self.options;
@@ -612,8 +766,22 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.state.attached = None;
         self.state.allowed = vec![];
         self.set_state(sub, "transit")?;
-        let q_pre = self.goal_q(sub, "pregrasp", &pregrasp)?;
-        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        // The pre-grasp at the configured retreat, else closer (at the edge of the workspace the full
+        // retreat can be out of reach or blocked while a shorter one is not).
+        let mut q_pre = self.goal_q(sub, "pregrasp", &pregrasp);
+        for shorter in PREGRASP_FALLBACK_M {
+            if q_pre.is_ok() || shorter >= pregrasp_m || is_fault(&q_pre) {
+                continue;
+            }
+            if let Ok(q) = self.goal_q(sub, "pregrasp", &backed_off(&grasp, shorter)) {
+                q_pre = Ok(q);
+            }
+        }
+        let q_pre = q_pre?;
+        // The local interaction segments (approach, close, lift) are planned from the pre-grasp first:
+        // they fail most often and cost little; the transit to the pre-grasp is inserted before them after.
+        let (start_q, transit_at) = (self.q, self.segments.len());
+        self.q = q_pre;
         // Approach: the fingers may touch the object.
         self.state.allowed = vec![step.object.clone()];
         self.set_state(sub, "grasp")?;
@@ -627,8 +795,24 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.state.allowed = vec![];
         self.state.touching = step.support.clone();
         self.set_state(sub, "lift")?;
-        let lift = lifted(&grasp, step.lift_m);
-        self.cartesian(sub, "lift", SegmentKind::Lift, &lift, closed)?;
+        let lift = self.lift(sub, &grasp, step.lift_m, closed)?;
+        // Now the transit from the start to the pre-grasp, under the transit state.
+        let (lift_q, lift_state) = (self.q, self.state.clone());
+        self.state = WorldState {
+            fingers_m: FINGERS_OPEN_M,
+            attached: None,
+            allowed: vec![],
+            touching: vec![],
+            ..lift_state.clone()
+        };
+        self.set_state(sub, "transit")?;
+        self.q = start_q;
+        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        if let Some(seg) = self.segments.pop() {
+            self.segments.insert(transit_at, seg);
+        }
+        self.q = lift_q;
+        self.state = lift_state;
         // Transfer without supports touching.
         self.state.touching = vec![];
         self.set_state(sub, "transfer")?;
@@ -647,9 +831,13 @@ impl<B: TaskBackend> Planner<'_, B> {
         targets.extend(cartesian_line(&from, &preplace, 0.02, 0.1));
         let tol = step.upright_tolerance_rad;
         let mut transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
-        if !transferred {
-            // Up, over and down: raise to a safe height, move above the pre-place pose, descend.
-            let safe_z = lift.translation.z.max(preplace.translation.z) + 0.10;
+        // Up, over and down: raise to a safe height, move above the pre-place pose, descend; then the same
+        // lower (near the edge of the workspace a high route is out of reach), then the straight line.
+        for raise in TRANSFER_RAISES_M {
+            if transferred {
+                break;
+            }
+            let safe_z = lift.translation.z.max(preplace.translation.z) + raise;
             let up = Isometry3::from_parts(
                 Translation3::new(lift.translation.x, lift.translation.y, safe_z),
                 lift.rotation,
@@ -686,8 +874,21 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.state.touching = vec![];
         self.state.allowed = vec![step.object.clone()];
         self.set_state(sub, "withdraw")?;
+        // Along the approach axis; for a tilted top-down grasp, straight up when that is blocked.
         let withdraw = backed_off(&place, step.withdraw_m);
-        self.cartesian(sub, "withdraw", SegmentKind::Withdraw, &withdraw, open)?;
+        let path = match self.route(sub, "withdraw", &[withdraw]) {
+            Ok(path) => path,
+            Err(f) if faulty(&f) => return Err(f),
+            Err(f) => {
+                let approach = place.rotation * Vector3::z();
+                if -approach.z < SIDE_APPROACH_MAX_Z {
+                    return Err(f);
+                }
+                self.route(sub, "withdraw", &[lifted(&place, step.withdraw_m)])
+                    .map_err(|g| if faulty(&g) { g } else { f })?
+            }
+        };
+        self.push(sub, SegmentKind::Withdraw, path, open, None);
         self.state.allowed = vec![];
         Ok(())
     }
@@ -785,6 +986,30 @@ impl<B: TaskBackend> Planner<'_, B> {
     }
 }
 
+/// How far (rad) planned configurations stay inside the position limits (the bridge's IK keeps the same).
+pub const PLANNING_LIMIT_MARGIN_RAD: f64 = 0.01;
+
+/// Shorter pre-grasp retreats (m) tried when the configured one has no collision-free IK solution.
+const PREGRASP_FALLBACK_M: [f64; 2] = [0.07, 0.05];
+/// Heights (m) above the higher of lift and pre-place the up-over-down transfer routes rise to, in order;
+/// the last (0) is the straight line between them.
+const TRANSFER_RAISES_M: [f64; 3] = [0.10, 0.03, 0.0];
+/// A grasp approaches from the side when its approach axis's |z| is at most this.
+const SIDE_APPROACH_MAX_Z: f64 = 0.7;
+/// How far (m) a side-grasped object is raised off its support before it is slid out.
+const LIFT_OFF_SUPPORT_M: f64 = 0.015;
+/// How far (m) a side-grasped object is slid out against the approach before it is lifted, in order.
+const EXTRACT_M: [f64; 4] = [0.10, 0.16, 0.22, 0.28];
+
+/// Whether a failure is a backend fault or an interrupt (which end the candidate, not just one try).
+fn faulty(f: &PlanFailure) -> bool {
+    f.reason == "backend_fault" || f.reason == INTERRUPTED
+}
+
+fn is_fault<T>(r: &Result<T, PlanFailure>) -> bool {
+    matches!(r, Err(f) if faulty(f))
+}
+
 /// The Panda's ready configuration (radians).
 pub const HOME: ArmQ = [
     0.0,
@@ -819,9 +1044,11 @@ pub fn plan_task<B: TaskBackend>(
     let mut planner = Planner {
         backend,
         options: *options,
+        // Free-space samples stay a little inside the limits, as IK solutions do, so that timing a path
+        // through them does not overshoot a limit.
         bounds: JointBox {
-            lower: limits.position_min,
-            upper: limits.position_max,
+            lower: std::array::from_fn(|i| limits.position_min[i] + PLANNING_LIMIT_MARGIN_RAD),
+            upper: std::array::from_fn(|i| limits.position_max[i] - PLANNING_LIMIT_MARGIN_RAD),
         },
         state: WorldState {
             fingers_m: FINGERS_OPEN_M,
@@ -836,7 +1063,7 @@ pub fn plan_task<B: TaskBackend>(
     planner.add_time("world", t_open);
     for step in &request.steps {
         match step {
-            Step::Transport(t) => planner.transport(t, rng)?,
+            Step::Transport(t) => planner.transport_goal_set(t, rng)?,
             Step::Articulate(a) => planner.articulate(a, rng)?,
         }
     }

@@ -25,7 +25,9 @@ use crate::operators::waypoints::{
 use crate::operators::{
     final_goals, initial_state, operators_for, screen_order, Literal, Operator, State,
 };
-use crate::plan::request::{ArticulateStep, ArticulationMode, PlanRequest, Step, TransportStep};
+use crate::plan::request::{
+    ArticulateStep, ArticulationMode, GraspOption, PlanRequest, Step, TransportStep,
+};
 use crate::sampling::{
     AntipodalParams, AntipodalSampler, ApproachCone, ApproachRule, ContactConstraint,
     ContactRegion, Footprint, Grasp, GraspFilter, GripperModel, Obb, OrientationRule,
@@ -1051,7 +1053,7 @@ fn transport(
             Err(f) => failures.push(f),
         }
     }
-    let Some((dest_entity, (placement, grasp, cone, approach))) = found else {
+    let Some((dest_entity, (placement, grasp, cone, approach, alternatives))) = found else {
         let code = if failures.iter().any(|(c, _)| *c == "no_release_pose") {
             "no_release_pose"
         } else {
@@ -1120,6 +1122,13 @@ fn transport(
         // The knowledge's orientation conditions hold after placement (checked in simulation), not
         // while carrying.
         upright_tolerance_rad: pc.upright_tolerance_rad,
+        alternative_grasps: alternatives
+            .iter()
+            .map(|g| GraspOption {
+                object_from_gripper: g.object_from_gripper,
+                grasp_width_m: g.width_m,
+            })
+            .collect(),
     };
     // The object now rests at the goal; on a moving link it rides along with later joint motion.
     current.world_from_entity.insert(object.to_string(), goal);
@@ -1162,6 +1171,27 @@ fn transport(
 
 type PlaceFailure = (&'static str, String);
 
+/// How far (rad) a side-grasped object's placement yaw may differ from its start yaw.
+pub const SIDE_GRASP_YAW_RAD: f64 = 0.5;
+
+/// How many further grasps a transport's goal set holds besides the sampled one.
+pub const ALTERNATIVE_GRASPS: usize = 7;
+
+/// Whether `g` differs from every grasp in `chosen` by more than 2 cm (TCP position) or 0.3 rad (TCP
+/// rotation), both in the object frame: a goal set of near-duplicates would fail alike.
+fn distinct_from(g: &Grasp, chosen: &[Grasp]) -> bool {
+    chosen.iter().all(|c| {
+        let dp = (g.object_from_gripper.translation.vector
+            - c.object_from_gripper.translation.vector)
+            .norm();
+        let dr = g
+            .object_from_gripper
+            .rotation
+            .angle_to(&c.object_from_gripper.rotation);
+        dp > 0.02 || dr > 0.3
+    })
+}
+
 /// Samples a placement of `object` on `dest`'s support region whose release is collision-free for one of
 /// the grasps (best quality first); the placement, that grasp, its cone and rule name.
 #[allow(clippy::too_many_arguments)]
@@ -1182,6 +1212,7 @@ fn place_on(
         Grasp,
         ApproachCone,
         &'static str,
+        Vec<Grasp>,
     ),
     PlaceFailure,
 > {
@@ -1219,9 +1250,23 @@ fn place_on(
     let footprint = Footprint::from_mesh(&model.mesh);
     // Keep the object's resting attitude (its rotation without yaw) at the goal.
     let (r, p, _) = world_from_object.rotation.euler_angles();
+    // A side grasp keeps its world approach direction only if the object keeps its yaw: a free yaw would
+    // turn the approach away from the robot at the goal (out of reach). So side grasps place the object
+    // within SIDE_GRASP_YAW_RAD of its start yaw (in the support's frame); others turn freely.
+    let side = grasps.iter().all(|(_, _, name)| *name == "side");
+    let yaw = if side {
+        let (_, _, start) =
+            (world_from_support.rotation.inverse() * world_from_object.rotation).euler_angles();
+        YawRule::Range {
+            min_rad: start - SIDE_GRASP_YAW_RAD,
+            max_rad: start + SIDE_GRASP_YAW_RAD,
+        }
+    } else {
+        YawRule::Free
+    };
     let rule = OrientationRule {
         surface_from_object_rest: UnitQuaternion::from_euler_angles(r, p, 0.0),
-        yaw: YawRule::Free,
+        yaw,
     };
     let sampler = PlacementSampler::new(region, &footprint, rule)
         .map_err(|e| ("support", format!("{label}: {e}")))?;
@@ -1284,9 +1329,23 @@ fn place_on(
             }
         };
         let Some(p) = p else { continue };
-        for (g, cone, name) in grasps.iter().take(60) {
+        for (k, (g, cone, name)) in grasps.iter().take(60).enumerate() {
             if release_filter.check(g, &p.world_from_object).is_none() {
-                return Ok((p, *g, *cone, name));
+                // A goal set: further distinct grasps of the same rule that release here too.
+                let mut chosen = vec![*g];
+                for (h, _, other) in grasps.iter().skip(k + 1) {
+                    if chosen.len() > ALTERNATIVE_GRASPS {
+                        break;
+                    }
+                    if other != name || !distinct_from(h, &chosen) {
+                        continue;
+                    }
+                    if release_filter.check(h, &p.world_from_object).is_none() {
+                        chosen.push(*h);
+                    }
+                }
+                chosen.remove(0);
+                return Ok((p, *g, *cone, name, chosen));
             }
             release_blocked += 1;
         }
