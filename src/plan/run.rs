@@ -291,6 +291,163 @@ pub fn plan_run<B: TaskBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::freespace::ArmQ;
+    use crate::plan::request::{Step, TransportStep};
+    use crate::plan::task::{WorldState, HOME};
+    use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSolver};
+    use nalgebra::Isometry3;
+
+    /// A backend whose behaviour depends on the candidate: 0 reaches nothing (IK never converges), 1 raises
+    /// a Python-like exception when its world is opened, 2 raises one on every collision query.
+    struct Faulty {
+        candidate: usize,
+        opened: Vec<usize>,
+    }
+
+    impl ToppraSolver for Faulty {
+        fn toppra(&self, _: &ToppraRequest) -> Result<ToppraResponse, SolverFailure> {
+            Err(SolverFailure {
+                reason: "solver".into(),
+                message: "not in this test".into(),
+            })
+        }
+    }
+
+    impl TaskBackend for Faulty {
+        type Error = String;
+        fn open(&mut self, request: &PlanRequest) -> Result<(), String> {
+            self.candidate = request.candidate;
+            self.opened.push(request.candidate);
+            if request.candidate == 1 {
+                return Err("Traceback (most recent call last): ValueError: bad scene".into());
+            }
+            Ok(())
+        }
+        fn set_state(&mut self, _: &WorldState) -> Result<(), String> {
+            Ok(())
+        }
+        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+            if self.candidate == 2 {
+                return Err("RuntimeError: checker failed".into());
+            }
+            Ok(vec![true; qs.len()])
+        }
+        fn free_moving(&mut self, qs: &[ArmQ], _: &str, _: &[f64]) -> Result<Vec<bool>, String> {
+            self.free(qs)
+        }
+        fn tcp(&mut self, qs: &[ArmQ]) -> Result<Vec<Isometry3<f64>>, String> {
+            Ok(vec![Isometry3::translation(0.4, 0.0, 0.4); qs.len()])
+        }
+        fn ik_sequence(
+            &mut self,
+            targets: &[Isometry3<f64>],
+            seed: &ArmQ,
+        ) -> Result<Vec<(ArmQ, bool)>, String> {
+            Ok(vec![(*seed, false); targets.len()])
+        }
+        fn ik_seeds(
+            &mut self,
+            _: &Isometry3<f64>,
+            seeds: &[ArmQ],
+        ) -> Result<Vec<(ArmQ, bool)>, String> {
+            // Candidate 2 "reaches" the pre-grasp, so that its collision query raises.
+            Ok(seeds.iter().map(|s| (*s, self.candidate == 2)).collect())
+        }
+    }
+
+    fn request(candidate: usize, start_q: ArmQ) -> PlanRequest {
+        PlanRequest {
+            task: "t".into(),
+            candidate,
+            scene: "scene.json".into(),
+            layout: serde_json::Value::Null,
+            start_q,
+            steps: vec![Step::Transport(TransportStep {
+                subtask: "move".into(),
+                object: "cup".into(),
+                object_from_gripper: Isometry3::translation(0.0, 0.0, 0.05),
+                grasp_width_m: 0.05,
+                world_from_object_start: Isometry3::translation(2.0, 0.0, 0.3),
+                world_from_object_waypoints: vec![],
+                world_from_object_goal: Isometry3::translation(2.0, 0.5, 0.3),
+                lift_m: 0.08,
+                withdraw_m: 0.1,
+                support: vec![],
+                upright_tolerance_rad: None,
+                alternative_grasps: vec![],
+            })],
+            labels: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn bad_candidates_are_counted_with_their_reason_and_the_run_goes_on() {
+        let limits = JointLimits::panda();
+        let mut near = HOME;
+        near[3] = limits.position_max[3] + 5e-7; // within 1e-6 of a limit: clamped
+        let mut far = HOME;
+        far[0] = limits.position_max[0] + 0.01; // beyond: rejected
+        let items = vec![
+            RunItem::Plan(Box::new(request(0, HOME))),
+            RunItem::Plan(Box::new(request(1, HOME))),
+            RunItem::Plan(Box::new(request(2, HOME))),
+            RunItem::Plan(Box::new(request(3, far))),
+            RunItem::Rejected(PrePlanRejection {
+                candidate: 4,
+                key: "grasp:no_grasp".into(),
+                detail: "no grasp".into(),
+            }),
+            RunItem::Plan(Box::new(request(5, near))),
+        ];
+        let mut backend = Faulty {
+            candidate: 0,
+            opened: vec![],
+        };
+        let options = TaskPlanOptions::default();
+        let settings = RunSettings {
+            limits: &limits,
+            options: &options,
+            seed: 0,
+            out: None,
+        };
+        let mut calls = 0;
+        let (summary, planned) =
+            plan_run(&mut backend, "t", &items, &settings, |_, _, _| calls += 1).unwrap();
+        assert!(planned.is_empty());
+        assert_eq!(calls, items.len());
+        assert_eq!(summary.candidates, 6);
+        assert!(!summary.interrupted);
+        let reasons: Vec<Option<&str>> = summary
+            .outcomes
+            .iter()
+            .map(|o| o.failure.as_deref())
+            .collect();
+        assert_eq!(
+            reasons,
+            vec![
+                Some("pregrasp:ik"),            // unreachable goal
+                Some("world:backend_fault"),    // exception opening the world
+                Some("pregrasp:backend_fault"), // exception inside a collision query
+                Some("start:out_of_limits"),    // rejected start state
+                Some("grasp:no_grasp"),         // sampling rejection
+                Some("pregrasp:ik"),            // clamped start, planned on
+            ]
+        );
+        // The exception's message is kept as the detail; the rejected start names the joint.
+        assert!(summary.outcomes[1]
+            .detail
+            .as_deref()
+            .is_some_and(|d| d.contains("ValueError")));
+        assert!(summary.outcomes[3]
+            .detail
+            .as_deref()
+            .is_some_and(|d| d.contains("panda_joint1")));
+        let total: u64 = summary.failures.values().sum();
+        assert_eq!(total, 6);
+        assert_eq!(summary.failures.get("pregrasp:ik"), Some(&2));
+        // The rejected start never reached the backend; every other planned candidate did.
+        assert_eq!(backend.opened, vec![0, 1, 2, 5]);
+    }
 
     #[test]
     fn quantiles_by_nearest_rank() {
