@@ -168,6 +168,24 @@ impl TaskBackend for DrakeTaskBackend {
         Ok((r.free, r.evaluations, r.colliding))
     }
 
+    fn min_clearance(
+        &mut self,
+        qs: &[ArmQ],
+        influence_m: f64,
+    ) -> Result<Option<f64>, BackendError> {
+        if qs.is_empty() {
+            return Ok(None);
+        }
+        let world = self.world()?;
+        let out = self.backend.call_json(
+            "planning.min_clearance",
+            "planning",
+            "min_clearance",
+            &serde_json::json!({"world": world, "q": qs, "influence": influence_m}),
+        )?;
+        Ok(out["min_clearance_m"].as_f64())
+    }
+
     fn is_interrupt(error: &BackendError) -> bool {
         error.is_interrupt()
     }

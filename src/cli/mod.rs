@@ -15,6 +15,7 @@ mod doctor;
 mod plan;
 mod scene;
 mod schema;
+mod study;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +49,8 @@ enum Command {
     Candidates(candidates::Args),
     /// Plan N sampled candidates completely; print complete-task plans / N, failures and time per stage.
     Plan(plan::Args),
+    /// The paper's experiments: `study grasp` (the grasp-guidance ablation, Table 2).
+    Study(study::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
         Command::Dataset(args) => dataset::run(args),
         Command::Candidates(args) => candidates::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Study(args) => study::run(args),
     };
     match result {
         Ok(code) => code,

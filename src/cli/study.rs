@@ -1,0 +1,166 @@
+//! `knowdemo study <STUDY>`: the paper's experiments.
+//!
+//! - `knowdemo study grasp --candidates N --seed S --out DIR [--tasks DIR]`: the grasp-guidance ablation
+//!   (Table 2): Cup-in-Drawer and Cup-to-Cabinet without vs with task guidance on paired initial states;
+//!   prints the table (stdout) and writes `DIR/grasp.{md,csv,svg}` and `DIR/grasp_metrics.csv`. Progress
+//!   goes to stderr.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+
+use crate::backend::planning::DrakeTaskBackend;
+use crate::plan::limits::JointLimits;
+use crate::plan::run::RunSettings;
+use crate::plan::task::TaskPlanOptions;
+use crate::resolve::CandidateConfig;
+use crate::study::grasp::{self, GraspConfig, GraspStudy};
+
+/// Arguments of `knowdemo study`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub study: StudyCommand,
+}
+
+/// The studies.
+#[derive(Debug, clap::Subcommand)]
+pub enum StudyCommand {
+    /// Grasp-guidance ablation (paper Table 2): complete-task plans without vs with task guidance.
+    Grasp(GraspArgs),
+}
+
+/// Arguments of `knowdemo study grasp`.
+#[derive(Debug, clap::Args)]
+pub struct GraspArgs {
+    /// Candidates sampled per task and configuration.
+    #[arg(long, default_value_t = 50)]
+    pub candidates: usize,
+    /// The run seed (the same in both configurations, so initial states are paired).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where grasp.md, grasp.csv, grasp.svg and grasp_metrics.csv go.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The folder holding the bundled task folders.
+    #[arg(long, default_value = "models/tasks")]
+    pub tasks: PathBuf,
+    /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
+    #[arg(long, default_value_t = 0.5)]
+    pub speed: f64,
+}
+
+/// Runs the chosen study.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    match args.study {
+        StudyCommand::Grasp(a) => run_grasp(a),
+    }
+}
+
+fn input_error(msg: String) -> anyhow::Error {
+    anyhow::Error::new(crate::cli::InputError(msg))
+}
+
+fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
+    if args.candidates == 0 {
+        return Err(input_error("--candidates must be at least 1".into()));
+    }
+    if !(args.speed > 0.0 && args.speed <= 1.0) {
+        return Err(input_error(format!(
+            "--speed must be in (0, 1], got {}",
+            args.speed
+        )));
+    }
+    let t = Instant::now();
+    // Sample every run first (bad input fails before the bridge starts) and check the pairing.
+    let mut runs = Vec::new();
+    for task in grasp::TASKS {
+        let dir = args.tasks.join(task);
+        let mut pair = Vec::new();
+        for config in GraspConfig::ALL {
+            let cc = CandidateConfig {
+                budget: args.candidates,
+                seed: args.seed,
+                guidance: config.guidance(),
+                reference_only: false,
+            };
+            eprintln!("sampling {task} ({})", config.name());
+            pair.push((config, super::candidates::load_run(&dir, &cc)?));
+        }
+        if let [(_, a), (_, b)] = pair.as_slice() {
+            grasp::check_paired(a, b).context("pairing the configurations")?;
+        }
+        runs.push((task, pair));
+    }
+    let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
+    let limits = JointLimits::panda();
+    let options = TaskPlanOptions {
+        speed: args.speed,
+        ..TaskPlanOptions::default()
+    };
+    let settings = RunSettings {
+        limits: &limits,
+        options: &options,
+        seed: args.seed,
+        out: None,
+    };
+    let mut study = GraspStudy {
+        command: format!(
+            "knowdemo study grasp --candidates {} --seed {} --out {}",
+            args.candidates,
+            args.seed,
+            args.out.display()
+        ),
+        seed: args.seed,
+        ..GraspStudy::default()
+    };
+    for (task, pair) in &runs {
+        for (config, run) in pair {
+            let items = super::plan::run_items(run);
+            let (row, metrics) = grasp::plan_config(
+                &mut backend,
+                task,
+                *config,
+                &items,
+                &settings,
+                |done, total, complete| {
+                    eprint!(
+                        "\r{task} ({}): planned {done}/{total}, {complete} complete",
+                        config.name()
+                    );
+                    let _ = std::io::stderr().flush();
+                },
+            )
+            .with_context(|| format!("{task} ({})", config.name()))?;
+            eprintln!();
+            study.rows.push(row);
+            study.metrics.extend(metrics);
+        }
+    }
+    study.wall_s = t.elapsed().as_secs_f64();
+    let files = grasp::write_outputs(&args.out, &study)?;
+    print!("{}", grasp::table_markdown(&study.rows));
+    for r in &study.rows {
+        let failures: Vec<String> = r.failures.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        println!(
+            "{} ({}): {}/{}; failures: {}",
+            r.task,
+            r.config.name(),
+            r.complete_plans,
+            r.candidates,
+            if failures.is_empty() {
+                "none".into()
+            } else {
+                failures.join(", ")
+            }
+        );
+    }
+    println!("wall time: {:.1} s", study.wall_s);
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

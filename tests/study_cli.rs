@@ -1,0 +1,100 @@
+//! `knowdemo study grasp` through the real binary and the real stack with a tiny budget: the four files
+//! exist, the CSV has its exact header and one row per (task, configuration), the counts agree with the
+//! metrics rows and the Markdown, and the table is printed to stdout.
+
+use std::process::Command;
+
+#[test]
+fn study_grasp_writes_consistent_tables() {
+    let out = tempfile::tempdir().unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_knowdemo"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args([
+            "study",
+            "grasp",
+            "--candidates",
+            "2",
+            "--seed",
+            "0",
+            "--out",
+        ])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    for f in ["grasp.md", "grasp.csv", "grasp.svg", "grasp_metrics.csv"] {
+        assert!(out.path().join(f).exists(), "missing {f}");
+    }
+    let csv = std::fs::read_to_string(out.path().join("grasp.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("task,config,complete_plans,candidates"));
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let keys: Vec<(String, String)> = rows.iter().map(|r| (r[0].clone(), r[1].clone())).collect();
+    let expected: Vec<(String, String)> = [
+        ("cup_in_drawer", "no_guidance"),
+        ("cup_in_drawer", "guidance"),
+        ("cup_to_cabinet", "no_guidance"),
+        ("cup_to_cabinet", "guidance"),
+    ]
+    .iter()
+    .map(|(a, b)| (a.to_string(), b.to_string()))
+    .collect();
+    assert_eq!(keys, expected);
+    let metrics = std::fs::read_to_string(out.path().join("grasp_metrics.csv")).unwrap();
+    let md = std::fs::read_to_string(out.path().join("grasp.md")).unwrap();
+    for r in &rows {
+        let complete: usize = r[2].parse().unwrap();
+        let candidates: usize = r[3].parse().unwrap();
+        assert_eq!(candidates, 2);
+        assert!(complete <= candidates);
+        // One metrics row per complete plan.
+        let prefix = format!("{},{},", r[0], r[1]);
+        assert_eq!(
+            metrics.lines().filter(|l| l.starts_with(&prefix)).count(),
+            complete,
+            "{metrics}"
+        );
+        assert!(md.contains(&format!("{complete}/{candidates}")), "{md}");
+    }
+    for l in metrics.lines().skip(1) {
+        let v: Vec<&str> = l.split(',').collect();
+        assert_eq!(v.len(), 8, "{l}");
+        let duration: f64 = v[5].parse().unwrap();
+        assert!(duration > 1.0, "{l}");
+    }
+    assert!(
+        stdout.contains("| Task | Without task guidance |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("29/50") && stdout.contains("45/50"),
+        "{stdout}"
+    );
+    let svg = std::fs::read_to_string(out.path().join("grasp.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("</svg>"));
+}
+
+#[test]
+fn study_grasp_rejects_a_missing_tasks_folder_with_exit_2() {
+    let out = tempfile::tempdir().unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_knowdemo"))
+        .args([
+            "study",
+            "grasp",
+            "--candidates",
+            "1",
+            "--tasks",
+            "/nonexistent/tasks",
+            "--out",
+        ])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("/nonexistent/tasks"));
+    assert!(!out.path().join("grasp.csv").exists());
+}
