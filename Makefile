@@ -20,3 +20,4 @@ check:
 
 bench: setup
 	scripts/bench-bridge
+	scripts/bench-plan
