@@ -21,3 +21,4 @@ check:
 
 bench: setup
 	scripts/bench-bridge
+	scripts/bench-plan

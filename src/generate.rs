@@ -85,6 +85,11 @@ pub struct AttemptOutcome {
     pub simulation_s: f64,
     /// Simulated seconds (trajectory plus settling).
     pub sim_time_s: f64,
+    /// The timed plan's duration (s), joint-space path length (rad) and largest joint jerk (rad/s^3),
+    /// when planned.
+    pub duration_s: Option<f64>,
+    pub path_length_rad: Option<f64>,
+    pub max_jerk: Option<f64>,
 }
 
 /// The run's summary (`DIR/summary.json`).
@@ -401,6 +406,9 @@ pub fn generate<B: TaskBackend>(
                         planning_s: 0.0,
                         simulation_s: 0.0,
                         sim_time_s: 0.0,
+                        duration_s: None,
+                        path_length_rad: None,
+                        max_jerk: None,
                     },
                     r.key.clone(),
                     Some(r.detail.clone()),
@@ -422,6 +430,9 @@ pub fn generate<B: TaskBackend>(
             planning_s: 0.0,
             simulation_s: 0.0,
             sim_time_s: 0.0,
+            duration_s: None,
+            path_length_rad: None,
+            max_jerk: None,
         };
 
         // plan
@@ -449,6 +460,11 @@ pub fn generate<B: TaskBackend>(
             }
         };
         summary.planned += 1;
+        outcome.duration_s = Some(plan.trajectory.duration_s());
+        outcome.path_length_rad = Some(crate::study::metrics::joint_path_length_rad(
+            &plan.trajectory,
+        ));
+        outcome.max_jerk = Some(crate::study::metrics::max_jerk_rad_s3(&plan.trajectory));
 
         // simulate: make room, then start (or run) this attempt's simulation
         while in_flight.len() >= simulator.capacity() {

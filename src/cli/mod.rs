@@ -16,6 +16,8 @@ mod generate;
 mod plan;
 mod scene;
 mod schema;
+mod study;
+mod study_modes;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +56,8 @@ enum Command {
     /// A simulation worker of `generate --jobs` (internal: JSON lines on stdin/stdout).
     #[command(hide = true)]
     SimWorker,
+    /// The paper's experiments: `study grasp` (the grasp-guidance ablation, Table 2) and `study modes` (verified execution modes, Table 1).
+    Study(study::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -72,6 +76,7 @@ pub fn main() -> ExitCode {
             anyhow::Context::context(crate::backend::workers::worker_main(), "simulation worker")
                 .map(|()| ExitCode::SUCCESS)
         }
+        Command::Study(args) => study::run(args),
     };
     match result {
         Ok(code) => code,

@@ -1,2 +1,9 @@
 //! The paper's experiments and planning-quality metrics.
+//!
+//! - [`grasp`]: the grasp-guidance ablation (Table 2), its tables, CSVs and chart.
+//! - [`modes`]: verified execution modes (Table 1), its table and CSVs.
+//! - [`metrics`]: planning-quality metrics of one complete plan, shared by the studies.
+
+pub mod grasp;
+pub mod metrics;
 pub mod modes;

@@ -1,0 +1,190 @@
+//! `knowdemo study modes --out DIR [--budget B] [--seed S] [--jobs N] [--images]`: the paper's Table 1.
+//! For Drawer Storage, Two-Fruit Placement and Close Microwave, reference-only against knowdemo: one
+//! `generate` run each into `DIR/<task>/<config>/`, the execution modes its verified demonstrations show,
+//! and the spread of Close Microwave's door contact positions. Writes `DIR/modes.csv`
+//! (`task,config,verified_modes,verified_demos,attempts`), `DIR/modes.md`, `DIR/modes_contacts.csv` and
+//! `DIR/modes_metrics.csv` (planning-quality metrics of the verified demonstrations' plans).
+
+use std::fmt::Write as _;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context;
+
+use crate::backend::planning::DrakeTaskBackend;
+use crate::backend::workers::Simulator;
+use crate::dataset::DatasetWriter;
+use crate::generate::{generate, GenerateSettings, TaskContext};
+use crate::resolve::CandidateConfig;
+use crate::study::modes::{
+    contact_spread, modes_csv, modes_markdown, run_dir, ContactSpread, ModesRow, CONFIGS,
+    MODE_TASKS,
+};
+
+use super::InputError;
+
+/// Arguments of `knowdemo study modes`.
+#[derive(Debug, clap::Args)]
+pub struct ModesArgs {
+    /// The study folder (replaced: its runs, CSVs and markdown are written anew).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Attempts per task and configuration.
+    #[arg(long, default_value_t = 10)]
+    pub budget: usize,
+    /// The run seed (the same for both configurations of a task).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Simulations at once (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Record 224x224 RGB images in the episodes (off: the study only needs the labels).
+    #[arg(long)]
+    pub images: bool,
+    /// The task folders' parent.
+    #[arg(long, default_value = "models/tasks")]
+    pub tasks: PathBuf,
+}
+
+fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+    crate::fsutil::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Runs the study.
+pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
+    if args.budget == 0 || args.jobs == Some(0) {
+        return Err(anyhow::Error::new(InputError(
+            "--budget and --jobs must be at least 1".into(),
+        )));
+    }
+    let t = Instant::now();
+    let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(std::num::NonZeroUsize::get)
+            .unwrap_or(1)
+            .min(4)
+    });
+    let exe = std::env::current_exe().context("locating the knowdemo binary")?;
+    let mut simulator = Simulator::new(jobs, exe).context("starting the simulation workers")?;
+    let mut rows: Vec<ModesRow> = Vec::new();
+    let mut spreads: Vec<ContactSpread> = Vec::new();
+    let mut metrics =
+        String::from("task,config,attempt,mode,duration_s,path_length_rad,max_jerk_rad_s3\n");
+    let tty = std::io::stderr().is_terminal();
+    let mut interrupted = false;
+    for task in MODE_TASKS {
+        for config in CONFIGS {
+            let dir = run_dir(&args.out, task, config);
+            if dir.exists() {
+                std::fs::remove_dir_all(&dir)
+                    .with_context(|| format!("clearing {}", dir.display()))?;
+            }
+            let candidates = CandidateConfig {
+                budget: args.budget,
+                seed: args.seed,
+                guidance: true,
+                reference_only: config == "reference_only",
+            };
+            let (knowledge, index, run) =
+                super::candidates::load_task_run(&args.tasks.join(task), &candidates)?;
+            let items = super::plan::run_items(&run);
+            let mut dataset = DatasetWriter::open(&dir)
+                .with_context(|| format!("opening the dataset {}", dir.display()))?;
+            let settings = GenerateSettings {
+                image_size: args.images.then_some(224),
+                seed: args.seed,
+                ..GenerateSettings::default()
+            };
+            let summary = generate(
+                &mut backend,
+                TaskContext {
+                    knowledge: &knowledge,
+                    grounding: &run.grounding,
+                    index: &index,
+                },
+                &items,
+                &mut dataset,
+                &mut simulator,
+                &settings,
+                |p| {
+                    let line = format!(
+                        "{task} / {config}: {}/{} attempts, {} planned, {} verified",
+                        p.done, p.total, p.planned, p.verified
+                    );
+                    let mut err = std::io::stderr();
+                    if tty {
+                        let _ = write!(err, "\r\x1b[2K{line}");
+                    } else if p.stage == "done" {
+                        let _ = writeln!(err, "{line}");
+                    }
+                    let _ = err.flush();
+                },
+            )
+            .with_context(|| format!("generating {task} / {config}"))?;
+            if tty {
+                eprintln!();
+            }
+            let text = serde_json::to_string_pretty(&summary).context("serialising")?;
+            write(&dir.join("summary.json"), &text)?;
+            for o in summary.outcomes.iter().filter(|o| o.episode.is_some()) {
+                let _ = writeln!(
+                    metrics,
+                    "{task},{config},{},{},{:.3},{:.4},{:.2}",
+                    o.attempt,
+                    o.mode.as_deref().unwrap_or(""),
+                    o.duration_s.unwrap_or(f64::NAN),
+                    o.path_length_rad.unwrap_or(f64::NAN),
+                    o.max_jerk.unwrap_or(f64::NAN),
+                );
+            }
+            if task == "close_microwave" {
+                spreads.extend(contact_spread(config, &run, &summary));
+            }
+            rows.push(ModesRow::from_summary(config, &summary));
+            if summary.interrupted {
+                interrupted = true;
+                break;
+            }
+        }
+        if interrupted {
+            break;
+        }
+    }
+    let command = format!(
+        "knowdemo study modes --out {} --budget {} --seed {}",
+        args.out.display(),
+        args.budget,
+        args.seed
+    );
+    write(&args.out.join("modes.csv"), &modes_csv(&rows))?;
+    let mut md = modes_markdown(&rows, &spreads, &command);
+    let _ = writeln!(
+        md,
+        "\nWall time: {:.1} min.",
+        t.elapsed().as_secs_f64() / 60.0
+    );
+    write(&args.out.join("modes.md"), &md)?;
+    let mut contacts = String::from("task,config,subtask,x_m,y_m,z_m\n");
+    for s in &spreads {
+        for p in &s.positions {
+            let _ = writeln!(
+                contacts,
+                "{},{},{},{:.4},{:.4},{:.4}",
+                s.task, s.config, s.subtask, p[0], p[1], p[2]
+            );
+        }
+    }
+    write(&args.out.join("modes_contacts.csv"), &contacts)?;
+    write(&args.out.join("modes_metrics.csv"), &metrics)?;
+    print!("{md}");
+    println!("wrote {}", args.out.join("modes.md").display());
+    Ok(if interrupted {
+        ExitCode::from(130)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
