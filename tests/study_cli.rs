@@ -98,3 +98,64 @@ fn study_grasp_rejects_a_missing_tasks_folder_with_exit_2() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("/nonexistent/tasks"));
     assert!(!out.path().join("grasp.csv").exists());
 }
+
+#[test]
+fn study_modes_writes_a_row_per_task_and_configuration() {
+    let out = tempfile::tempdir().unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_knowdemo"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["study", "modes", "--budget", "1", "--seed", "0", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let csv = std::fs::read_to_string(out.path().join("modes.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("task,config,verified_modes,verified_demos,attempts")
+    );
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let keys: Vec<String> = rows.iter().map(|r| format!("{}/{}", r[0], r[1])).collect();
+    assert_eq!(
+        keys,
+        [
+            "drawer_storage/reference_only",
+            "drawer_storage/knowdemo",
+            "two_fruit_placement/reference_only",
+            "two_fruit_placement/knowdemo",
+            "close_microwave/reference_only",
+            "close_microwave/knowdemo"
+        ]
+    );
+    for r in &rows {
+        let (modes, demos, attempts): (usize, usize, usize) = (
+            r[2].parse().unwrap(),
+            r[3].parse().unwrap(),
+            r[4].parse().unwrap(),
+        );
+        assert_eq!(attempts, 1);
+        assert!(modes <= demos && demos <= attempts, "{r:?}");
+        // the run's own summary and episodes agree with the row
+        let dir = out.path().join(&r[0]).join(&r[1]);
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(summary["verified"].as_u64().unwrap() as usize, demos);
+        assert_eq!(summary["modes"].as_object().unwrap().len(), modes);
+    }
+    for f in ["modes.md", "modes_contacts.csv", "modes_metrics.csv"] {
+        assert!(out.path().join(f).exists(), "missing {f}");
+    }
+    assert!(
+        stdout.contains("| close_microwave | knowdemo |"),
+        "{stdout}"
+    );
+}

@@ -61,6 +61,23 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
         )));
     }
     let t = Instant::now();
+    // Sample every run first: bad task folders fail before anything starts or is written.
+    let mut runs = Vec::new();
+    for task in MODE_TASKS {
+        for config in CONFIGS {
+            let candidates = CandidateConfig {
+                budget: args.budget,
+                seed: args.seed,
+                guidance: true,
+                reference_only: config == "reference_only",
+            };
+            runs.push((
+                task,
+                config,
+                super::candidates::load_task_run(&args.tasks.join(task), &candidates)?,
+            ));
+        }
+    }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let jobs = args.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
@@ -76,22 +93,15 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
         String::from("task,config,attempt,mode,duration_s,path_length_rad,max_jerk_rad_s3\n");
     let tty = std::io::stderr().is_terminal();
     let mut interrupted = false;
-    for task in MODE_TASKS {
-        for config in CONFIGS {
+    for (task, config, (knowledge, index, run)) in &runs {
+        let (task, config) = (*task, *config);
+        {
             let dir = run_dir(&args.out, task, config);
             if dir.exists() {
                 std::fs::remove_dir_all(&dir)
                     .with_context(|| format!("clearing {}", dir.display()))?;
             }
-            let candidates = CandidateConfig {
-                budget: args.budget,
-                seed: args.seed,
-                guidance: true,
-                reference_only: config == "reference_only",
-            };
-            let (knowledge, index, run) =
-                super::candidates::load_task_run(&args.tasks.join(task), &candidates)?;
-            let items = super::plan::run_items(&run);
+            let items = super::plan::run_items(run);
             let mut dataset = DatasetWriter::open(&dir)
                 .with_context(|| format!("opening the dataset {}", dir.display()))?;
             let settings = GenerateSettings {
@@ -102,9 +112,9 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
             let summary = generate(
                 &mut backend,
                 TaskContext {
-                    knowledge: &knowledge,
+                    knowledge,
                     grounding: &run.grounding,
-                    index: &index,
+                    index,
                 },
                 &items,
                 &mut dataset,
@@ -142,7 +152,7 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
                 );
             }
             if task == "close_microwave" {
-                spreads.extend(contact_spread(config, &run, &summary));
+                spreads.extend(contact_spread(config, run, &summary));
             }
             rows.push(ModesRow::from_summary(config, &summary));
             if summary.interrupted {
