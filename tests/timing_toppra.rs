@@ -63,9 +63,11 @@ fn toppra_times_a_50_waypoint_path_within_all_limits() {
             "{}",
             timed.time_scale
         );
-        // Near time-optimal: some velocity or acceleration limit is nearly reached.
+        // Near time-optimal: some velocity or acceleration limit is nearly reached (toppra is given 98 %
+        // of the limits, and the shape-preserving PCHIP path, flat where a joint turns, is a little slower
+        // than a cubic spline through the same waypoints).
         assert!(
-            report.utilisation.velocity > 0.95 || report.utilisation.acceleration > 0.95,
+            report.utilisation.velocity > 0.85 || report.utilisation.acceleration > 0.85,
             "{:?}",
             report.utilisation
         );

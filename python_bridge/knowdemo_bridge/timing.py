@@ -1,9 +1,16 @@
 """Time parameterisation of joint paths with toppra (reached from Rust as ``timing.toppra``).
 
-A geometric path of joint waypoints is interpolated by a cubic spline (scipy's, through toppra's
-``SplineInterpolator``) whose path parameter is the cumulative Euclidean joint distance between waypoints, then
-time-parameterised by TOPP-RA under per-joint velocity and acceleration limits, rest to rest, with the
+A geometric path of joint waypoints is interpolated, with the cumulative Euclidean joint distance between
+waypoints as path parameter, by a shape-preserving piecewise cubic (scipy's ``PchipInterpolator``, the default)
+or a cubic spline (``interpolation: "cubic"``, toppra's ``SplineInterpolator``), then time-parameterised by TOPP-RA under per-joint velocity and acceleration limits, rest to rest, with the
 ``ParametrizeConstAccel`` parametriser, and sampled at a fixed period.
+
+Why PCHIP: between two waypoints every joint stays between its two waypoint values (the interpolant is
+monotone on each interval and flat at local extrema), so a path whose waypoints are within the joint limits
+stays within them, and the executed path stays inside the axis-aligned box of each straight edge the
+collision checker checked. A cubic spline overshoots near sharp turns and waypoints on a joint limit (IK
+solutions clamped there), which leaves the limits. PCHIP is C1: its second derivative jumps at waypoints,
+so toppra's grid (constraints hold at grid points) is best dense; the caller checks and slows down.
 
 Units: radians, rad/s, rad/s^2, seconds. Infeasible problems are a ``status``, not an exception; malformed
 requests (wrong shapes, non-finite or non-positive values) raise ``ValueError``: they are faults of the caller.
@@ -15,6 +22,40 @@ import math
 import time
 
 import numpy as np
+
+class _PchipPath:
+    """A toppra geometric path through ``waypoints`` at path positions ``ss`` (PCHIP per joint)."""
+
+    def __init__(self, ss: np.ndarray, waypoints: np.ndarray) -> None:
+        from scipy.interpolate import PchipInterpolator
+
+        self.ss_waypoints = ss
+        self._q_waypoints = waypoints
+        self._p = PchipInterpolator(ss, waypoints, axis=0, extrapolate=True)
+        self._pd = self._p.derivative()
+        self._pdd = self._pd.derivative()
+
+    def __call__(self, path_positions, order: int = 0):
+        if order == 0:
+            return self._p(path_positions)
+        if order == 1:
+            return self._pd(path_positions)
+        if order == 2:
+            return self._pdd(path_positions)
+        raise ValueError(f"Invalid order {order}")
+
+    @property
+    def dof(self) -> int:
+        return int(self._q_waypoints.shape[1])
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self.ss_waypoints[0], self.ss_waypoints[-1]])
+
+    @property
+    def waypoints(self):
+        return self.ss_waypoints, self._q_waypoints
+
 
 # Consecutive waypoints closer than this (Euclidean, radians) are merged: the spline needs a strictly
 # increasing path parameter.
@@ -51,7 +92,7 @@ def toppra(request: dict) -> dict:
     ``request``: ``waypoints`` (list of joint vectors, at least one), ``vel_limits`` and ``acc_limits``
     (one positive value per joint, symmetric), ``dt`` (sampling period, s, default 0.01), ``gridpoints``
     (number of TOPP-RA grid points, evenly spaced along the path; ``None`` or 0 lets toppra propose a grid
-    with at least 100 points) and ``time_scale`` (>= 1: the toppra result is slowed down uniformly by this
+    with at least 100 points), ``interpolation`` (``"pchip"``, the default, or ``"cubic"``) and ``time_scale`` (>= 1: the toppra result is slowed down uniformly by this
     factor before sampling, default 1).
 
     Returns ``{status, message, t, q, qd, qdd, duration, gridpoints, timings}``: ``status`` is ``"ok"`` or
@@ -81,6 +122,9 @@ def toppra(request: dict) -> dict:
     time_scale = float(request.get("time_scale", 1.0) or 1.0)
     if not math.isfinite(time_scale) or time_scale < 1.0:
         raise ValueError(f"request.time_scale: must be finite and >= 1, got {time_scale}")
+    interpolation = request.get("interpolation") or "pchip"
+    if interpolation not in ("pchip", "cubic"):
+        raise ValueError(f"request.interpolation: expected 'pchip' or 'cubic', got {interpolation!r}")
     n_grid = request.get("gridpoints")
     n_grid = int(n_grid) if n_grid else 0
     if n_grid == 1 or n_grid < 0:
@@ -94,12 +138,22 @@ def toppra(request: dict) -> dict:
         return _result("ok", "a single configuration: no motion", [0.0], waypoints[-1:], zeros, zeros, 0.0, 0)
     ss = np.concatenate([[0.0], np.cumsum(steps[steps > DUPLICATE_TOLERANCE_RAD])])
 
-    path = ta.SplineInterpolator(ss, path_points)
+    if interpolation == "pchip" and path_points.shape[0] >= 2:
+        path = _PchipPath(ss, path_points)
+    else:
+        path = ta.SplineInterpolator(ss, path_points)
     constraints = [
         constraint.JointVelocityConstraint(np.stack([-vel, vel], axis=1)),
         constraint.JointAccelerationConstraint(np.stack([-acc, acc], axis=1)),
     ]
     grid = np.linspace(0.0, ss[-1], n_grid) if n_grid else None
+    if isinstance(path, _PchipPath):
+        if grid is None:
+            grid = np.asarray(ta.interpolator.propose_gridpoints(path), dtype=float)
+        # PCHIP's second derivative jumps at waypoints: constrain both sides of each (a grid point on the
+        # waypoint sees the interval after it, one just before it the interval before).
+        eps = 1e-6 * ss[-1]
+        grid = np.unique(np.concatenate([grid, ss, np.clip(ss[1:] - eps, 0.0, None)]))
     instance = algo.TOPPRA(constraints, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
     timings = {"setup_s": time.perf_counter() - start}
     instance.compute_parameterization(0.0, 0.0)

@@ -73,7 +73,8 @@ def test_time_scale_slows_down_uniformly():
     qdd_ratio = np.max(np.abs(slow["qdd"])) / np.max(np.abs(base["qdd"]))
     assert qd_ratio == pytest.approx(0.5, rel=0.02)
     assert qdd_ratio == pytest.approx(0.25, rel=0.05)
-    assert base["gridpoints"] == 100
+    # The evenly spaced grid plus both sides of every waypoint (PCHIP).
+    assert base["gridpoints"] >= 100
 
 
 def test_duplicate_and_single_waypoints():
@@ -110,3 +111,20 @@ def test_missing_and_non_finite_waypoints_raise():
     wp[2, 3] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         timing.toppra(request(wp))
+
+
+def test_pchip_path_stays_within_the_waypoints_at_a_joint_limit():
+    # Joint 4 runs into its upper limit, stays there (IK solutions clamped at the limit) and turns back
+    # sharply: a cubic spline overshoots past the limit, the default PCHIP path does not.
+    n = 12
+    wp = np.tile((LO + HI) / 2, (n, 1))
+    hi = HI[3]
+    wp[:, 3] = np.concatenate([np.linspace(hi - 0.6, hi, 4), np.full(4, hi), np.linspace(hi, hi - 0.6, 4)])
+    wp[:, 0] = np.linspace(-0.5, 0.5, n)
+    for interpolation, overshoots in (("cubic", True), ("pchip", False)):
+        out = timing.toppra(request(wp, gridpoints=60, interpolation=interpolation))
+        assert out["status"] == "ok"
+        q = np.asarray(out["q"])
+        assert (np.max(q[:, 3]) > hi + 1e-6) == overshoots, interpolation
+    with pytest.raises(ValueError, match="interpolation"):
+        timing.toppra(request(wp, interpolation="linear"))

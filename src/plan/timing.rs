@@ -193,6 +193,9 @@ pub struct ToppraOptions {
     pub max_solver_calls: usize,
     /// Extra slow-down beyond the measured excess at each retry (0.002 = 0.2 %). Default 0.002.
     pub rescale_margin: f64,
+    /// The fraction of the velocity and acceleration limits handed to toppra, in (0, 1]: toppra holds its
+    /// limits only at grid points, so it is given slightly less than the checker checks. Default 0.98.
+    pub limit_margin: f64,
     /// What the checker checks. Default: everything.
     pub check: CheckOptions,
     /// The gripper command of every sample. Default `Open`.
@@ -208,6 +211,7 @@ impl Default for ToppraOptions {
             gridpoints: None,
             max_solver_calls: 5,
             rescale_margin: 0.002,
+            limit_margin: 0.98,
             check: CheckOptions::default(),
             gripper: GripperCommand::Open,
             segment: None,
@@ -393,16 +397,24 @@ pub fn parameterize_toppra(
             reason: "must be finite and non-negative",
         });
     }
+    if !(options.limit_margin > 0.0 && options.limit_margin <= 1.0) {
+        return Err(TimingError::InvalidOption {
+            field: "limit_margin",
+            value: options.limit_margin,
+            reason: "must lie in (0, 1]",
+        });
+    }
     if waypoints.is_empty() {
         return Err(TimingError::NoWaypoints);
     }
     for (index, q) in waypoints.iter().enumerate() {
         check_in_limits(limits, index, q)?;
     }
+    let margin = options.limit_margin;
     let mut request = ToppraRequest {
         waypoints: waypoints.to_vec(),
-        vel_limits: limits.velocity,
-        acc_limits: limits.acceleration,
+        vel_limits: limits.velocity.map(|v| v * margin),
+        acc_limits: limits.acceleration.map(|a| a * margin),
         dt: options.dt,
         gridpoints: options.gridpoints,
         time_scale: 1.0,
@@ -1081,5 +1093,55 @@ mod tests {
         };
         let err = trajectory_from_response(&resp, GripperCommand::Open, None).unwrap_err();
         assert!(err.to_string().contains("q[1] has 6 values"), "{err}");
+    }
+
+    struct RecordingToppra(RefCell<Vec<ToppraRequest>>);
+
+    impl ToppraSolver for RecordingToppra {
+        fn toppra(&self, request: &ToppraRequest) -> Result<ToppraResponse, SolverFailure> {
+            self.0.borrow_mut().push(request.clone());
+            Ok(ToppraResponse {
+                status: ToppraStatus::Infeasible,
+                message: "recorded".into(),
+                t: vec![],
+                q: vec![],
+                qd: vec![],
+                qdd: vec![],
+                duration: 0.0,
+                gridpoints: 0,
+                timings: BTreeMap::new(),
+            })
+        }
+    }
+
+    #[test]
+    fn toppra_is_given_margined_limits_and_bad_margins_are_rejected() {
+        let limits = panda();
+        let solver = RecordingToppra(RefCell::new(vec![]));
+        let options = ToppraOptions::default();
+        let err = parameterize_toppra(&solver, &[HOME, READY], &limits, &options).unwrap_err();
+        assert!(matches!(err, TimingError::Infeasible { .. }), "{err}");
+        let sent = solver.0.borrow();
+        for j in 0..ARM_DOF {
+            assert!((sent[0].vel_limits[j] - 0.98 * limits.velocity[j]).abs() < 1e-12);
+            assert!((sent[0].acc_limits[j] - 0.98 * limits.acceleration[j]).abs() < 1e-12);
+        }
+        for bad in [0.0, 1.5, f64::NAN] {
+            let options = ToppraOptions {
+                limit_margin: bad,
+                ..ToppraOptions::default()
+            };
+            let err = parameterize_toppra(&solver, &[HOME, READY], &limits, &options).unwrap_err();
+            assert!(
+                matches!(
+                    err,
+                    TimingError::InvalidOption {
+                        field: "limit_margin",
+                        ..
+                    }
+                ),
+                "{err}"
+            );
+        }
     }
 }
