@@ -51,3 +51,88 @@ fn cup_in_drawer_top_down_plan_is_complete_and_within_limits() {
     assert!(plan.trajectory.duration_s() > 1.0);
     assert!(plan.checks > 100);
 }
+
+/// Plans the first candidates (run seed 1) of a bundled task until one plans completely; returns that
+/// plan, or every failure when none did.
+fn first_complete_plan(task: &str, budget: usize) -> knowdemo::plan::task::TaskPlan {
+    use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("models/tasks")
+        .join(task);
+    let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
+    let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
+    let config = CandidateConfig {
+        budget,
+        seed: 1,
+        guidance: true,
+        reference_only: false,
+    };
+    let run = generate_candidates(&knowledge, &index, &config).unwrap();
+    let mut backend = DrakeTaskBackend::start().expect("bridge");
+    let limits = JointLimits::panda();
+    let mut failures = Vec::new();
+    for attempt in &run.attempts {
+        let Outcome::Candidate(c) = &attempt.outcome else {
+            continue;
+        };
+        let planned = knowdemo::plan::run::plan_one(
+            &mut backend,
+            &c.request,
+            &limits,
+            &TaskPlanOptions::default(),
+            1,
+        );
+        match planned.result {
+            Ok(plan) => {
+                // The independent checker has the last word (plan_one ran it too).
+                let report = check_trajectory(&plan.trajectory, &limits, &CheckOptions::default());
+                assert!(report.is_ok(), "{task}: {report}");
+                return plan;
+            }
+            Err(f) => failures.push(format!("{}: {:?}", f.key, f.detail)),
+        }
+    }
+    panic!("{task}: no complete plan in {budget} candidates: {failures:?}");
+}
+
+#[test]
+fn drawer_storage_plans_completely_with_the_drawer_opened_and_closed() {
+    let plan = first_complete_plan("drawer_storage", 2);
+    let moving: Vec<&str> = plan
+        .segments
+        .iter()
+        .filter_map(|s| s.moving_joint.as_ref().map(|_| s.subtask.as_str()))
+        .collect();
+    assert_eq!(moving, ["open_drawer", "close_drawer"], "{moving:?}");
+    assert!(plan
+        .segments
+        .iter()
+        .any(|s| s.kind == SegmentKind::Place && s.subtask == "insert_banana"));
+}
+
+#[test]
+fn close_microwave_plans_a_complete_door_push() {
+    let plan = first_complete_plan("close_microwave", 2);
+    let push = plan
+        .segments
+        .iter()
+        .find(|s| s.kind == SegmentKind::Push)
+        .expect("a push segment");
+    let (joint, values) = push.moving_joint.as_ref().unwrap();
+    assert_eq!(joint, "microwave/door_joint");
+    assert!(values.first().unwrap() >= &1.2 && values.last().unwrap().abs() < 1e-9);
+    assert_eq!(plan.segments.last().unwrap().kind, SegmentKind::Withdraw);
+}
+
+#[test]
+fn two_fruit_placement_plans_both_transports_within_limits() {
+    let plan = first_complete_plan("two_fruit_placement", 2);
+    let placed: Vec<&str> = plan
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Place)
+        .map(|s| s.subtask.as_str())
+        .collect();
+    assert_eq!(placed.len(), 2, "{placed:?}");
+    assert_ne!(placed[0], placed[1]);
+}

@@ -102,8 +102,9 @@ def ik_sequence(
     tol: float = 1e-4,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sequential IK along a path of poses: each solve starts from the previous solution (the first from
-    ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``; after the
-    first unsolved target the rest are still attempted from the last solution."""
+    ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``. The path is
+    broken at the first unsolved target, so the rest are not attempted: they are reported unsolved, with
+    error ``inf`` and the last attempted configuration."""
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 3 or targets.shape[1:] != (4, 4):
         raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
@@ -116,4 +117,8 @@ def ik_sequence(
         q, ok, err = ik(frame, targets[n : n + 1], current, max_iters=max_iters, tol=tol)
         qs[n], solved[n], errors[n] = q[0], ok[0], err[0]
         current = q
+        if not ok[0]:
+            qs[n + 1 :] = q[0]
+            errors[n + 1 :] = np.inf
+            break
     return qs, solved, errors

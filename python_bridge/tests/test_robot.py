@@ -48,6 +48,20 @@ def test_ik_reports_unreachable_targets_as_unsolved():
     assert np.all(q[0] >= panda().lower - 1e-12) and np.all(q[0] <= panda().upper + 1e-12)
 
 
+def test_ik_sequence_stops_at_the_first_unsolved_target():
+    home_tcp = kinematics.fk(["panda_hand_tcp"], HOME[None])[0, 0]
+    near = home_tcp.copy()
+    near[0, 3] += 0.01
+    far = home_tcp.copy()
+    far[:3, 3] = [3.0, 0.0, 0.5]
+    targets = np.stack([near, far, home_tcp])
+    q, solved, err = kinematics.ik_sequence("panda_hand_tcp", targets, HOME, max_iters=50)
+    assert solved.tolist() == [True, False, False]
+    assert np.isfinite(err[1]) and err[2] == np.inf
+    # The target after the break is not attempted: it keeps the last attempted configuration.
+    assert np.array_equal(q[2], q[1])
+
+
 def test_bad_shapes_raise_value_errors():
     with pytest.raises(ValueError):
         kinematics.fk(["panda_hand"], np.zeros((2, 5)))

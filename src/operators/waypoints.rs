@@ -135,6 +135,52 @@ pub fn contact_frame(
     )
 }
 
+/// Other admissible grips at an articulation contact, as rotations of the TCP about its own origin (see
+/// [`crate::plan::request::ArticulateStep::contact_alternatives`]): half a turn about the approach axis
+/// (the hand is symmetric), then tilts of the approach axis by 90 % and 45 % of `tolerance_rad` in eight
+/// directions (about the TCP's x axis, along a handle's bar, its y axis, across it, and the diagonals: each
+/// keeps a bar between the fingers), each with and without the half turn. With `free_roll` (a push: no
+/// handle to keep between the fingers) quarter turns about the approach axis are added too. The approach
+/// axis of every alternative is within `0.9 * tolerance_rad` of the nominal one; the nominal grip
+/// itself is not in the list.
+pub fn contact_alternatives(tolerance_rad: f64, free_roll: bool) -> Vec<UnitQuaternion<f64>> {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let rolls: Vec<f64> = if free_roll {
+        vec![0.0, PI, FRAC_PI_2, -FRAC_PI_2]
+    } else {
+        vec![0.0, PI]
+    };
+    let tol = if tolerance_rad.is_finite() {
+        tolerance_rad.clamp(0.0, FRAC_PI_2)
+    } else {
+        0.0
+    };
+    let mut tilts = vec![(0.0, 0.0)];
+    if tol > 1e-6 {
+        for fraction in [0.9, 0.45] {
+            for k in 0..8 {
+                let dir = k as f64 * FRAC_PI_4;
+                tilts.push((fraction * tol, dir));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (angle, dir) in tilts {
+        // A tilt about the axis (cos dir, sin dir, 0) of the TCP frame.
+        let tilt = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(dir.cos(), dir.sin(), 0.0)),
+            angle,
+        );
+        for &roll in &rolls {
+            if angle == 0.0 && roll == 0.0 {
+                continue;
+            }
+            out.push(tilt * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll));
+        }
+    }
+    out
+}
+
 #[allow(clippy::too_many_arguments)]
 /// The TCP path of an articulation: `part_from_tcp` held fixed on the moving part while the joint goes from
 /// `q_start` to `q_goal` in steps of at most `step` (m or rad), with the joint value at each pose.
@@ -176,6 +222,32 @@ mod tests {
         assert!((z + Vector3::x()).norm() < 1e-12);
         assert!(y.dot(&Vector3::y()).abs() < 1e-12, "closing across the bar");
         assert!((f.translation.vector - Vector3::new(0.1, 0.0, 0.2)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn contact_alternatives_stay_in_the_cone_and_keep_a_bar_between_the_fingers() {
+        let tol = 0.3;
+        let grasp = contact_alternatives(tol, false);
+        let push = contact_alternatives(tol, true);
+        assert_eq!(grasp.len(), 2 * 17 - 1);
+        assert_eq!(push.len(), 4 * 17 - 1);
+        for r in grasp.iter().chain(&push) {
+            let z = r * Vector3::z();
+            let angle = z.dot(&Vector3::z()).clamp(-1.0, 1.0).acos();
+            assert!(angle <= 0.9 * tol + 1e-9, "tilt {angle}");
+            assert!(r.angle() > 1e-9, "the nominal grip is not an alternative");
+        }
+        // A handle's bar lies along the TCP's x axis: every grasp alternative keeps it (up to sign) across
+        // the closing axis y, within the tilt.
+        for r in &grasp {
+            let bar = r.inverse() * Vector3::x();
+            assert!(bar.y.abs() <= (0.9 * tol).sin() + 1e-9, "{bar:?}");
+        }
+        assert!(
+            contact_alternatives(0.0, false).len() == 1,
+            "only the half turn"
+        );
+        assert_eq!(contact_alternatives(f64::NAN, true).len(), 3);
     }
 
     #[test]

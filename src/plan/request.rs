@@ -8,7 +8,7 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{Isometry3, Unit, Vector3};
+use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// One candidate's steps, ready to plan.
@@ -115,6 +115,12 @@ pub struct ArticulateStep {
     pub fingers_m: f64,
     /// The entity's links the gripper may touch (e.g. `cabinet/drawer`).
     pub allowed_contacts: Vec<String>,
+    /// Other admissible grips of the same contact: rotations of the TCP about its own origin (applied on
+    /// the right of every `gripper_path` pose, so the TCP stays rigidly attached to the part) that keep the
+    /// approach inside the approach cone and a handle between the fingers. The planner tries the nominal
+    /// path first, then these in order. Empty: the nominal path only.
+    #[serde(default)]
+    pub contact_alternatives: Vec<UnitQuaternion<f64>>,
 }
 
 /// The TCP's approach axis (its z axis) in the world frame.

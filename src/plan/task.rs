@@ -6,7 +6,11 @@
 //! transfer (eq. 2 waypoints by sequential IK, else a joint-space line, else RRT-Connect, all with the
 //! object attached and its orientation condition checked), place, release, withdraw. Per articulation step:
 //! transit to the approach pose, approach, (close on the handle), follow the gripper path by sequential IK
-//! while the joint moves with it (the part's links allowed), (open), withdraw. Every edge between two
+//! while the joint moves with it (the part's links allowed), (open), withdraw. The articulation is planned
+//! backwards from its interaction: for the nominal grip and then the step's contact alternatives, IK
+//! anchors at the path's start (followed forward) and end (followed backward) give interaction paths, whose
+//! approach and withdrawal are solved from them; the first grip and anchor whose whole chain solves and is
+//! collision-free, and whose pre-contact configuration free space reaches, is kept. Every edge between two
 //! configurations is checked densely ([`freespace::interpolate`]); joint limits hold by construction (IK
 //! and sampling stay within them) and are checked again on the timed trajectory.
 
@@ -294,6 +298,8 @@ struct Planner<'b, B: TaskBackend> {
     checks: usize,
     time_s: BTreeMap<String, f64>,
     last_collision: Option<ArmQ>,
+    /// The state last sent to the backend (unchanged states are not sent again).
+    applied: Option<WorldState>,
 }
 
 impl<B: TaskBackend> Planner<'_, B> {
@@ -327,12 +333,16 @@ impl<B: TaskBackend> Planner<'_, B> {
     }
 
     fn set_state(&mut self, subtask: &str, segment: &'static str) -> Result<(), PlanFailure> {
+        if self.applied.as_ref() == Some(&self.state) {
+            return Ok(());
+        }
         let t = Instant::now();
         let r = self
             .backend
             .set_state(&self.state)
             .map_err(|e| self.fault(subtask, segment, e));
         self.add_time("collision", t);
+        self.applied = r.is_ok().then(|| self.state.clone());
         r
     }
 
@@ -692,35 +702,159 @@ impl<B: TaskBackend> Planner<'_, B> {
         Ok(())
     }
 
+    /// Moves the riding objects' poses with the part, whose motion is that of the TCP rigidly attached
+    /// to it, from `start` to `end`.
+    fn move_riding(&mut self, riding: &[String], start: &Isometry3<f64>, end: &Isometry3<f64>) {
+        let motion = end * start.inverse();
+        for object in riding {
+            if let Some(pose) = self.state.poses.get_mut(object) {
+                *pose = motion * *pose;
+            }
+        }
+    }
+
+    /// Sequential IK along `targets` from `from`; the configurations (without `from`) when every
+    /// target is solved and no joint jumps more than `max_ik_jump_rad`, else the failure reason.
+    fn chain(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        targets: &[Isometry3<f64>],
+        from: &ArmQ,
+    ) -> Result<Result<Vec<ArmQ>, &'static str>, PlanFailure> {
+        if targets.is_empty() {
+            return Ok(Ok(Vec::new()));
+        }
+        let t = Instant::now();
+        let sols = self
+            .backend
+            .ik_sequence(targets, from)
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        let mut prev = *from;
+        let mut out = Vec::with_capacity(sols.len());
+        for (q, ok) in sols {
+            if !ok {
+                return Ok(Err("ik"));
+            }
+            let jump = (0..7).map(|i| (q[i] - prev[i]).abs()).fold(0.0, f64::max);
+            if jump > self.options.max_ik_jump_rad {
+                return Ok(Err("ik_discontinuity"));
+            }
+            out.push(q);
+            prev = q;
+        }
+        Ok(Ok(out))
+    }
+
+    /// Distinct IK solutions of `target` (at most `count`, the closest to the current configuration
+    /// first), from the current configuration, [`HOME`] and random seeds.
+    fn anchors(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        target: &Isometry3<f64>,
+        count: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<ArmQ>, PlanFailure> {
+        use rand::Rng;
+        let mut seeds = vec![self.q, HOME];
+        for _ in 0..ANCHOR_RANDOM_SEEDS {
+            seeds.push(std::array::from_fn(|i| {
+                rng.random_range(self.bounds.lower[i]..=self.bounds.upper[i])
+            }));
+        }
+        let t = Instant::now();
+        let sols = self
+            .backend
+            .ik_seeds(target, &seeds)
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        let q0 = self.q;
+        let dist = |q: &ArmQ| (0..7).map(|i| (q[i] - q0[i]).powi(2)).sum::<f64>();
+        let mut solved: Vec<ArmQ> = sols.into_iter().filter(|s| s.1).map(|s| s.0).collect();
+        solved.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
+        let mut out: Vec<ArmQ> = Vec::new();
+        for q in solved {
+            let distinct = out
+                .iter()
+                .all(|p| (0..7).any(|i| (p[i] - q[i]).abs() > ANCHOR_DISTINCT_RAD));
+            if distinct && out.len() < count {
+                out.push(q);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Plans an articulation: for the nominal grip and then each of the step's contact alternatives, IK
+    /// anchors at the contact (followed forward along the path) and at the path's end (followed
+    /// backward) give candidate interaction paths; the first whose approach, interaction and withdrawal
+    /// all solve, are collision-free and whose pre-contact pose is reachable in free space is kept.
+    /// The reported failure is that of the grip that got furthest.
+    ///
+    /// `riding`: objects placed on the articulated entity earlier in the plan. They move with the part,
+    /// rigidly with the gripper during the interaction, so they are checked at the contact (with the
+    /// approach) and may touch during the interaction; afterwards their poses follow the part's motion.
     fn articulate(
         &mut self,
         step: &ArticulateStep,
+        riding: &[String],
         rng: &mut ChaCha8Rng,
     ) -> Result<(), PlanFailure> {
         let sub = step.subtask.as_str();
-        let joint = format!("{}/{}", step.entity, step.joint);
-        let Some((_, contact)) = step.gripper_path.first().copied() else {
+        if step.gripper_path.is_empty() {
             return Err(fail(sub, "approach", "empty_gripper_path"));
+        }
+        let mut grips = vec![UnitQuaternion::identity()];
+        grips.extend(step.contact_alternatives.iter().copied());
+        let mut budget = ArticulationBudget {
+            grips: MAX_ARTICULATION_GRIPS,
+            transits: MAX_ARTICULATION_TRANSITS,
+        };
+        let mut best: Option<(u8, PlanFailure)> = None;
+        for grip in grips {
+            if budget.grips == 0 || budget.transits == 0 {
+                break;
+            }
+            budget.grips -= 1;
+            let poses: Vec<(f64, Isometry3<f64>)> = step
+                .gripper_path
+                .iter()
+                .map(|(v, p)| (*v, p * grip))
+                .collect();
+            match self.articulate_grip(step, &poses, riding, &mut budget, rng)? {
+                Ok(()) => return Ok(()),
+                Err((depth, f)) => {
+                    if best.as_ref().is_none_or(|(d, _)| depth > *d) {
+                        best = Some((depth, f));
+                    }
+                }
+            }
+        }
+        Err(best.map_or_else(|| fail(sub, "approach", "ik"), |(_, f)| f))
+    }
+
+    /// One grip of [`Planner::articulate`]: `Ok(Err((depth, failure)))` when this grip does not work
+    /// (depth orders how far it got), `Err` for a fault.
+    #[allow(clippy::type_complexity)]
+    fn articulate_grip(
+        &mut self,
+        step: &ArticulateStep,
+        poses: &[(f64, Isometry3<f64>)],
+        riding: &[String],
+        budget: &mut ArticulationBudget,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Result<(), (u8, PlanFailure)>, PlanFailure> {
+        let sub = step.subtask.as_str();
+        let joint = format!("{}/{}", step.entity, step.joint);
+        let Some((_, contact)) = poses.first().copied() else {
+            return Ok(Err((0, fail(sub, "approach", "empty_gripper_path"))));
         };
         let fingers = step.fingers_m.clamp(0.0, FINGERS_OPEN_M);
         let grip = GripperCommand::Width {
             width_m: 2.0 * fingers,
         };
-        self.state.attached = None;
-        self.state.fingers_m = fingers;
-        self.state.allowed = vec![];
-        self.state.joints.insert(joint.clone(), step.joint_start);
-        self.set_state(sub, "transit")?;
-        let approach = backed_off(&contact, step.approach_m);
-        let q_pre = self.goal_q(sub, "approach", &approach)?;
-        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, grip, rng)?;
-        self.state.allowed = step.allowed_contacts.clone();
-        self.set_state(sub, "approach")?;
-        self.cartesian(sub, "approach", SegmentKind::Approach, &contact, grip)?;
         let grasped = step.mode == ArticulationMode::Grasped;
-        if grasped {
-            self.hold(sub, GripperCommand::Close);
-        }
         let kind = if grasped {
             SegmentKind::Articulate
         } else {
@@ -732,15 +866,11 @@ impl<B: TaskBackend> Planner<'_, B> {
         } else {
             grip
         };
-        // Follow the gripper path, finely interpolated, with the joint value interpolated alongside.
+        // The gripper path, finely interpolated, with the joint value interpolated alongside.
         let mut targets = Vec::new();
         let mut values = vec![step.joint_start];
-        let mut prev = step
-            .gripper_path
-            .first()
-            .copied()
-            .unwrap_or((step.joint_start, contact));
-        for &(v, pose) in step.gripper_path.iter().skip(1) {
+        let mut prev = (step.joint_start, contact);
+        for &(v, pose) in poses.iter().skip(1) {
             let line = cartesian_line(
                 &prev.1,
                 &pose,
@@ -754,35 +884,174 @@ impl<B: TaskBackend> Planner<'_, B> {
             }
             prev = (v, pose);
         }
-        let path = self.follow(sub, segment, &targets)?;
-        if !self.path_free(sub, segment, &path, Some((&joint, &values)))? {
-            return Err(self.collision(sub, segment));
-        }
-        self.push(sub, kind, path, held, Some((joint.clone(), values)));
-        self.state.joints.insert(joint, step.joint_goal);
-        if grasped {
-            self.hold(sub, GripperCommand::Open);
-            self.state.fingers_m = FINGERS_OPEN_M;
-        }
-        self.set_state(sub, "withdraw")?;
-        let end = self
-            .backend
-            .tcp(&[self.q])
-            .map_err(|e| self.fault(sub, "withdraw", e))?;
-        let Some(end) = end.first().copied() else {
-            return Err(fail(sub, "withdraw", "fk"));
+        let end = targets.last().copied().unwrap_or(contact);
+        let (step_m, step_rad) = (
+            self.options.cartesian_step_m,
+            self.options.cartesian_step_rad,
+        );
+        let pre = backed_off(&contact, step.approach_m);
+        let to_pre = cartesian_line(&contact, &pre, step_m, step_rad);
+        let after = backed_off(&end, step.withdraw_m);
+        let to_after = cartesian_line(&end, &after, step_m, step_rad);
+        // Candidate interaction paths: forward from contact anchors, backward from end anchors.
+        let mut backward_targets: Vec<Isometry3<f64>> =
+            targets.iter().rev().skip(1).copied().collect();
+        backward_targets.push(contact);
+        let forward = self.anchors(sub, "approach", &contact, ANCHORS_PER_END, rng)?;
+        let backward = if targets.is_empty() {
+            Vec::new()
+        } else {
+            self.anchors(sub, segment, &end, ANCHORS_PER_END, rng)?
         };
-        let after = if grasped { GripperCommand::Open } else { grip };
-        self.cartesian(
-            sub,
-            "withdraw",
-            SegmentKind::Withdraw,
-            &backed_off(&end, step.withdraw_m),
-            after,
-        )?;
-        self.state.allowed = vec![];
-        Ok(())
+        if forward.is_empty() && backward.is_empty() {
+            return Ok(Err((0, fail(sub, "approach", "ik"))));
+        }
+        let mut order: Vec<(bool, ArmQ)> = Vec::new();
+        for k in 0..forward.len().max(backward.len()) {
+            if let Some(q) = forward.get(k) {
+                order.push((true, *q));
+            }
+            if let Some(q) = backward.get(k) {
+                order.push((false, *q));
+            }
+        }
+        let mut best: Option<(u8, PlanFailure)> = None;
+        let note = |best: &mut Option<(u8, PlanFailure)>, depth: u8, f: PlanFailure| {
+            if best.as_ref().is_none_or(|(d, _)| depth > *d) {
+                *best = Some((depth, f));
+            }
+        };
+        for (is_forward, anchor) in order {
+            let interaction = if is_forward {
+                match self.chain(sub, segment, &targets, &anchor)? {
+                    Ok(qs) => std::iter::once(anchor).chain(qs).collect::<Vec<_>>(),
+                    Err(r) => {
+                        note(&mut best, 1, fail(sub, segment, r));
+                        continue;
+                    }
+                }
+            } else {
+                match self.chain(sub, segment, &backward_targets, &anchor)? {
+                    Ok(qs) => {
+                        let mut path: Vec<ArmQ> = std::iter::once(anchor).chain(qs).collect();
+                        path.reverse();
+                        path
+                    }
+                    Err(r) => {
+                        note(&mut best, 1, fail(sub, segment, r));
+                        continue;
+                    }
+                }
+            };
+            let (Some(q_contact), Some(q_end)) =
+                (interaction.first().copied(), interaction.last().copied())
+            else {
+                continue;
+            };
+            let approach = match self.chain(sub, "approach", &to_pre, &q_contact)? {
+                Ok(qs) => {
+                    let mut path: Vec<ArmQ> = qs.into_iter().rev().collect();
+                    path.push(q_contact);
+                    path
+                }
+                Err(r) => {
+                    note(&mut best, 2, fail(sub, "approach", r));
+                    continue;
+                }
+            };
+            let withdraw = match self.chain(sub, "withdraw", &to_after, &q_end)? {
+                Ok(qs) => std::iter::once(q_end).chain(qs).collect::<Vec<_>>(),
+                Err(r) => {
+                    note(&mut best, 3, fail(sub, "withdraw", r));
+                    continue;
+                }
+            };
+            // Collisions: the approach and the interaction with the contact allowed, the joint moving along
+            // the interaction; the withdrawal with the joint at its goal.
+            self.state.attached = None;
+            self.state.fingers_m = fingers;
+            self.state.allowed = step.allowed_contacts.clone();
+            self.state.joints.insert(joint.clone(), step.joint_start);
+            self.set_state(sub, "approach")?;
+            if !self.path_free(sub, "approach", &approach, None)? {
+                note(&mut best, 4, self.collision(sub, "approach"));
+                continue;
+            }
+            self.state.allowed.extend(riding.iter().cloned());
+            self.set_state(sub, segment)?;
+            if !self.path_free(sub, segment, &interaction, Some((&joint, &values)))? {
+                note(&mut best, 5, self.collision(sub, segment));
+                continue;
+            }
+            self.state.allowed = step.allowed_contacts.clone();
+            let poses_before = self.state.poses.clone();
+            self.move_riding(riding, &contact, &end);
+            self.state.joints.insert(joint.clone(), step.joint_goal);
+            if grasped {
+                self.state.fingers_m = FINGERS_OPEN_M;
+            }
+            self.set_state(sub, "withdraw")?;
+            let withdraw_free = self.path_free(sub, "withdraw", &withdraw, None)?;
+            self.state.poses = poses_before;
+            if !withdraw_free {
+                note(&mut best, 6, self.collision(sub, "withdraw"));
+                continue;
+            }
+            // Free space to the pre-contact configuration.
+            let Some(q_pre) = approach.first().copied() else {
+                continue;
+            };
+            self.state.fingers_m = fingers;
+            self.state.allowed = vec![];
+            self.state.joints.insert(joint.clone(), step.joint_start);
+            self.set_state(sub, "transit")?;
+            budget.transits = budget.transits.saturating_sub(1);
+            let before = self.segments.len();
+            if let Err(f) = self.transit(sub, "transit", SegmentKind::Transit, &q_pre, grip, rng) {
+                if f.reason == INTERRUPTED || f.reason == "backend_fault" {
+                    return Err(f);
+                }
+                self.segments.truncate(before);
+                note(&mut best, 7, f);
+                if budget.transits == 0 {
+                    break;
+                }
+                continue;
+            }
+            self.push(sub, SegmentKind::Approach, approach, grip, None);
+            if grasped {
+                self.hold(sub, GripperCommand::Close);
+            }
+            self.push(sub, kind, interaction, held, Some((joint.clone(), values)));
+            self.move_riding(riding, &contact, &end);
+            self.state.joints.insert(joint.clone(), step.joint_goal);
+            if grasped {
+                self.hold(sub, GripperCommand::Open);
+                self.state.fingers_m = FINGERS_OPEN_M;
+            }
+            let after_cmd = if grasped { GripperCommand::Open } else { grip };
+            self.push(sub, SegmentKind::Withdraw, withdraw, after_cmd, None);
+            self.state.allowed = vec![];
+            return Ok(Ok(()));
+        }
+        Ok(Err(best.unwrap_or_else(|| (0, fail(sub, "approach", "ik")))))
     }
+}
+
+/// Grips (the nominal one and contact alternatives) an articulation tries at most.
+pub const MAX_ARTICULATION_GRIPS: usize = 40;
+/// Free-space plans to a pre-contact configuration an articulation tries at most.
+pub const MAX_ARTICULATION_TRANSITS: usize = 3;
+/// IK anchors per end of an articulation path (contact and end).
+pub const ANCHORS_PER_END: usize = 3;
+/// Random IK seeds per anchor search (besides the current configuration and home).
+pub const ANCHOR_RANDOM_SEEDS: usize = 10;
+/// Two anchors are distinct when some joint differs by more than this (rad).
+pub const ANCHOR_DISTINCT_RAD: f64 = 0.2;
+
+struct ArticulationBudget {
+    grips: usize,
+    transits: usize,
 }
 
 /// The Panda's ready configuration (radians).
@@ -832,12 +1101,25 @@ pub fn plan_task<B: TaskBackend>(
         checks: 0,
         time_s: BTreeMap::new(),
         last_collision: None,
+        applied: None,
     };
     planner.add_time("world", t_open);
+    // Objects placed so far with their supports: those placed on an articulated entity ride on it.
+    let mut placed: Vec<(&str, &[String])> = Vec::new();
     for step in &request.steps {
         match step {
-            Step::Transport(t) => planner.transport(t, rng)?,
-            Step::Articulate(a) => planner.articulate(a, rng)?,
+            Step::Transport(t) => {
+                planner.transport(t, rng)?;
+                placed.push((&t.object, &t.support));
+            }
+            Step::Articulate(a) => {
+                let riding: Vec<String> = placed
+                    .iter()
+                    .filter(|(_, support)| support.contains(&a.entity))
+                    .map(|(object, _)| object.to_string())
+                    .collect();
+                planner.articulate(a, &riding, rng)?
+            }
         }
     }
     let t = Instant::now();
@@ -910,7 +1192,9 @@ pub fn time_segments(
                     &scaled,
                     &ToppraOptions {
                         dt: options.dt,
-                        gridpoints: Some((path.len() * 2).clamp(20, 100)),
+                        // Dense: toppra holds the limits at grid points only (the bridge adds the
+                        // waypoints themselves).
+                        gridpoints: Some((path.len() * 8).clamp(50, 400)),
                         gripper: seg.gripper,
                         segment: Some(seg.kind),
                         ..ToppraOptions::default()

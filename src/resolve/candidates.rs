@@ -20,7 +20,7 @@ use crate::geometry::TriMesh;
 use crate::knowledge::{ActionType, InteractionMode, Knowledge};
 use crate::motion::MotionClip;
 use crate::operators::waypoints::{
-    articulation_path, contact_frame, transport_waypoints, WaypointSource,
+    articulation_path, contact_alternatives, contact_frame, transport_waypoints, WaypointSource,
 };
 use crate::operators::{
     final_goals, initial_state, operators_for, screen_order, Literal, Operator, State,
@@ -1673,6 +1673,10 @@ fn articulate(
         withdraw_m: WITHDRAW_M,
         fingers_m,
         allowed_contacts: vec![format!("{entity}/{link}")],
+        contact_alternatives: contact_alternatives(
+            cone.as_ref().map_or(0.0, |c| c.half_angle_rad),
+            !grasped,
+        ),
     };
     // The joint now rests at its goal; objects riding on its links move with it.
     *current = current.with_joint(entity, &joint_name, q_goal);
