@@ -22,3 +22,4 @@ check:
 bench: setup
 	scripts/bench-bridge
 	scripts/bench-plan
+	scripts/bench-generate

@@ -111,16 +111,10 @@ def ik_sequence(
     stop_at_failure: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sequential IK along a path of poses: each solve starts from the previous solution (the first from
-<<<<<<< HEAD
     ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``. By default
     the first unsolved target ends the sequence (the rest are reported unsolved at the last solution, with
     infinite error): a path with a gap is unusable, and failing solves are the expensive ones. With
     ``stop_at_failure=False`` the rest are still attempted from the last solution."""
-=======
-    ``seed``), as interaction waypoints need. Returns ``(q (N, 9), solved (N,), error (N,))``. The path is
-    broken at the first unsolved target, so the rest are not attempted: they are reported unsolved, with
-    error ``inf`` and the last attempted configuration."""
->>>>>>> artic
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 3 or targets.shape[1:] != (4, 4):
         raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
@@ -133,11 +127,7 @@ def ik_sequence(
         q, ok, err = ik(frame, targets[n : n + 1], current, max_iters=max_iters, tol=tol)
         qs[n], solved[n], errors[n] = q[0], ok[0], err[0]
         current = q
-<<<<<<< HEAD
         if stop_at_failure and not ok[0]:
-=======
-        if not ok[0]:
->>>>>>> artic
             qs[n + 1 :] = q[0]
             errors[n + 1 :] = np.inf
             break
