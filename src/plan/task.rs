@@ -1056,11 +1056,19 @@ impl<B: TaskBackend> Planner<'_, B> {
         let Some((_, contact)) = poses.first().copied() else {
             return Ok(Err((0, fail(sub, "approach", "empty_gripper_path"))));
         };
-        let fingers = step.fingers_m.clamp(0.0, FINGERS_OPEN_M);
-        let grip = GripperCommand::Width {
-            width_m: 2.0 * fingers,
-        };
         let grasped = step.mode == ArticulationMode::Grasped;
+        // Fingers around the handle (or shut for a push) during the interaction; a grasp approaches with
+        // them opened by a clearance on each side, closes, and keeps squeezing (a width command narrower
+        // than the handle keeps the force grasp on) until it opens after the interaction.
+        let fingers = step.fingers_m.clamp(0.0, FINGERS_OPEN_M);
+        let approach_fingers = if grasped {
+            (fingers + HANDLE_CLEARANCE_M).min(FINGERS_OPEN_M)
+        } else {
+            fingers
+        };
+        let grip = GripperCommand::Width {
+            width_m: 2.0 * approach_fingers,
+        };
         let kind = if grasped {
             SegmentKind::Articulate
         } else {
@@ -1068,7 +1076,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         };
         let segment: &'static str = if grasped { "articulate" } else { "push" };
         let held = if grasped {
-            GripperCommand::Width { width_m: 0.02 }
+            GripperCommand::Width { width_m: 0.0 }
         } else {
             grip
         };
@@ -1175,7 +1183,7 @@ impl<B: TaskBackend> Planner<'_, B> {
             // Collisions: the approach and the interaction with the contact allowed, the joint moving along
             // the interaction; the withdrawal with the joint at its goal.
             self.state.attached = None;
-            self.state.fingers_m = fingers;
+            self.state.fingers_m = approach_fingers;
             self.state.allowed = step.allowed_contacts.clone();
             self.state.joints.insert(joint.clone(), step.joint_start);
             self.set_state(sub, "approach")?;
@@ -1183,6 +1191,7 @@ impl<B: TaskBackend> Planner<'_, B> {
                 note(&mut best, 4, self.collision(sub, "approach"));
                 continue;
             }
+            self.state.fingers_m = fingers;
             self.state.allowed.extend(riding.iter().cloned());
             self.set_state(sub, segment)?;
             if !self.path_free(sub, segment, &interaction, Some((&joint, &values)))? {
@@ -1207,7 +1216,7 @@ impl<B: TaskBackend> Planner<'_, B> {
             let Some(q_pre) = approach.first().copied() else {
                 continue;
             };
-            self.state.fingers_m = fingers;
+            self.state.fingers_m = approach_fingers;
             self.state.allowed = vec![];
             self.state.joints.insert(joint.clone(), step.joint_start);
             self.set_state(sub, "transit")?;
@@ -1267,6 +1276,9 @@ fn faulty(f: &PlanFailure) -> bool {
 fn is_fault<T>(r: &Result<T, PlanFailure>) -> bool {
     matches!(r, Err(f) if faulty(f))
 }
+
+/// How much wider than the handle (m per finger) the fingers approach a handle grasp.
+pub const HANDLE_CLEARANCE_M: f64 = 0.015;
 
 /// Grips (the nominal one and contact alternatives) an articulation tries at most.
 pub const MAX_ARTICULATION_GRIPS: usize = 40;

@@ -132,11 +132,13 @@ pub enum Check {
     Withdrawn {
         object: String,
     },
-    /// The joint within the tolerance of `target` at the end.
+    /// The joint within the tolerance of `target` at the end; when a later step moves the same joint
+    /// again (a drawer opened, then closed), at some frame instead (`at_end: false`).
     JointReached {
         entity: String,
         joint: String,
         target: f64,
+        at_end: bool,
     },
     /// The robot touched `entity` only on `allowed` links (`entity/link`), and touched one of them.
     ContactAllowed {
@@ -217,7 +219,7 @@ pub const FINAL_GOAL: &str = "final_goal";
 pub fn conditions_from_request(request: &PlanRequest) -> Vec<Condition> {
     let mut out = Vec::new();
     let mut grasp = 0;
-    for step in &request.steps {
+    for (k, step) in request.steps.iter().enumerate() {
         match step {
             Step::Transport(t) => {
                 let subtask = t.subtask.clone();
@@ -251,12 +253,16 @@ pub fn conditions_from_request(request: &PlanRequest) -> Vec<Condition> {
                 grasp += 1;
             }
             Step::Articulate(a) => {
+                let moved_again = request.steps.iter().skip(k + 1).any(|later| {
+                    matches!(later, Step::Articulate(b) if b.entity == a.entity && b.joint == a.joint)
+                });
                 out.push(Condition {
                     subtask: a.subtask.clone(),
                     check: Check::JointReached {
                         entity: a.entity.clone(),
                         joint: a.joint.clone(),
                         target: a.joint_goal,
+                        at_end: !moved_again,
                     },
                 });
                 if !a.allowed_contacts.is_empty() {
@@ -587,7 +593,32 @@ fn check(
             entity,
             joint,
             target,
+            at_end: true,
         } => joint_check(last, entity, joint, *target, o.joint_tolerance),
+        Check::JointReached {
+            entity,
+            joint,
+            target,
+            at_end: false,
+        } => {
+            if frames
+                .iter()
+                .any(|f| joint_check(f, entity, joint, *target, o.joint_tolerance).is_ok())
+            {
+                return Ok(());
+            }
+            let closest = frames
+                .iter()
+                .filter_map(|f| f.joint_positions.get(entity)?.get(joint).copied())
+                .min_by(|a, b| (a - target).abs().total_cmp(&(b - target).abs()));
+            Err(match closest {
+                Some(q) => format!(
+                    "{entity}/{joint} came closest to its target {target:.4} at {q:.4} (tolerance {:.4})",
+                    o.joint_tolerance
+                ),
+                None => format!("{entity}/{joint} is not in the rollout"),
+            })
+        }
         Check::ContactAllowed { entity, allowed } => {
             let mut touched_allowed = false;
             let mut forbidden = BTreeMap::new();
