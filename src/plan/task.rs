@@ -495,6 +495,20 @@ impl<B: TaskBackend> Planner<'_, B> {
         segment: &'static str,
         target: &Isometry3<f64>,
     ) -> Result<ArmQ, PlanFailure> {
+        let qs = self.goal_qs(subtask, segment, target)?;
+        qs.first()
+            .copied()
+            .ok_or_else(|| fail(subtask, segment, "goal_in_collision"))
+    }
+
+    /// The collision-free IK solutions of a free-space goal from several seeds, closest to `self.q`
+    /// first (not empty). Errors: `ik` (none converged), `goal_in_collision`, or a fault.
+    fn goal_qs(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        target: &Isometry3<f64>,
+    ) -> Result<Vec<ArmQ>, PlanFailure> {
         let mut seeds = vec![self.q, crate::plan::task::HOME];
         let mid: ArmQ =
             std::array::from_fn(|i| 0.5 * (self.bounds.lower[i] + self.bounds.upper[i]));
@@ -532,9 +546,11 @@ impl<B: TaskBackend> Planner<'_, B> {
             .map(|(q, _)| q)
             .collect();
         ok.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
-        ok.first()
-            .copied()
-            .ok_or_else(|| fail(subtask, segment, "goal_in_collision"))
+        ok.dedup_by(|a, b| (0..7).all(|i| (a[i] - b[i]).abs() < 1e-3));
+        if ok.is_empty() {
+            return Err(fail(subtask, segment, "goal_in_collision"));
+        }
+        Ok(ok)
     }
 
     /// Free-space motion to `goal` (RRT-Connect when the direct edge is blocked).
@@ -720,8 +736,8 @@ impl<B: TaskBackend> Planner<'_, B> {
     }
 
     /// Plans a transport with its sampled grasp, then with each grasp of its goal set in turn (the
-    /// planner's state restored between tries) until one plans completely; the first grasp's failure is
-    /// reported when none does.
+    /// planner's state restored between tries) until one plans completely; when none does, the failure of
+    /// the try that got furthest (most segments planned) is reported.
     fn transport_goal_set(
         &mut self,
         step: &TransportStep,
@@ -742,14 +758,20 @@ impl<B: TaskBackend> Planner<'_, B> {
                 Ok(()) => return Ok(()),
                 Err(f) if faulty(&f) => return Err(f),
                 Err(f) => {
-                    first.get_or_insert(f);
+                    // Keep the failure of the try that got furthest (most segments planned).
+                    let depth = self.segments.len() - n;
+                    if first.as_ref().is_none_or(|(d, _)| depth > *d) {
+                        first = Some((depth, f));
+                    }
                     self.q = q;
                     self.segments.truncate(n);
                     self.state = state.clone();
                 }
             }
         }
-        Err(first.unwrap_or_else(|| fail(&step.subtask, "grasp", "no_grasp")))
+        Err(first
+            .map(|(_, f)| f)
+            .unwrap_or_else(|| fail(&step.subtask, "grasp", "no_grasp")))
     }
 
     fn transport(&mut self, step: &TransportStep, rng: &mut ChaCha8Rng) -> Result<(), PlanFailure> {
@@ -850,6 +872,23 @@ impl<B: TaskBackend> Planner<'_, B> {
             targets.extend(cartesian_line(&up, &over, 0.02, 0.1));
             targets.extend(cartesian_line(&over, &preplace, 0.02, 0.1));
             transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
+        }
+        if !transferred {
+            // A joint-space line to one of the pre-place solutions, if it keeps the orientation condition
+            // and is free; else RRT-Connect to the closest.
+            let goals = self.goal_qs(sub, "transfer", &preplace)?;
+            for q_goal in goals.iter().take(JOINT_LINE_GOALS) {
+                let path = vec![self.q, *q_goal];
+                let upright = match tol {
+                    Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
+                    None => true,
+                };
+                if upright && self.path_free(sub, "transfer", &path, None)? {
+                    self.push(sub, SegmentKind::Transfer, path, closed, None);
+                    transferred = true;
+                    break;
+                }
+            }
         }
         if !transferred {
             let q_goal = self.goal_q(sub, "transfer", &preplace)?;
@@ -988,6 +1027,9 @@ impl<B: TaskBackend> Planner<'_, B> {
 
 /// How far (rad) planned configurations stay inside the position limits (the bridge's IK keeps the same).
 pub const PLANNING_LIMIT_MARGIN_RAD: f64 = 0.01;
+
+/// How many pre-place IK solutions a joint-space transfer line is tried to.
+const JOINT_LINE_GOALS: usize = 4;
 
 /// Shorter pre-grasp retreats (m) tried when the configured one has no collision-free IK solution.
 const PREGRASP_FALLBACK_M: [f64; 2] = [0.07, 0.05];
