@@ -85,7 +85,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let fmt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_else(|| "-".into());
         println!(
-            "{:<20} {:>9} {:>9} {:>9} {:>10} {:>10.0} {:>8.0}% {:>9.1}",
+            "{:<20} {:>9} {:>9} {:>9} {:>10} {:>10.0} {:>8.1}% {:>9.1}",
             task,
             format!("{}/{}", summary.complete_plans, summary.candidates),
             fmt(summary.planning_median_s),
