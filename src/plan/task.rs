@@ -617,54 +617,6 @@ impl<B: TaskBackend> Planner<'_, B> {
         }))
     }
 
-    /// A path through IK solutions of `vias` (each solved from several seeds, the closest to the previous
-    /// first), consecutive ones joined by joint-space lines that keep the orientation condition and are
-    /// collision-free; `None` when some via has no such solution.
-    fn via_route(
-        &mut self,
-        sub: &str,
-        vias: &[Isometry3<f64>],
-        tcp_from_object: &Isometry3<f64>,
-        tol: Option<f64>,
-    ) -> Result<Option<Vec<ArmQ>>, PlanFailure> {
-        let start = self.q;
-        let mut path = vec![start];
-        let mut fault = None;
-        for via in vias {
-            let Some(last) = path.last().copied() else {
-                break;
-            };
-            self.q = last;
-            let sols = match self.goal_qs(sub, "transfer", via) {
-                Ok(s) => s,
-                Err(f) if faulty(&f) => {
-                    fault = Some(f);
-                    break;
-                }
-                Err(_) => break,
-            };
-            let mut next = None;
-            for q in sols.iter().take(JOINT_LINE_GOALS) {
-                let leg = [last, *q];
-                let upright = match tol {
-                    Some(t) => self.upright_ok(sub, &leg, tcp_from_object, t)?,
-                    None => true,
-                };
-                if upright && self.path_free(sub, "transfer", &leg, None)? {
-                    next = Some(*q);
-                    break;
-                }
-            }
-            let Some(q) = next else { break };
-            path.push(q);
-        }
-        self.q = start;
-        if let Some(f) = fault {
-            return Err(f);
-        }
-        Ok((path.len() == vias.len() + 1).then_some(path))
-    }
-
     /// Follows Cartesian transfer targets with the object attached; `Ok(false)` when IK, the orientation
     /// condition or a collision rules this route out (another route may still work).
     fn try_transfer(
@@ -939,26 +891,6 @@ impl<B: TaskBackend> Planner<'_, B> {
             }
         }
         if !transferred {
-            // Sparse Cartesian: IK afresh (several seeds) at via poses 10 cm apart along the high
-            // up-over-down route, joined by joint-space lines that keep the orientation and are free.
-            let safe_z = lift.translation.z.max(preplace.translation.z) + TRANSFER_RAISES_M[0];
-            let up = Isometry3::from_parts(
-                Translation3::new(lift.translation.x, lift.translation.y, safe_z),
-                lift.rotation,
-            );
-            let over = Isometry3::from_parts(
-                Translation3::new(preplace.translation.x, preplace.translation.y, safe_z),
-                preplace.rotation,
-            );
-            let mut vias = cartesian_line(&lift, &up, VIA_STEP_M, 0.3);
-            vias.extend(cartesian_line(&up, &over, VIA_STEP_M, 0.3));
-            vias.extend(cartesian_line(&over, &preplace, VIA_STEP_M, 0.3));
-            if let Some(path) = self.via_route(sub, &vias, &tcp_from_object, tol)? {
-                self.push(sub, SegmentKind::Transfer, path, closed, None);
-                transferred = true;
-            }
-        }
-        if !transferred {
             let q_goal = self.goal_q(sub, "transfer", &preplace)?;
             self.transit(sub, "transfer", SegmentKind::Transfer, &q_goal, closed, rng)?;
             if let (Some(t), Some(seg)) = (tol, self.segments.last().cloned()) {
@@ -1095,9 +1027,6 @@ impl<B: TaskBackend> Planner<'_, B> {
 
 /// How far (rad) planned configurations stay inside the position limits (the bridge's IK keeps the same).
 pub const PLANNING_LIMIT_MARGIN_RAD: f64 = 0.01;
-
-/// Spacing (m) of the via poses of the sparse Cartesian transfer.
-const VIA_STEP_M: f64 = 0.10;
 
 /// How many pre-place IK solutions a joint-space transfer line is tried to.
 const JOINT_LINE_GOALS: usize = 4;
