@@ -11,9 +11,9 @@ use std::time::Instant;
 use knowdemo::backend::planning::DrakeTaskBackend;
 use knowdemo::knowledge::{Knowledge, KNOWLEDGE_FILE};
 use knowdemo::plan::limits::JointLimits;
-use knowdemo::plan::run::{plan_run, PrePlanRejection, RunItem, RunSettings};
+use knowdemo::plan::run::{plan_run, run_items, RunSettings};
 use knowdemo::plan::task::TaskPlanOptions;
-use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
+use knowdemo::resolve::{generate_candidates, CandidateConfig};
 use knowdemo::scene::SceneIndex;
 
 const TASKS: [&str; 5] = [
@@ -60,18 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             reference_only: false,
         };
         let run = generate_candidates(&knowledge, &index, &config)?;
-        let items: Vec<RunItem> = run
-            .attempts
-            .iter()
-            .map(|a| match &a.outcome {
-                Outcome::Candidate(c) => RunItem::Plan(Box::new(c.request.clone())),
-                Outcome::Rejected(r) => RunItem::Rejected(PrePlanRejection {
-                    candidate: a.index,
-                    key: format!("{}:{}", r.stage.name(), r.code),
-                    detail: r.detail.clone(),
-                }),
-            })
-            .collect();
+        let items = run_items(&run);
         bridge.reset_stats();
         let t = Instant::now();
         let (summary, _) = plan_run(&mut backend, task, &items, &settings, |_, _, _| {})?;

@@ -282,6 +282,14 @@ fn simulate_json(request: &serde_json::Value) -> serde_json::Value {
     }
 }
 
+/// The default number of simulations at once: the machine's cores, at most 4.
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism()
+        .map(std::num::NonZeroUsize::get)
+        .unwrap_or(1)
+        .min(4)
+}
+
 /// Simulates in this process or through a worker pool.
 #[derive(Debug)]
 pub enum Simulator {

@@ -237,7 +237,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let (knowledge, index, run) = super::candidates::load_task_run(&args.task, &config)?;
     let sampling_s = t.elapsed().as_secs_f64();
-    let items = super::plan::run_items(&run);
+    let items = crate::plan::run::run_items(&run);
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let mut dataset = DatasetWriter::open(&args.out)
         .with_context(|| format!("opening the dataset {}", args.out.display()))?;
@@ -257,12 +257,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         ..GenerateSettings::default()
     };
-    let jobs = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(std::num::NonZeroUsize::get)
-            .unwrap_or(1)
-            .min(4)
-    });
+    let jobs = args
+        .jobs
+        .unwrap_or_else(crate::backend::workers::default_jobs);
     let exe = std::env::current_exe().context("locating the knowdemo binary for the workers")?;
     let mut simulator = Simulator::new(jobs, exe).context("starting the simulation workers")?;
     let mut bar = ProgressBar {

@@ -12,9 +12,9 @@ use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
 use crate::plan::limits::JointLimits;
-use crate::plan::run::{plan_run, PlanSummary, PrePlanRejection, RunItem};
+use crate::plan::run::{plan_run, run_items, PlanSummary};
 use crate::plan::task::TaskPlanOptions;
-use crate::resolve::{CandidateConfig, CandidateRun, Outcome};
+use crate::resolve::CandidateConfig;
 
 /// Arguments of `knowdemo plan`.
 #[derive(Debug, clap::Args)]
@@ -39,21 +39,6 @@ pub struct Args {
     /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
     #[arg(long, default_value_t = 0.5)]
     pub speed: f64,
-}
-
-/// The run's items: a plan request per candidate, a counted rejection per attempt that gave none.
-pub(crate) fn run_items(run: &CandidateRun) -> Vec<RunItem> {
-    run.attempts
-        .iter()
-        .map(|a| match &a.outcome {
-            Outcome::Candidate(c) => RunItem::Plan(Box::new(c.request.clone())),
-            Outcome::Rejected(r) => RunItem::Rejected(PrePlanRejection {
-                candidate: a.index,
-                key: format!("{}:{}", r.stage.name(), r.code),
-                detail: r.detail.clone(),
-            }),
-        })
-        .collect()
 }
 
 /// Prints the final table of a planning run.

@@ -125,7 +125,7 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
     };
     for (task, pair) in &runs {
         for (config, run) in pair {
-            let items = super::plan::run_items(run);
+            let items = crate::plan::run::run_items(run);
             let (row, metrics) = grasp::plan_config(
                 &mut backend,
                 task,

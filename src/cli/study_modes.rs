@@ -79,12 +79,9 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
-    let jobs = args.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(std::num::NonZeroUsize::get)
-            .unwrap_or(1)
-            .min(4)
-    });
+    let jobs = args
+        .jobs
+        .unwrap_or_else(crate::backend::workers::default_jobs);
     let exe = std::env::current_exe().context("locating the knowdemo binary")?;
     let mut simulator = Simulator::new(jobs, exe).context("starting the simulation workers")?;
     let mut rows: Vec<ModesRow> = Vec::new();
@@ -101,7 +98,7 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
                 std::fs::remove_dir_all(&dir)
                     .with_context(|| format!("clearing {}", dir.display()))?;
             }
-            let items = super::plan::run_items(run);
+            let items = crate::plan::run::run_items(run);
             let mut dataset = DatasetWriter::open(&dir)
                 .with_context(|| format!("opening the dataset {}", dir.display()))?;
             let settings = GenerateSettings {
