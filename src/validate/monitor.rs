@@ -127,6 +127,10 @@ pub enum Check {
         object: String,
         world_from_object_goal: Isometry3<f64>,
         support: Vec<String>,
+        /// When a later step moves one of the supports (a drawer closed over the placed object), the
+        /// distance to the goal is measured when the object has settled after the `grasp`-th release,
+        /// not at the end.
+        support_moves_later: Option<usize>,
     },
     /// The TCP more than the clearance away from the object at the end.
     Withdrawn {
@@ -238,12 +242,16 @@ pub fn conditions_from_request(request: &PlanRequest) -> Vec<Condition> {
                         grasp,
                     },
                 });
+                let moves_later = request.steps.iter().skip(k + 1).any(
+                    |later| matches!(later, Step::Articulate(b) if t.support.contains(&b.entity)),
+                );
                 out.push(Condition {
                     subtask: subtask.clone(),
                     check: Check::PlacedStable {
                         object: object.clone(),
                         world_from_object_goal: t.world_from_object_goal,
                         support: t.support.clone(),
+                        support_moves_later: moves_later.then_some(grasp),
                     },
                 });
                 out.push(Condition {
@@ -532,8 +540,24 @@ fn check(
             object,
             world_from_object_goal,
             support,
+            support_moves_later,
         } => {
             let pose = object_pose(last, object)?;
+            // the frame the distance to the goal is measured at: the end, or once settled after the
+            // release when the support moves later
+            let settled = support_moves_later.and_then(|grasp| {
+                let &(_, end) = windows.get(grasp)?;
+                let t = frames.get(end)?.time_s + o.release_settle_s + o.rest_duration_s;
+                frames
+                    .iter()
+                    .skip(end)
+                    .find(|f| f.time_s >= t)
+                    .or_else(|| frames.last())
+            });
+            let goal_pose = match settled {
+                Some(f) => object_pose(f, object)?,
+                None => pose,
+            };
             let rest = rest_time(rollout, object, o.rest_speed_m_s);
             if rest + 1e-9 < o.rest_duration_s {
                 return Err(format!(
@@ -541,7 +565,8 @@ fn check(
                     o.rest_duration_s, o.rest_speed_m_s
                 ));
             }
-            let off = (pose.translation.vector - world_from_object_goal.translation.vector).norm();
+            let off =
+                (goal_pose.translation.vector - world_from_object_goal.translation.vector).norm();
             if off > o.placement_tolerance_m {
                 return Err(format!(
                     "{object} rests {:.1} mm from its goal (tolerance {:.1} mm)",

@@ -265,3 +265,31 @@ fn geometry_labels_parse() {
     assert!(!g.is_robot());
     assert!(GeometryRef::parse("robot").is_none());
 }
+
+#[test]
+fn a_placement_carried_away_by_its_support_is_measured_once_settled() {
+    let index = index();
+    let mut r = rollout(&index, 0.0, false);
+    let placed = r.frames[15].world_from_entity["cup"];
+    // the support (a drawer closing) carries the placed cup 0.2 m from frame 24 on (after it settled)
+    for f in r.frames.iter_mut().skip(24) {
+        f.world_from_entity
+            .insert("cup".into(), at(0.2, 0.0, 0.0) * placed);
+    }
+    let check = |moves_later: Option<usize>| {
+        vec![Condition {
+            subtask: "move".into(),
+            check: Check::PlacedStable {
+                object: "cup".into(),
+                world_from_object_goal: placed,
+                support: vec![],
+                support_moves_later: moves_later,
+            },
+        }]
+    };
+    assert_eq!(
+        predicates(&index, &r, &check(None)),
+        vec![("move".to_string(), "placed_stable".to_string())]
+    );
+    assert!(predicates(&index, &r, &check(Some(0))).is_empty());
+}
