@@ -92,6 +92,25 @@ pub struct AttemptOutcome {
     pub max_jerk: Option<f64>,
 }
 
+impl AttemptOutcome {
+    /// An attempt not yet planned, simulated or recorded.
+    fn new(attempt: usize, mode: Option<String>) -> AttemptOutcome {
+        AttemptOutcome {
+            attempt,
+            failure: None,
+            detail: None,
+            mode,
+            episode: None,
+            planning_s: 0.0,
+            simulation_s: 0.0,
+            sim_time_s: 0.0,
+            duration_s: None,
+            path_length_rad: None,
+            max_jerk: None,
+        }
+    }
+}
+
 /// The run's summary (`DIR/summary.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct GenerateSummary {
@@ -397,19 +416,7 @@ pub fn generate<B: TaskBackend>(
             RunItem::Rejected(r) => {
                 fail(
                     &mut summary,
-                    AttemptOutcome {
-                        attempt: r.candidate,
-                        failure: None,
-                        detail: None,
-                        mode: None,
-                        episode: None,
-                        planning_s: 0.0,
-                        simulation_s: 0.0,
-                        sim_time_s: 0.0,
-                        duration_s: None,
-                        path_length_rad: None,
-                        max_jerk: None,
-                    },
+                    AttemptOutcome::new(r.candidate, None),
                     r.key.clone(),
                     Some(r.detail.clone()),
                 );
@@ -421,19 +428,7 @@ pub fn generate<B: TaskBackend>(
         };
         summary.candidates += 1;
         let labels = labels_for_request(request);
-        let mut outcome = AttemptOutcome {
-            attempt: request.candidate,
-            failure: None,
-            detail: None,
-            mode: Some(labels.mode().id()),
-            episode: None,
-            planning_s: 0.0,
-            simulation_s: 0.0,
-            sim_time_s: 0.0,
-            duration_s: None,
-            path_length_rad: None,
-            max_jerk: None,
-        };
+        let mut outcome = AttemptOutcome::new(request.candidate, Some(labels.mode().id()));
 
         // plan
         report(&summary, finished, "planning");

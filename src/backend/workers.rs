@@ -45,8 +45,9 @@ struct Worker {
 pub struct SimWorkers {
     exe: PathBuf,
     workers: Vec<Worker>,
-    /// Requests in flight by ticket, for parsing their replies.
-    pending: Vec<(usize, SimulationRequest)>,
+    /// Requests in flight by ticket, for parsing their replies, with the request's own check (a request
+    /// that fails it is never sent).
+    pending: Vec<(usize, SimulationRequest, Result<(), SimulationBackendError>)>,
 }
 
 impl std::fmt::Debug for SimWorkers {
@@ -125,7 +126,8 @@ impl SimWorkers {
             return Err(WorkerError::Busy);
         };
         worker.ticket = Some(ticket);
-        if check_request(&request).is_ok() {
+        let checked = check_request(&request);
+        if checked.is_ok() {
             let mut line = request_json(&request).to_string();
             line.push('\n');
             // A write error (the worker died) shows up as end-of-file at `wait`.
@@ -134,7 +136,7 @@ impl SimWorkers {
                 .write_all(line.as_bytes())
                 .and_then(|_| worker.stdin.flush());
         }
-        self.pending.push((ticket, request));
+        self.pending.push((ticket, request, checked));
         Ok(())
     }
 
@@ -147,14 +149,14 @@ impl SimWorkers {
         &mut self,
         ticket: usize,
     ) -> Result<Result<Rollout, SimulationBackendError>, WorkerError> {
-        let Some(k) = self.pending.iter().position(|(t, _)| *t == ticket) else {
+        let Some(k) = self.pending.iter().position(|(t, _, _)| *t == ticket) else {
             return Err(WorkerError::UnknownTicket(ticket));
         };
-        let (_, request) = self.pending.remove(k);
+        let (_, request, checked) = self.pending.remove(k);
         let Some(w) = self.workers.iter().position(|w| w.ticket == Some(ticket)) else {
             return Err(WorkerError::UnknownTicket(ticket));
         };
-        if let Err(e) = check_request(&request) {
+        if let Err(e) = checked {
             if let Some(worker) = self.workers.get_mut(w) {
                 worker.ticket = None;
             }

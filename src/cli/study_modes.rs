@@ -92,72 +92,66 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
     let mut interrupted = false;
     for (task, config, (knowledge, index, run)) in &runs {
         let (task, config) = (*task, *config);
-        {
-            let dir = run_dir(&args.out, task, config);
-            if dir.exists() {
-                std::fs::remove_dir_all(&dir)
-                    .with_context(|| format!("clearing {}", dir.display()))?;
-            }
-            let items = crate::plan::run::run_items(run);
-            let mut dataset = DatasetWriter::open(&dir)
-                .with_context(|| format!("opening the dataset {}", dir.display()))?;
-            let settings = GenerateSettings {
-                image_size: args.images.then_some(224),
-                seed: args.seed,
-                ..GenerateSettings::default()
-            };
-            let summary = generate(
-                &mut backend,
-                TaskContext {
-                    knowledge,
-                    grounding: &run.grounding,
-                    index,
-                },
-                &items,
-                &mut dataset,
-                &mut simulator,
-                &settings,
-                |p| {
-                    let line = format!(
-                        "{task} / {config}: {}/{} attempts, {} planned, {} verified",
-                        p.done, p.total, p.planned, p.verified
-                    );
-                    let mut err = std::io::stderr();
-                    if tty {
-                        let _ = write!(err, "\r\x1b[2K{line}");
-                    } else if p.stage == "done" {
-                        let _ = writeln!(err, "{line}");
-                    }
-                    let _ = err.flush();
-                },
-            )
-            .with_context(|| format!("generating {task} / {config}"))?;
-            if tty {
-                eprintln!();
-            }
-            let text = serde_json::to_string_pretty(&summary).context("serialising")?;
-            write(&dir.join("summary.json"), &text)?;
-            for o in summary.outcomes.iter().filter(|o| o.episode.is_some()) {
-                let _ = writeln!(
-                    metrics,
-                    "{task},{config},{},{},{:.3},{:.4},{:.2}",
-                    o.attempt,
-                    o.mode.as_deref().unwrap_or(""),
-                    o.duration_s.unwrap_or(f64::NAN),
-                    o.path_length_rad.unwrap_or(f64::NAN),
-                    o.max_jerk.unwrap_or(f64::NAN),
-                );
-            }
-            if task == "close_microwave" {
-                spreads.extend(contact_spread(config, run, &summary));
-            }
-            rows.push(ModesRow::from_summary(config, &summary));
-            if summary.interrupted {
-                interrupted = true;
-                break;
-            }
+        let dir = run_dir(&args.out, task, config);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
         }
-        if interrupted {
+        let items = crate::plan::run::run_items(run);
+        let mut dataset = DatasetWriter::open(&dir)
+            .with_context(|| format!("opening the dataset {}", dir.display()))?;
+        let settings = GenerateSettings {
+            image_size: args.images.then_some(224),
+            seed: args.seed,
+            ..GenerateSettings::default()
+        };
+        let summary = generate(
+            &mut backend,
+            TaskContext {
+                knowledge,
+                grounding: &run.grounding,
+                index,
+            },
+            &items,
+            &mut dataset,
+            &mut simulator,
+            &settings,
+            |p| {
+                let line = format!(
+                    "{task} / {config}: {}/{} attempts, {} planned, {} verified",
+                    p.done, p.total, p.planned, p.verified
+                );
+                let mut err = std::io::stderr();
+                if tty {
+                    let _ = write!(err, "\r\x1b[2K{line}");
+                } else if p.stage == "done" {
+                    let _ = writeln!(err, "{line}");
+                }
+                let _ = err.flush();
+            },
+        )
+        .with_context(|| format!("generating {task} / {config}"))?;
+        if tty {
+            eprintln!();
+        }
+        let text = serde_json::to_string_pretty(&summary).context("serialising")?;
+        write(&dir.join("summary.json"), &text)?;
+        for o in summary.outcomes.iter().filter(|o| o.episode.is_some()) {
+            let _ = writeln!(
+                metrics,
+                "{task},{config},{},{},{:.3},{:.4},{:.2}",
+                o.attempt,
+                o.mode.as_deref().unwrap_or(""),
+                o.duration_s.unwrap_or(f64::NAN),
+                o.path_length_rad.unwrap_or(f64::NAN),
+                o.max_jerk.unwrap_or(f64::NAN),
+            );
+        }
+        if task == "close_microwave" {
+            spreads.extend(contact_spread(config, run, &summary));
+        }
+        rows.push(ModesRow::from_summary(config, &summary));
+        if summary.interrupted {
+            interrupted = true;
             break;
         }
     }

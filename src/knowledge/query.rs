@@ -176,6 +176,14 @@ impl Knowledge {
             .filter(move |c| c.subtask == subtask && phase.is_none_or(|p| c.phase == p))
     }
 
+    /// A subtask's goal atoms: its goal relations, then its `after` conditions, in file order.
+    pub fn goal_atoms<'a>(&'a self, subtask: &'a Subtask) -> impl Iterator<Item = &'a Atom> + 'a {
+        subtask.goal.iter().chain(
+            self.conditions_of(&subtask.id, Some(Phase::After))
+                .map(|c| &c.holds),
+        )
+    }
+
     /// The contact variations of a subtask.
     pub fn contact_variations_of<'a>(
         &'a self,

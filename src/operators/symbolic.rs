@@ -187,14 +187,8 @@ pub fn goal_literals(
     subtask: &Subtask,
     grounding: &Grounding,
 ) -> Vec<Literal> {
-    let mut v: Vec<Literal> = subtask
-        .goal
-        .iter()
-        .chain(
-            knowledge
-                .conditions_of(&subtask.id, Some(Phase::After))
-                .map(|c| &c.holds),
-        )
+    let mut v: Vec<Literal> = knowledge
+        .goal_atoms(subtask)
         .filter_map(|a| literal_of(a, subtask, grounding))
         .collect();
     v.sort();

@@ -150,9 +150,9 @@ pub struct TaskPlanOptions {
     pub gripper_s: f64,
     /// Velocity/acceleration/jerk scaling of the Panda's limits.
     pub speed: f64,
-    /// Acceleration and jerk scaling while an object is carried (capped by `speed`): a two-finger pinch
-    /// lets a carried object swing about the closing axis when the hand accelerates hard (a body-grasped
-    /// cup swung 0.42 rad at the full `speed` of 0.5 in simulation).
+    /// Acceleration and jerk scaling while an object is carried (capped by `speed`): gentler carrying
+    /// for a two-finger pinch. (On one body-grasped cup the swing relative to the gripper stayed about
+    /// 0.42-0.44 rad with or without it: that swing comes from the pinch, not from the hand's acceleration.)
     pub carry_acceleration: f64,
     /// Sampling period of the timed trajectory (s).
     pub dt: f64,

@@ -20,8 +20,7 @@
 use std::collections::BTreeMap;
 
 use crate::knowledge::{
-    Atom, JointState, Knowledge, OrientationKind, Phase, Predicate, SpatialRelation, Subtask,
-    GRIPPER_ROLE,
+    Atom, JointState, Knowledge, OrientationKind, Predicate, SpatialRelation, Subtask, GRIPPER_ROLE,
 };
 use crate::plan::request::{PlanRequest, Step};
 use crate::resolve::{Binding, Grounding};
@@ -90,18 +89,6 @@ fn restatement_key(
     (atom.predicate.name().to_string(), entities)
 }
 
-fn goal_atoms<'a>(knowledge: &'a Knowledge, subtask: &'a Subtask) -> Vec<&'a Atom> {
-    subtask
-        .goal
-        .iter()
-        .chain(
-            knowledge
-                .conditions_of(&subtask.id, Some(Phase::After))
-                .map(|c| &c.holds),
-        )
-        .collect()
-}
-
 /// The final goals of one candidate, in observed-order then file order, without repeats. Atoms whose roles
 /// are not bound (or whose joint is unknown) are skipped: the grounding reports those.
 pub fn goals_for_request(
@@ -118,11 +105,11 @@ pub fn goals_for_request(
         .collect();
     let mut out: Vec<Goal> = Vec::new();
     for (i, subtask) in subtasks.iter().enumerate() {
-        for atom in goal_atoms(knowledge, subtask) {
+        for atom in knowledge.goal_atoms(subtask) {
             let key = restatement_key(atom, subtask, &bindings);
             let restated = subtasks.iter().skip(i + 1).any(|later| {
-                goal_atoms(knowledge, later)
-                    .iter()
+                knowledge
+                    .goal_atoms(later)
                     .any(|a| restatement_key(a, later, &bindings) == key)
             });
             if restated {
