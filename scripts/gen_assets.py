@@ -534,15 +534,26 @@ def orange(files):
     write_asset("orange", [link], [], parts, files, "An orange, 0.074 m across, with a small flat base.")
 
 
+#: The plate's base: a centre disc of this radius (m) and this many sectors around it.
+PLATE_BASE_CENTRE_R = 0.05
+PLATE_BASE_SECTORS = 8
+
+
 def plate(files):
     link = Link("plate", 0.3)
-    link.convex("plate_base", cylinder(0.11, 0.0, 0.012, 48), (0.96, 0.96, 0.94, 1.0))
+    # The base in pieces (a centre disc and 8 sectors): Drake's point contact takes one point per pair of
+    # geometries, and one 0.22 m disc on the table rocked on that point and sank 5-7 mm into it; nine
+    # pieces give nine points spread over the base (docs/generate.md).
+    base = ["plate_base"] + [f"plate_base_{k:02d}" for k in range(PLATE_BASE_SECTORS)]
+    link.convex(base[0], cylinder(PLATE_BASE_CENTRE_R, 0.0, 0.012, 24), (0.96, 0.96, 0.94, 1.0))
+    for name, piece in zip(base[1:], ring_segments(PLATE_BASE_CENTRE_R, 0.11, 0.0, 0.012, PLATE_BASE_SECTORS)):
+        link.convex(name, piece, (0.96, 0.96, 0.94, 1.0))
     for k, piece in enumerate(ring_segments(0.098, 0.11, 0.012, 0.02, 16)):
         link.convex(f"plate_lip_{k:02d}", piece, (0.96, 0.96, 0.94, 1.0))
     parts = {
         "surface": {
             "link": "plate",
-            "collision": ["plate_base"],
+            "collision": base,
             "region": region("support_region", {"disc": {"radius": 0.095}}, (0, 0, 0.012)),
         }
     }

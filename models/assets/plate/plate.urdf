@@ -3,9 +3,9 @@
 <robot name="plate" xmlns:drake="http://drake.mit.edu">
   <link name="plate">
     <inertial>
-      <origin xyz="0 0 0.007283" rpy="0 0 0"/>
+      <origin xyz="0 0 0.007288" rpy="0 0 0"/>
       <mass value="0.3"/>
-      <inertia ixx="1.001203e-03" ixy="-1.439956e-20" ixz="5.505714e-21" iyy="1.001203e-03" iyz="-1.905824e-21" izz="1.989009e-03"/>
+      <inertia ixx="9.752005e-04" ixy="1.863472e-20" ixz="2.117582e-21" iyy="9.752005e-04" iyz="1.482308e-21" izz="1.936985e-03"/>
     </inertial>
     <visual name="plate_visual_0">
       <geometry><mesh filename="meshes/plate_visual_0.obj"/></geometry>
@@ -13,6 +13,78 @@
     </visual>
     <collision name="plate_base">
       <geometry><mesh filename="meshes/plate_base.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_00">
+      <geometry><mesh filename="meshes/plate_base_00.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_01">
+      <geometry><mesh filename="meshes/plate_base_01.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_02">
+      <geometry><mesh filename="meshes/plate_base_02.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_03">
+      <geometry><mesh filename="meshes/plate_base_03.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_04">
+      <geometry><mesh filename="meshes/plate_base_04.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_05">
+      <geometry><mesh filename="meshes/plate_base_05.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_06">
+      <geometry><mesh filename="meshes/plate_base_06.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="plate_base_07">
+      <geometry><mesh filename="meshes/plate_base_07.obj"/></geometry>
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>
