@@ -23,7 +23,7 @@ A diverging simulation (NaN, a body flying off, a Drake exception) is ``status: 
 
 Request keys besides the trajectory: ``scene``, ``layout``, ``rate_hz``, ``render``, ``camera``,
 ``time_step`` (2e-3), ``control_dt`` (4e-3), ``settle_s``, ``grasp_force_n``, ``sap_near_rigid_threshold``
-(0), ``joint_damping``, ``contact_model`` (the scene builder's ``hydroelastic_with_fallback`` unless given,
+(0), ``joint_damping``, ``finger_pads`` (true: the compliant fingertip pads, :func:`add_finger_pads`), ``contact_model`` (the scene builder's ``hydroelastic_with_fallback`` unless given,
 e.g. ``point``).
 
 JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``).
@@ -57,15 +57,29 @@ GRASP_RELEASE_MARGIN_M = 1e-3
 #: Effort limits (N m, N) of actuators this module adds (the Panda's datasheet values).
 EFFORT_LIMITS = {**{f"panda_joint{i}": 87.0 for i in range(1, 5)}, **{f"panda_joint{i}": 12.0 for i in range(5, 8)}}
 EFFORT_LIMITS.update({"panda_finger_joint1": 100.0, "panda_finger_joint2": 100.0})
+#: The fingertip pads' compliant layer (the Franka Hand's rubber pads): a grid of spheres on each
+#: fingertip's inner face, protruding this far (m) beyond the rigid collision box...
+PAD_PROTRUSION_M = 1e-3
+#: ... of this radius (m), ...
+PAD_SPHERE_RADIUS_M = 2e-3
+#: ... in a grid of this many columns (across the finger) and rows (along it), inset from the face's edges ...
+PAD_GRID = (3, 3)
+PAD_INSET_M = 2.5e-3
+#: ... each a point contact of this stiffness (N/m). At a 25 N squeeze several pads touch a curved object
+#: and sink about a tenth of a millimetre, so the pinch resists twisting (torsional friction), which one
+#: point contact per finger (the rigid box alone) cannot: an orange rolled out of the pinch and a banana
+#: swung 0.5 rad in it. Softer pads (2e4) let a rim-pinched cup swing out (docs/generate.md).
+PAD_STIFFNESS_N_M = 5e4
+#: Coulomb friction (static = dynamic) of the pads.
+PAD_FRICTION = 1.0
 
-_CACHE: dict = {}
-
-
-def _configure(joint_damping: float):
+def _configure(joint_damping: float, finger_pads: bool):
     def configure(plant, scene_graph, robot, instances):
         from pydrake.multibody.tree import PdControllerGains
 
         plant.set_gravity_enabled(robot, False)
+        if finger_pads:
+            add_finger_pads(plant, scene_graph, robot)
         for i, name in enumerate(scene_mod.ARM_JOINTS):
             _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
         for name in scene_mod.FINGER_JOINTS:
@@ -78,6 +92,58 @@ def _configure(joint_damping: float):
                         joint.set_default_damping(joint_damping)
 
     return configure
+
+
+def add_finger_pads(plant, scene_graph, robot) -> int:
+    """:func:`add_finger_pad` on both fingers, the pads filtered against the hand and both fingers (shut
+    fingers would otherwise press their pads into each other). Returns how many spheres were added."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    hand = [plant.GetBodyByName(n, robot) for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger")]
+    before = {int(g.get_value()) for b in hand for g in plant.GetCollisionGeometriesForBody(b)}
+    added = sum(add_finger_pad(plant, scene_graph, b) for b in hand[1:])
+    geoms = [g for b in hand for g in plant.GetCollisionGeometriesForBody(b)]
+    pads = [g for g in geoms if int(g.get_value()) not in before]
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(GeometrySet(pads)).ExcludeBetween(GeometrySet(pads), GeometrySet(geoms))
+    )
+    return added
+
+
+def add_finger_pad(plant, scene_graph, finger) -> int:
+    """Registers the compliant pad spheres (``PAD_*``) on the inner face of the finger's fingertip box: its
+    collision box farthest along the finger (z), the face nearest the hand's centre plane (y = 0 of the
+    finger frame, where the closed fingers meet). Returns how many spheres were added (0 when the finger
+    has no box)."""
+    from pydrake.geometry import Box, ProximityProperties, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import CoulombFriction
+
+    inspector = scene_graph.model_inspector()
+    boxes = []
+    for gid in plant.GetCollisionGeometriesForBody(finger):
+        shape = inspector.GetShape(gid)
+        if isinstance(shape, Box):
+            boxes.append((float(inspector.GetPoseInFrame(gid).translation()[2]), gid, shape))
+    if not boxes:
+        return 0
+    _, gid, box = max(boxes, key=lambda b: b[0])
+    center = inspector.GetPoseInFrame(gid).translation()
+    inward = -1.0 if center[1] > 0 else 1.0  # towards the other finger
+    face_y = center[1] + inward * box.depth() / 2
+    y = face_y - inward * (PAD_SPHERE_RADIUS_M - PAD_PROTRUSION_M)
+    cols, rows = PAD_GRID
+    xs = np.linspace(center[0] - box.width() / 2 + PAD_INSET_M, center[0] + box.width() / 2 - PAD_INSET_M, cols)
+    zs = np.linspace(center[2] - box.height() / 2 + PAD_INSET_M, center[2] + box.height() / 2 - PAD_INSET_M, rows)
+    added = 0
+    for i, x in enumerate(xs):
+        for k, z in enumerate(zs):
+            props = ProximityProperties()
+            props.AddProperty("material", "coulomb_friction", CoulombFriction(float(PAD_FRICTION), float(PAD_FRICTION)))
+            props.AddProperty("material", "point_contact_stiffness", float(PAD_STIFFNESS_N_M))
+            plant.RegisterCollisionGeometry(finger, RigidTransform([float(x), float(y), float(z)]), Sphere(PAD_SPHERE_RADIUS_M), f"pad_{i}{k}", props)
+            added += 1
+    return added
 
 
 def _actuator_of(plant, robot, joint_name: str):
@@ -94,7 +160,7 @@ def _actuator_of(plant, robot, joint_name: str):
 
 
 class _Sim:
-    """A built plant kept across calls (same scene, present entities, renderer and step)."""
+    """The plant of one rollout (scene, present entities, renderer and step of the request)."""
 
     def __init__(self, request: dict):
         time_step = float(request.get("time_step", 2e-3))
@@ -108,7 +174,7 @@ class _Sim:
             renderer=bool(request.get("render", False)),
             time_step=time_step,
             plant_config=plant_config,
-            before_finalize=_configure(float(request.get("joint_damping", JOINT_DAMPING))),
+            before_finalize=_configure(float(request.get("joint_damping", JOINT_DAMPING)), bool(request.get("finger_pads", True))),
         )
         b = self.built
         plant = b.plant
@@ -153,28 +219,11 @@ def _body_index(i: int):
 
 
 def _sim_for(request: dict) -> _Sim:
-    from pathlib import Path
-
-    path = Path(request["scene"]).resolve()
-    layout = request.get("layout") or {}
-    present = tuple(sorted((layout.get("world_from_entity") or {}).keys()))
-    key = (
-        str(path),
-        path.stat().st_mtime_ns,
-        present,
-        bool(request.get("render", False)),
-        float(request.get("time_step", 2e-3)),
-        float(request.get("sap_near_rigid_threshold", 0.0)),
-        float(request.get("joint_damping", JOINT_DAMPING)),
-        str(request.get("contact_model") or ""),
-    )
-    sim = _CACHE.get(key)
-    if sim is None:
-        if len(_CACHE) > 4:
-            _CACHE.clear()
-        sim = _Sim(request)
-        _CACHE[key] = sim
-    return sim
+    """A newly built plant for every rollout (0.2-0.4 s, a few per cent of a rollout). A plant kept across
+    rollouts, even with a fresh copy of its initial context each time, made a rollout depend on which ones
+    ran before it in the same process (a Close-Microwave push ended with the door at 0.08 rad after one
+    earlier rollout and at 0.0 alone): results then changed with ``--jobs``."""
+    return _Sim(request)
 
 
 def _interp(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:

@@ -2,7 +2,10 @@
 integration test tests/validate_sim.rs)."""
 
 import base64
+import gzip
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ from knowdemo_bridge import scene, simulate
 
 
 SCENE = str(scene.PROJECT_ROOT / "models" / "tasks" / "cup_in_drawer" / "scene.json")
+DATA = Path(__file__).resolve().parent / "data"
 HOME = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
 
 
@@ -65,3 +69,51 @@ def test_images_cross_as_base64_rgb8_of_the_camera_size():
     img = np.frombuffer(base64.b64decode(out["images"][0]), dtype=np.uint8)
     assert img.size == 32 * 24 * 3
     assert img.std() > 0  # not a blank image
+
+
+def test_shut_fingers_close_fully_their_pads_filtered_against_each_other():
+    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
+    assert out["status"] == "ok", out["reason"]
+    # unfiltered, the two pads (1 mm proud each) met and held each finger 1 mm open
+    assert max(out["fingers_m"][-1]) < 5e-4
+    sim = simulate._Sim({"scene": SCENE, "trajectory": hold(0.1)})
+    inspector = sim.built.scene_graph.model_inspector()
+    pads = [
+        g
+        for f in ("panda_leftfinger", "panda_rightfinger")
+        for g in sim.built.plant.GetCollisionGeometriesForBody(sim.built.plant.GetBodyByName(f, sim.built.robot))
+        if inspector.GetName(g).split("::")[-1].startswith("pad_")
+    ]
+    cols, rows = simulate.PAD_GRID
+    assert len(pads) == 2 * cols * rows
+    stiffness = inspector.GetProximityProperties(pads[0]).GetProperty("material", "point_contact_stiffness")
+    assert stiffness == simulate.PAD_STIFFNESS_N_M
+
+
+def test_without_pads_the_fingers_keep_only_their_boxes():
+    sim = simulate._Sim({"scene": SCENE, "trajectory": hold(0.1), "finger_pads": False})
+    inspector = sim.built.scene_graph.model_inspector()
+    finger = sim.built.plant.GetBodyByName("panda_leftfinger", sim.built.robot)
+    names = [inspector.GetName(g) for g in sim.built.plant.GetCollisionGeometriesForBody(finger)]
+    assert not [n for n in names if "pad_" in n]
+
+
+def _push_request(name: str) -> dict:
+    # Two Close-Microwave pushes recorded from `knowdemo generate models/tasks/close_microwave --seed 7`
+    # (attempts 3 and 5), scene path made relative to the project.
+    with gzip.open(DATA / name, "rt") as f:
+        request = json.load(f)
+    request["scene"] = str(scene.PROJECT_ROOT / request["scene"])
+    return request
+
+
+def test_a_rollout_does_not_depend_on_the_rollouts_before_it():
+    # With one plant kept across calls, push b after push a ended with the door at 0.08 rad (0.0 alone).
+    a, b = _push_request("microwave_push_a.json.gz"), _push_request("microwave_push_b.json.gz")
+    simulate.simulate(a)
+    after = simulate.simulate(b)
+    alone = simulate.simulate(b)
+    assert after["status"] == alone["status"] == "ok"
+    assert np.array_equal(np.array(after["q"]), np.array(alone["q"]))
+    assert after["joints"]["microwave/door_joint"] == alone["joints"]["microwave/door_joint"]
+    assert after["joints"]["microwave/door_joint"][-1] < 0.02  # the push closed the door
