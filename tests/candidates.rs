@@ -91,7 +91,8 @@ fn resolution_of_the_five_tasks_matches_the_golden_files() {
 
 #[test]
 fn drawer_storage_yields_both_closure_alternatives() {
-    let r = run("drawer_storage", 4, 3, true, false);
+    // 8 attempts: some panel contacts are rejected near the handle (see the next test).
+    let r = run("drawer_storage", 8, 3, true, false);
     let close = r
         .choice_points
         .iter()
@@ -117,9 +118,14 @@ fn drawer_storage_yields_both_closure_alternatives() {
         let (q_last, _) = a.gripper_path.last().unwrap();
         assert!((q_first - a.joint_start).abs() < 1e-9 && q_last.abs() < 1e-9);
         // The TCP approaches against the part's outward normal, which faces the robot (-x in the world),
-        // and moves with the drawer (+x in the world while closing).
+        // within the approach cone (alpha 0.3 for the handle, 0.5 for the panel: a push grip turned away
+        // from the handle is tilted), and moves with the drawer (+x in the world while closing).
+        let alpha: f64 = match a.mode {
+            ArticulationMode::Grasped => 0.3,
+            ArticulationMode::Push => 0.5,
+        };
         for (_, pose) in &a.gripper_path {
-            assert!(approach_axis(pose).x > 0.95, "{pose:?}");
+            assert!(approach_axis(pose).x > alpha.cos() - 1e-9, "{pose:?}");
         }
         let dx = a.gripper_path.last().unwrap().1.translation.x
             - a.gripper_path.first().unwrap().1.translation.x;
@@ -137,6 +143,54 @@ fn drawer_storage_yields_both_closure_alternatives() {
     assert!(reference.combinations[0]
         .label
         .contains("close_drawer: handle/grasped_articulation/handle"));
+}
+
+#[test]
+fn a_panel_push_keeps_the_hand_clear_of_the_handle() {
+    // Panel contacts are sampled over the drawer front, which carries the handle: contacts where the
+    // hand would come within 1 cm of the handle are rejected (the push's label says panel, not handle),
+    // and the rest still give push candidates.
+    let r = run("drawer_storage", 40, 0, true, false);
+    let rejected = r
+        .rejections
+        .get("contact")
+        .and_then(|m| m.get("push_touches_part"))
+        .copied()
+        .unwrap_or(0);
+    assert!(rejected > 0, "rejections: {:?}", r.rejections);
+    let s = SceneIndex::load(&root().join("models/tasks/drawer_storage/scene.json")).unwrap();
+    let mut pushes = 0;
+    for (_, c) in r.candidates() {
+        let Some(Step::Articulate(a)) = c.request.steps.last() else {
+            continue;
+        };
+        if a.mode != ArticulationMode::Push {
+            continue;
+        }
+        pushes += 1;
+        let (_, contact) = a.gripper_path.first().unwrap();
+        // The layout at the push's start: the drawer open at joint_start.
+        let mut layout = s.nominal_layout().clone();
+        layout
+            .joint_positions
+            .entry(a.entity.clone())
+            .or_default()
+            .insert(a.joint.clone(), a.joint_start);
+        let handle = s
+            .part_collision_meshes(&layout, &a.entity, "handle")
+            .unwrap();
+        let tcp = contact.translation.vector;
+        let nearest = handle
+            .iter()
+            .flat_map(|m| m.vertices.iter())
+            .map(|v| (v.coords - tcp).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            nearest > 0.01,
+            "a push contact {nearest:.3} m from the handle"
+        );
+    }
+    assert!(pushes > 0, "no push candidate left");
 }
 
 #[test]

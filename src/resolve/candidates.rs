@@ -9,6 +9,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector2, Vector3};
 use rand::seq::SliceRandom;
@@ -30,10 +31,10 @@ use crate::plan::request::{
 };
 use crate::sampling::{
     AntipodalParams, AntipodalSampler, ApproachCone, ApproachRule, ContactConstraint,
-    ContactRegion, Footprint, Grasp, GraspFilter, GripperModel, Obb, OrientationRule,
-    PlacementRegion, PlacementSampler, SamplingStats, YawRule,
+    ContactRegion, Footprint, Grasp, GraspFilter, GripperModel, MeshObstacle, Obb, Obstacle,
+    OrientationRule, PlacementRegion, PlacementSampler, SamplingStats, YawRule,
 };
-use crate::scene::{JointKind, Layout, SceneIndex, Shape};
+use crate::scene::{JointKind, Layout, RegionKind, SceneIndex, Shape};
 
 use super::ground::{ground, Grounding};
 use super::select::{
@@ -431,6 +432,62 @@ fn joint_goal(
     (min_req + extra)
         .max(lower + 0.75 * (upper - lower))
         .min(upper)
+}
+
+/// Clearance (m) a pushing hand keeps from the pushed entity's other contact parts.
+pub const PUSH_PART_CLEARANCE_M: f64 = 0.003;
+
+/// `Some(reason)` when the hand at `world_from_tcp` (and its pre-contact retreat) comes within
+/// [`PUSH_PART_CLEARANCE_M`] of a contact-patch part of `entity` other than `pushed` that moves with the
+/// same link (the label check would then see the push touch, say, the handle).
+fn push_hits_other_part(
+    index: &SceneIndex,
+    layout: &Layout,
+    gripper: GripperModel,
+    entity: &str,
+    pushed: &str,
+    world_from_tcp: &Isometry3<f64>,
+) -> Option<String> {
+    let link = index.part(entity, pushed).ok()?.part.link.clone();
+    let parts = index.parts(entity).ok()?;
+    for p in parts {
+        let kind = p.region().map(|r| r.kind);
+        if p.part.name == pushed || p.part.link != link || kind != Some(RegionKind::ContactPatch) {
+            continue;
+        }
+        let Ok(meshes) = index.part_collision_meshes(layout, entity, &p.part.name) else {
+            continue;
+        };
+        let obstacles: Vec<Obstacle> = meshes
+            .iter()
+            .map(|m| Obstacle::Mesh(Arc::new(MeshObstacle::new(m, Isometry3::identity(), true))))
+            .collect();
+        let filter = GraspFilter {
+            gripper,
+            contact: ContactConstraint::any(),
+            cone: None,
+            obstacles: &obstacles,
+            clearance_m: PUSH_PART_CLEARANCE_M,
+            check_pregrasp: true,
+        };
+        let hand = Grasp {
+            object_from_gripper: *world_from_tcp,
+            contacts: [Point3::origin(), Point3::origin()],
+            normals: [Vector3::z_axis(), Vector3::z_axis()],
+            width_m: 0.0,
+            approach: Vector3::z_axis(),
+            axis: Vector3::y_axis(),
+            quality: 1.0,
+        };
+        if filter.check(&hand, &Isometry3::identity()).is_some() {
+            return Some(format!(
+                "the pushing hand comes within {:.1} mm of {entity}/{}",
+                PUSH_PART_CLEARANCE_M * 1e3,
+                p.part.name
+            ));
+        }
+    }
+    None
 }
 
 /// Where an object rides after placement: on a link of an entity (so it moves with that link's joint).
@@ -1680,6 +1737,38 @@ fn articulate(
             ));
         }
     }
+    let mut path = path;
+    let mut alternatives =
+        contact_alternatives(cone.as_ref().map_or(0.0, |c| c.half_angle_rad), !grasped);
+    // A push touches the pushed part only: the hand keeps clear of the entity's other contact parts on
+    // the same link (a drawer's handle on its front panel). The hand rides rigidly with the part, so the
+    // contact pose stands for the whole push. Grips that come near such a part are dropped; when the
+    // nominal one is among them, the first clear alternative becomes the nominal grip.
+    if !grasped {
+        let clear = |r: &UnitQuaternion<f64>| {
+            let pose = first * Isometry3::from_parts(nalgebra::Translation3::identity(), *r);
+            push_hits_other_part(index, current, ctx.gripper, entity, &alt.part, &pose)
+        };
+        let nominal = clear(&UnitQuaternion::identity());
+        let mut kept: Vec<UnitQuaternion<f64>> = alternatives
+            .iter()
+            .filter(|r| clear(r).is_none())
+            .copied()
+            .collect();
+        if let Some(reason) = nominal {
+            if kept.is_empty() {
+                return Err(fail("push_touches_part", reason));
+            }
+            let base = kept.remove(0);
+            let turn = Isometry3::from_parts(nalgebra::Translation3::identity(), base);
+            for (_, pose) in path.iter_mut() {
+                *pose *= turn;
+            }
+            kept = kept.iter().map(|r| base.inverse() * r).collect();
+        }
+        alternatives = kept;
+    }
+    let first = path.first().map_or(first, |(_, pose)| *pose);
     // Clearance of the hand at the contact and along the approach, against other entities.
     let world = WorldGeometry::new(index, current);
     let mut except: Vec<&str> = vec![entity];
@@ -1732,10 +1821,7 @@ fn articulate(
         withdraw_m: WITHDRAW_M,
         fingers_m,
         allowed_contacts: vec![format!("{entity}/{link}")],
-        contact_alternatives: contact_alternatives(
-            cone.as_ref().map_or(0.0, |c| c.half_angle_rad),
-            !grasped,
-        ),
+        contact_alternatives: alternatives,
     };
     // The joint now rests at its goal; objects riding on its links move with it.
     *current = current.with_joint(entity, &joint_name, q_goal);
