@@ -482,7 +482,7 @@ def cup(files):
     r_out, r_in, height, base = 0.035, 0.031, 0.085, 0.006
     link = Link("cup", 0.15)
     link.smooth = True
-    link.convex("cup_bottom", cylinder(r_out, 0.0, base, 32))
+    flat_base(link, "cup_bottom", r_out, base)
     for k, piece in enumerate(ring_segments(r_in, r_out, base, height, 16)):
         link.convex(f"cup_wall_{k:02d}", piece)
     link.visual(revolve([(0.0, 0.0), (r_out, 0.0), (r_out, height), (r_in, height), (r_in, base), (0.0, base)]), (0.85, 0.3, 0.25, 1.0))
@@ -534,20 +534,28 @@ def orange(files):
     write_asset("orange", [link], [], parts, files, "An orange, 0.074 m across, with a small flat base.")
 
 
-#: The plate's base: a centre disc of this radius (m) and this many sectors around it.
-PLATE_BASE_CENTRE_R = 0.05
-PLATE_BASE_SECTORS = 8
+#: A flat base is a centre disc of this fraction of its radius and this many sectors around it.
+BASE_CENTRE_FRACTION = 0.45
+BASE_SECTORS = 8
+
+
+def flat_base(link, name, radius, height, rgba=None):
+    """A flat-bottomed disc ``radius`` wide and ``height`` tall in pieces: a centre disc (``name``) and
+    ``BASE_SECTORS`` sectors (``name_00``...). Drake's point contact takes one point per pair of geometries:
+    one wide disc rocked on that point and sank into its support (a 0.22 m plate 5-7 mm into the table; a
+    cup walked across the drawer into its front), while the pieces rest on points spread over the base
+    (docs/generate.md). Returns the piece names."""
+    centre = BASE_CENTRE_FRACTION * radius
+    names = [name] + [f"{name}_{k:02d}" for k in range(BASE_SECTORS)]
+    link.convex(names[0], cylinder(centre, 0.0, height, 24), rgba)
+    for piece_name, piece in zip(names[1:], ring_segments(centre, radius, 0.0, height, BASE_SECTORS)):
+        link.convex(piece_name, piece, rgba)
+    return names
 
 
 def plate(files):
     link = Link("plate", 0.3)
-    # The base in pieces (a centre disc and 8 sectors): Drake's point contact takes one point per pair of
-    # geometries, and one 0.22 m disc on the table rocked on that point and sank 5-7 mm into it; nine
-    # pieces give nine points spread over the base (docs/generate.md).
-    base = ["plate_base"] + [f"plate_base_{k:02d}" for k in range(PLATE_BASE_SECTORS)]
-    link.convex(base[0], cylinder(PLATE_BASE_CENTRE_R, 0.0, 0.012, 24), (0.96, 0.96, 0.94, 1.0))
-    for name, piece in zip(base[1:], ring_segments(PLATE_BASE_CENTRE_R, 0.11, 0.0, 0.012, PLATE_BASE_SECTORS)):
-        link.convex(name, piece, (0.96, 0.96, 0.94, 1.0))
+    base = flat_base(link, "plate_base", 0.11, 0.012, (0.96, 0.96, 0.94, 1.0))
     for k, piece in enumerate(ring_segments(0.098, 0.11, 0.012, 0.02, 16)):
         link.convex(f"plate_lip_{k:02d}", piece, (0.96, 0.96, 0.94, 1.0))
     parts = {

@@ -3,9 +3,9 @@
 <robot name="cup" xmlns:drake="http://drake.mit.edu">
   <link name="cup">
     <inertial>
-      <origin xyz="0 0 0.03497" rpy="0 0 0"/>
+      <origin xyz="0 0 0.034979" rpy="0 0 0"/>
       <mass value="0.15"/>
-      <inertia ixx="1.813416e-04" ixy="4.446923e-21" ixz="-8.470329e-22" iyy="1.813416e-04" iyz="-6.617445e-21" izz="1.440990e-04"/>
+      <inertia ixx="1.809983e-04" ixy="4.870439e-21" ixz="-4.235165e-22" iyy="1.809983e-04" iyz="-1.376429e-21" izz="1.434392e-04"/>
     </inertial>
     <visual name="cup_visual_0">
       <geometry><mesh filename="meshes/cup_visual_0.obj"/></geometry>
@@ -13,6 +13,78 @@
     </visual>
     <collision name="cup_bottom">
       <geometry><mesh filename="meshes/cup_bottom.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_00">
+      <geometry><mesh filename="meshes/cup_bottom_00.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_01">
+      <geometry><mesh filename="meshes/cup_bottom_01.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_02">
+      <geometry><mesh filename="meshes/cup_bottom_02.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_03">
+      <geometry><mesh filename="meshes/cup_bottom_03.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_04">
+      <geometry><mesh filename="meshes/cup_bottom_04.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_05">
+      <geometry><mesh filename="meshes/cup_bottom_05.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_06">
+      <geometry><mesh filename="meshes/cup_bottom_06.obj"/></geometry>
+      <drake:proximity_properties>
+        <drake:mu_static value="0.7"/>
+        <drake:mu_dynamic value="0.6"/>
+        <drake:compliant_hydroelastic/>
+        <drake:hydroelastic_modulus value="1e+07"/>
+      </drake:proximity_properties>
+    </collision>
+    <collision name="cup_bottom_07">
+      <geometry><mesh filename="meshes/cup_bottom_07.obj"/></geometry>
       <drake:proximity_properties>
         <drake:mu_static value="0.7"/>
         <drake:mu_dynamic value="0.6"/>

@@ -5,7 +5,7 @@
     <inertial>
       <origin xyz="0 0 0.007288" rpy="0 0 0"/>
       <mass value="0.3"/>
-      <inertia ixx="9.752005e-04" ixy="1.863472e-20" ixz="2.117582e-21" iyy="9.752005e-04" iyz="1.482308e-21" izz="1.936985e-03"/>
+      <inertia ixx="9.752890e-04" ixy="-1.016440e-20" ixz="4.235165e-21" iyy="9.752890e-04" iyz="-3.705769e-21" izz="1.937160e-03"/>
     </inertial>
     <visual name="plate_visual_0">
       <geometry><mesh filename="meshes/plate_visual_0.obj"/></geometry>
