@@ -144,7 +144,10 @@ pub struct TaskPlanOptions {
     pub max_ik_jump_rad: f64,
     /// The pre-grasp / pre-contact distance along the TCP's -z (m).
     pub pregrasp_m: f64,
-    /// Placement clearance above the goal pose while planning (m).
+    /// Height (m) above the goal pose at which the object is released. The support may be touched
+    /// within the planning world's touch allowance (5 mm), so this only keeps the object from being
+    /// pressed into it; every millimetre more is a drop at release (a sphere dropped 6 mm rolled into
+    /// a finger).
     pub place_clearance_m: f64,
     /// Seconds the gripper takes to close or open.
     pub gripper_s: f64,
@@ -166,7 +169,7 @@ impl Default for TaskPlanOptions {
             cartesian_step_rad: 0.08,
             max_ik_jump_rad: 0.3,
             pregrasp_m: 0.10,
-            place_clearance_m: 0.004,
+            place_clearance_m: 0.001,
             gripper_s: 0.6,
             speed: 0.5,
             carry_acceleration: 0.25,
