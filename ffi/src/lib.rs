@@ -182,6 +182,36 @@ fn check_venv(venv: &Path) -> Result<PathBuf, BridgeError> {
     Ok(python)
 }
 
+/// The process-wide lock of [`Bridge::call`], held by the outermost call of a thread.
+static CALL_LOCK: Mutex<()> = Mutex::new(());
+
+thread_local! {
+    /// How deep this thread is in [`Bridge::call`] (nested calls do not take the lock again).
+    static CALL_DEPTH: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// A held [`CALL_LOCK`] (or nothing, inside a nested call); releases it when dropped.
+struct CallLock(Option<std::sync::MutexGuard<'static, ()>>);
+
+impl CallLock {
+    fn take() -> CallLock {
+        let outermost = CALL_DEPTH.with(|d| {
+            let depth = d.get();
+            d.set(depth + 1);
+            depth == 0
+        });
+        // A poisoned lock only means another thread panicked inside a call; the lock itself is fine.
+        CallLock(outermost.then(|| CALL_LOCK.lock().unwrap_or_else(|e| e.into_inner())))
+    }
+}
+
+impl Drop for CallLock {
+    fn drop(&mut self) {
+        self.0.take();
+        CALL_DEPTH.with(|d| d.set(d.get().saturating_sub(1)));
+    }
+}
+
 /// Initialises CPython with `program_name = <venv>/bin/python` so that `sys.prefix` is the venv and its
 /// `.pth` files (cmeel's, which makes Pinocchio importable) are processed, then releases the GIL.
 fn init_interpreter(python: &Path) -> Result<(), String> {
@@ -340,11 +370,17 @@ impl Bridge {
     /// The one choke point for every call into Python. `name` labels the call in the statistics and in
     /// errors; `f` runs with the GIL held. Checks for Ctrl-C before the call and maps every exception
     /// (`SystemExit` and `KeyboardInterrupt` included) to a [`BridgeError`].
+    ///
+    /// Calls from different threads run one at a time (a process-wide lock, taken before the GIL and
+    /// re-entrant on one thread): pydrake releases the GIL inside long native calls (a simulation's
+    /// `AdvanceTo`), and native Drake/VTK work from two threads at once crashed a test binary (SIGSEGV)
+    /// whose tests simulate and render in parallel.
     pub fn call<R>(
         &self,
         name: &'static str,
         f: impl for<'py> FnOnce(Python<'py>) -> Result<R, CallError>,
     ) -> Result<R, BridgeError> {
+        let _serial = CallLock::take();
         Python::attach(|py| {
             if let Err(e) = py.check_signals() {
                 return Err(python_error(py, name, e));

@@ -107,3 +107,34 @@ fn calls_are_timed_per_name() {
     assert!(noop.calls >= 3);
     assert!(noop.total_s >= 0.0);
 }
+
+#[test]
+fn calls_from_two_threads_never_overlap_even_when_python_releases_the_gil() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static INSIDE: AtomicUsize = AtomicUsize::new(0);
+    static MOST: AtomicUsize = AtomicUsize::new(0);
+    let b = bridge();
+    let threads: Vec<_> = (0..2)
+        .map(|_| {
+            std::thread::spawn(move || {
+                for _ in 0..5 {
+                    b.call("test.overlap", |py| {
+                        let now = INSIDE.fetch_add(1, Ordering::SeqCst) + 1;
+                        MOST.fetch_max(now, Ordering::SeqCst);
+                        // time.sleep releases the GIL, as pydrake's long native calls do.
+                        py.import("time")?.call_method1("sleep", (0.02,))?;
+                        // A nested call on the same thread does not wait for the lock it holds.
+                        b.noop().map_err(CallError::Bridge)?;
+                        INSIDE.fetch_sub(1, Ordering::SeqCst);
+                        Ok(())
+                    })
+                    .unwrap();
+                }
+            })
+        })
+        .collect();
+    for t in threads {
+        t.join().unwrap();
+    }
+    assert_eq!(MOST.load(Ordering::SeqCst), 1);
+}
