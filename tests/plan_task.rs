@@ -136,3 +136,93 @@ fn two_fruit_placement_plans_both_transports_within_limits() {
     assert_eq!(placed.len(), 2, "{placed:?}");
     assert_ne!(placed[0], placed[1]);
 }
+
+/// Cup-to-Cabinet, run seed 0, candidate 0 (a side grasp under the drawer): its Cartesian transfer
+/// routes fail (IK along them, from the grasp's arm configuration) and an unconstrained RRT-Connect path
+/// tilted the cup past its upright tolerance (`transfer:orientation`). Planned on the upright manifold it
+/// plans completely, and the cup stays upright within the tolerance at every configuration checked along
+/// the transfer's edges and at every sample of the timed transfer.
+#[test]
+fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
+    use knowdemo::plan::freespace::interpolate;
+    use knowdemo::plan::task::{TaskBackend, HAND_TO_TCP_M};
+    use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
+    use nalgebra::{Isometry3, Vector3};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_to_cabinet");
+    let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
+    let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
+    let config = CandidateConfig {
+        budget: 1,
+        seed: 0,
+        guidance: true,
+        reference_only: false,
+    };
+    let run = generate_candidates(&knowledge, &index, &config).unwrap();
+    let Some(Outcome::Candidate(c)) = run.attempts.first().map(|a| &a.outcome) else {
+        panic!("candidate 0 was not sampled");
+    };
+    let request = &c.request;
+    let knowdemo::plan::request::Step::Transport(step) = &request.steps[0] else {
+        panic!("a transport step");
+    };
+    let tol = step.upright_tolerance_rad.expect("an upright condition");
+    let mut backend = DrakeTaskBackend::start().expect("bridge");
+    let limits = JointLimits::panda();
+    let planned = knowdemo::plan::run::plan_one(
+        &mut backend,
+        request,
+        &limits,
+        &TaskPlanOptions::default(),
+        0,
+    );
+    let plan = match planned.result {
+        Ok(p) => p,
+        Err(f) => panic!("candidate 0 did not plan: {} {:?}", f.key, f.detail),
+    };
+    let transfers: Vec<_> = plan
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Transfer)
+        .collect();
+    assert_eq!(transfers.len(), 1);
+    let seg = transfers[0];
+    let (object, hand_from_object) = seg.state.attached.clone().expect("the cup is carried");
+    assert_eq!(object, step.object);
+    let tcp_from_object = Isometry3::translation(0.0, 0.0, -HAND_TO_TCP_M) * hand_from_object;
+    let tilt = |qs: &[[f64; 7]], backend: &mut DrakeTaskBackend| -> f64 {
+        let poses = backend.tcp(qs).unwrap();
+        assert_eq!(poses.len(), qs.len());
+        poses
+            .iter()
+            .map(|p| {
+                let z = (p * tcp_from_object).rotation * Vector3::z();
+                z.z.clamp(-1.0, 1.0).acos()
+            })
+            .fold(0.0, f64::max)
+    };
+    // Every configuration the planner's checks interpolate (5 mm of robot motion apart, finer than the
+    // 2 cm of the orientation check).
+    let mut checked = vec![seg.path[0]];
+    for w in seg.path.windows(2) {
+        checked.extend(interpolate(&w[0], &w[1], 0.005));
+    }
+    let worst = tilt(&checked, &mut backend);
+    assert!(
+        worst <= tol,
+        "the cup tilts {worst} rad > {tol} along the transfer path"
+    );
+    // The timed trajectory's transfer samples.
+    let timed: Vec<[f64; 7]> = plan
+        .trajectory
+        .samples
+        .iter()
+        .filter(|s| s.segment == Some(SegmentKind::Transfer))
+        .map(|s| s.q)
+        .collect();
+    assert!(timed.len() > 10);
+    let worst = tilt(&timed, &mut backend);
+    assert!(
+        worst <= tol,
+        "the cup tilts {worst} rad > {tol} along the timed transfer"
+    );
+}

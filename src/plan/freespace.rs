@@ -7,6 +7,13 @@
 //! object) from joint `i`'s axis ([`SWEEP_RADII_M`]). So between two checked configurations no point of
 //! the robot moves more than `max_step_m` (default 5 mm): an obstacle or a link thicker than that cannot
 //! be passed through unseen.
+//!
+//! Constrained planning ([`plan_constrained`]): the same RRT-Connect, shortcutting included, over a
+//! configuration manifold such as "the carried object stays upright" (CBiRRT, Berenson et al. 2009):
+//! every extension step is projected onto the constraint by the oracle ([`ConstrainedOracle::project`])
+//! and every edge (tree edges, the direct edge and shortcuts) must keep the constraint at each of its
+//! densely interpolated configurations ([`ConstrainedOracle::constraint_edge_ok`]) before it is checked
+//! for collisions.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -37,6 +44,74 @@ pub trait CollisionOracle {
         let points = interpolate(a, b, max_step_m);
         let free = self.free(&points)?;
         Ok((free.iter().all(|f| *f), points.len()))
+    }
+}
+
+/// A collision oracle that also knows a constraint on configurations (for [`plan_constrained`]).
+pub trait ConstrainedOracle: CollisionOracle {
+    /// `q` moved onto the constraint: `q` itself when the constraint already holds there, `None` when
+    /// no configuration near `q` satisfies it (the projection did not converge).
+    fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, Self::Error>;
+    /// Whether the constraint holds at every checked configuration of the edge `a -> b` (the caller
+    /// guarantees it at `a`).
+    fn constraint_edge_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, Self::Error>;
+}
+
+/// What the search needs of a space: edges and the projection of steps (the identity when
+/// unconstrained).
+trait Space {
+    type Error;
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, Self::Error>;
+    fn edge_free(
+        &mut self,
+        a: &ArmQ,
+        b: &ArmQ,
+        max_step_m: f64,
+    ) -> Result<(bool, usize), Self::Error>;
+    fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, Self::Error>;
+}
+
+struct Unconstrained<'o, O>(&'o mut O);
+
+impl<O: CollisionOracle> Space for Unconstrained<'_, O> {
+    type Error = O::Error;
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, O::Error> {
+        self.0.free(qs)
+    }
+    fn edge_free(
+        &mut self,
+        a: &ArmQ,
+        b: &ArmQ,
+        max_step_m: f64,
+    ) -> Result<(bool, usize), O::Error> {
+        self.0.edge_free(a, b, max_step_m)
+    }
+    fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, O::Error> {
+        Ok(Some(*q))
+    }
+}
+
+struct Constrained<'o, O>(&'o mut O);
+
+impl<O: ConstrainedOracle> Space for Constrained<'_, O> {
+    type Error = O::Error;
+    fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, O::Error> {
+        self.0.free(qs)
+    }
+    /// The constraint first (forward kinematics, cheap), then collisions.
+    fn edge_free(
+        &mut self,
+        a: &ArmQ,
+        b: &ArmQ,
+        max_step_m: f64,
+    ) -> Result<(bool, usize), O::Error> {
+        if !self.0.constraint_edge_ok(a, b)? {
+            return Ok((false, 0));
+        }
+        self.0.edge_free(a, b, max_step_m)
+    }
+    fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, O::Error> {
+        self.0.project(q)
     }
 }
 
@@ -140,13 +215,13 @@ fn distance(a: &ArmQ, b: &ArmQ) -> f64 {
     (0..7).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
 
-struct Search<'o, O: CollisionOracle> {
-    oracle: &'o mut O,
+struct Search<O: Space> {
+    oracle: O,
     params: FreeSpaceParams,
     checks: usize,
 }
 
-impl<O: CollisionOracle> Search<'_, O> {
+impl<O: Space> Search<O> {
     fn edge_free(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
         let (free, evaluations) = self
             .oracle
@@ -226,8 +301,11 @@ fn steer(from: &ArmQ, to: &ArmQ, step: f64) -> (ArmQ, bool) {
     }
 }
 
-fn extend<O: CollisionOracle>(
-    search: &mut Search<'_, O>,
+/// A projected step must bring the tree at least this much (rad) closer to its target.
+const MIN_PROGRESS_RAD: f64 = 1e-3;
+
+fn extend<O: Space>(
+    search: &mut Search<O>,
     tree: &mut Tree,
     target: &ArmQ,
 ) -> Result<Extend, FreeSpaceError<O::Error>> {
@@ -235,7 +313,20 @@ fn extend<O: CollisionOracle>(
     let Some(from) = tree.nodes.get(near).copied() else {
         return Ok(Extend::Trapped);
     };
-    let (new, reached) = steer(&from, target, search.params.extend_rad);
+    let (step, _) = steer(&from, target, search.params.extend_rad);
+    // Onto the constraint (unchanged when unconstrained); a projected step must make progress.
+    let Some(new) = search
+        .oracle
+        .project(&step)
+        .map_err(FreeSpaceError::Oracle)?
+    else {
+        return Ok(Extend::Trapped);
+    };
+    let left = distance(&new, target);
+    if new != step && left > distance(&from, target) - MIN_PROGRESS_RAD {
+        return Ok(Extend::Trapped);
+    }
+    let reached = new == *target;
     if !search.edge_free(&from, &new)? {
         return Ok(Extend::Trapped);
     }
@@ -247,8 +338,8 @@ fn extend<O: CollisionOracle>(
     })
 }
 
-fn connect<O: CollisionOracle>(
-    search: &mut Search<'_, O>,
+fn connect<O: Space>(
+    search: &mut Search<O>,
     tree: &mut Tree,
     target: &ArmQ,
 ) -> Result<Option<usize>, FreeSpaceError<O::Error>> {
@@ -271,6 +362,33 @@ pub fn plan<O: CollisionOracle>(
     goal: &ArmQ,
     bounds: &JointBox,
     oracle: &mut O,
+    rng: &mut ChaCha8Rng,
+    params: &FreeSpaceParams,
+) -> Result<FreePath, FreeSpaceError<O::Error>> {
+    search_path(start, goal, bounds, Unconstrained(oracle), rng, params)
+}
+
+/// As [`plan`], on the constraint manifold of `oracle`: `start` and `goal` must satisfy the constraint
+/// (else the search fails, as no edge from them keeps it); every step is projected onto it and every
+/// edge keeps it at each densely interpolated configuration.
+///
+/// Errors: as [`plan`].
+pub fn plan_constrained<O: ConstrainedOracle>(
+    start: &ArmQ,
+    goal: &ArmQ,
+    bounds: &JointBox,
+    oracle: &mut O,
+    rng: &mut ChaCha8Rng,
+    params: &FreeSpaceParams,
+) -> Result<FreePath, FreeSpaceError<O::Error>> {
+    search_path(start, goal, bounds, Constrained(oracle), rng, params)
+}
+
+fn search_path<O: Space>(
+    start: &ArmQ,
+    goal: &ArmQ,
+    bounds: &JointBox,
+    oracle: O,
     rng: &mut ChaCha8Rng,
     params: &FreeSpaceParams,
 ) -> Result<FreePath, FreeSpaceError<O::Error>> {
@@ -349,22 +467,36 @@ pub fn plan<O: CollisionOracle>(
     })
 }
 
-fn shortcut<O: CollisionOracle>(
-    search: &mut Search<'_, O>,
+/// Random shortcutting: up to `shortcut_attempts` random pairs of non-adjacent waypoints, joined when
+/// the edge between them is free. A pair that failed is not checked again while the path is unchanged
+/// (short paths have few pairs: re-checking them was most of the cost), and the loop ends once every pair
+/// of the current path has failed.
+fn shortcut<O: Space>(
+    search: &mut Search<O>,
     mut path: Vec<ArmQ>,
     rng: &mut ChaCha8Rng,
 ) -> Result<Vec<ArmQ>, FreeSpaceError<O::Error>> {
+    let mut failed = std::collections::BTreeSet::new();
     for _ in 0..search.params.shortcut_attempts {
-        if path.len() <= 2 || !search.budget_left() {
+        let n = path.len();
+        // Pairs (i, j) with j >= i + 2.
+        let pairs = n.saturating_sub(1) * n.saturating_sub(2) / 2;
+        if n <= 2 || !search.budget_left() || failed.len() >= pairs {
             break;
         }
-        let i = rng.random_range(0..path.len() - 2);
-        let j = rng.random_range(i + 2..path.len());
+        let i = rng.random_range(0..n - 2);
+        let j = rng.random_range(i + 2..n);
+        if failed.contains(&(i, j)) {
+            continue;
+        }
         let (Some(a), Some(b)) = (path.get(i).copied(), path.get(j).copied()) else {
             continue;
         };
         if search.edge_free(&a, &b)? {
             path.drain(i + 1..j);
+            failed.clear();
+        } else {
+            failed.insert((i, j));
         }
     }
     Ok(path)
@@ -477,6 +609,108 @@ mod tests {
         out[3] = 5.0;
         let e = plan(&free, &out, &bounds(), &mut oracle, &mut rng, &params).unwrap_err();
         assert_eq!(e.reason(), "out_of_limits");
+    }
+
+    /// The wall world constrained to the plane q[2] = 0: a projection sets q[2] to 0 (and refuses
+    /// configurations with q[3] > 1.5, a hole in the manifold); an edge keeps the constraint when both
+    /// ends have q[2] = 0 (straight lines stay in the plane).
+    struct PlaneWall {
+        asked: usize,
+        projected: usize,
+    }
+
+    impl CollisionOracle for PlaneWall {
+        type Error = String;
+        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+            self.asked += qs.len();
+            Ok(qs
+                .iter()
+                .map(|q| !(q[0].abs() < 0.2 && q[1] < 0.5))
+                .collect())
+        }
+    }
+
+    impl ConstrainedOracle for PlaneWall {
+        fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, String> {
+            self.projected += 1;
+            if q[3] > 1.5 {
+                return Ok(None);
+            }
+            let mut p = *q;
+            p[2] = 0.0;
+            Ok(Some(p))
+        }
+        fn constraint_edge_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, String> {
+            Ok(interpolate(a, b, 0.02).iter().all(|q| q[2].abs() < 1e-12) && a[2].abs() < 1e-12)
+        }
+    }
+
+    #[test]
+    fn constrained_paths_stay_on_the_manifold_and_around_the_wall() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut oracle = PlaneWall {
+            asked: 0,
+            projected: 0,
+        };
+        let mut start = [0.0; 7];
+        start[0] = -1.0;
+        let mut goal = start;
+        goal[0] = 1.0;
+        let p = plan_constrained(
+            &start,
+            &goal,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &FreeSpaceParams::default(),
+        )
+        .unwrap();
+        assert!(p.iterations > 0, "the direct edge crosses the wall");
+        assert!(oracle.projected > 0);
+        assert_eq!(p.waypoints.first(), Some(&start));
+        assert_eq!(p.waypoints.last(), Some(&goal));
+        for w in p.waypoints.windows(2) {
+            for q in interpolate(&w[0], &w[1], 0.005) {
+                assert!(q[2].abs() < 1e-12, "off the manifold at {q:?}");
+                assert!(q[3] <= 1.5 + 1e-12, "through the hole at {q:?}");
+                assert!(
+                    !(q[0].abs() < 0.2 && q[1] < 0.5),
+                    "through the wall at {q:?}"
+                );
+            }
+        }
+        // The unconstrained planner from the same seed leaves the plane.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let free = plan(
+            &start,
+            &goal,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &FreeSpaceParams::default(),
+        )
+        .unwrap();
+        assert!(free.waypoints.iter().any(|q| q[2].abs() > 1e-6));
+    }
+
+    #[test]
+    fn constrained_ends_off_the_manifold_find_no_path() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut oracle = PlaneWall {
+            asked: 0,
+            projected: 0,
+        };
+        let mut start = [0.0; 7];
+        start[0] = -1.0;
+        start[2] = 0.3;
+        let mut goal = [0.0; 7];
+        goal[0] = 1.0;
+        let params = FreeSpaceParams {
+            max_iterations: 50,
+            ..FreeSpaceParams::default()
+        };
+        let e = plan_constrained(&start, &goal, &bounds(), &mut oracle, &mut rng, &params);
+        assert!(matches!(e, Err(FreeSpaceError::NoPath { .. })), "{e:?}");
     }
 
     #[test]

@@ -30,7 +30,9 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand_chacha::ChaCha8Rng;
 
-use super::freespace::{self, ArmQ, CollisionOracle, FreeSpaceError, FreeSpaceParams, JointBox};
+use super::freespace::{
+    self, ArmQ, CollisionOracle, ConstrainedOracle, FreeSpaceError, FreeSpaceParams, JointBox,
+};
 use super::limits::JointLimits;
 use super::request::{
     ArticulateStep, ArticulationMode, GraspOption, PlanRequest, Step, TransportStep,
@@ -289,6 +291,85 @@ struct Oracle<'b, B: TaskBackend> {
     backend: &'b mut B,
     checks: usize,
     collision_s: f64,
+    /// Seconds in forward and inverse kinematics (the constraint's projection and edge checks).
+    kinematics_s: f64,
+    /// The carried object's upright condition: `(tcp_from_object, tolerance_rad)`.
+    upright: Option<(Isometry3<f64>, f64)>,
+}
+
+/// Whether the object carried at `tcp_from_object` has its z axis within `tol` (rad) of the world's z
+/// at every world-from-TCP pose.
+fn upright_all(
+    world_from_tcp: &[Isometry3<f64>],
+    tcp_from_object: &Isometry3<f64>,
+    tol: f64,
+) -> bool {
+    world_from_tcp.iter().all(|p| {
+        let z = (p * tcp_from_object).rotation * Vector3::z();
+        z.z >= tol.cos()
+    })
+}
+
+/// A projected configuration is accepted as it is when the object's tilt is within this fraction of
+/// the tolerance; beyond it the TCP is rotated to hold the object exactly upright and solved by IK.
+const UPRIGHT_ACCEPT_FRACTION: f64 = 0.5;
+/// The interpolation step (m of robot motion) at which the upright condition is checked along an edge
+/// (the same as the transfer's final check, [`Planner::upright_ok`]).
+const UPRIGHT_STEP_M: f64 = 0.02;
+
+impl<B: TaskBackend> ConstrainedOracle for Oracle<'_, B> {
+    fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, B::Error> {
+        let Some((tcp_from_object, tol)) = self.upright else {
+            return Ok(Some(*q));
+        };
+        let t = Instant::now();
+        let r = self.project_upright(q, &tcp_from_object, tol);
+        self.kinematics_s += t.elapsed().as_secs_f64();
+        r
+    }
+
+    fn constraint_edge_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, B::Error> {
+        let Some((tcp_from_object, tol)) = self.upright else {
+            return Ok(true);
+        };
+        let t = Instant::now();
+        let qs = freespace::interpolate(a, b, UPRIGHT_STEP_M);
+        let poses = self.backend.tcp(&qs);
+        self.kinematics_s += t.elapsed().as_secs_f64();
+        Ok(upright_all(&poses?, &tcp_from_object, tol))
+    }
+}
+
+impl<B: TaskBackend> Oracle<'_, B> {
+    /// `q` itself when the object's tilt is within [`UPRIGHT_ACCEPT_FRACTION`] of `tol`; else the IK
+    /// solution (seeded at `q`) of the TCP rotated about the object's origin so that the object's z axis
+    /// is the world's; `None` when that IK does not converge.
+    fn project_upright(
+        &mut self,
+        q: &ArmQ,
+        tcp_from_object: &Isometry3<f64>,
+        tol: f64,
+    ) -> Result<Option<ArmQ>, B::Error> {
+        let poses = self.backend.tcp(&[*q])?;
+        let Some(world_from_tcp) = poses.first() else {
+            return Ok(None);
+        };
+        let world_from_object = world_from_tcp * tcp_from_object;
+        let z = world_from_object.rotation * Vector3::z();
+        if z.z >= (tol * UPRIGHT_ACCEPT_FRACTION).cos() {
+            return Ok(Some(*q));
+        }
+        let Some(fix) = UnitQuaternion::rotation_between(&z, &Vector3::z()) else {
+            return Ok(None);
+        };
+        let upright = Isometry3::from_parts(
+            world_from_object.translation,
+            fix * world_from_object.rotation,
+        );
+        let target = upright * tcp_from_object.inverse();
+        let sols = self.backend.ik_seeds(&target, &[*q])?;
+        Ok(sols.first().and_then(|(q, ok)| ok.then_some(*q)))
+    }
 }
 
 impl<B: TaskBackend> CollisionOracle for Oracle<'_, B> {
@@ -578,6 +659,22 @@ impl<B: TaskBackend> Planner<'_, B> {
         gripper: GripperCommand,
         rng: &mut ChaCha8Rng,
     ) -> Result<(), PlanFailure> {
+        self.transit_constrained(subtask, segment, kind, goal, gripper, None, rng)
+    }
+
+    /// [`Planner::transit`], keeping a carried object upright when `upright` is
+    /// `(tcp_from_object, tolerance_rad)` ([`freespace::plan_constrained`]).
+    #[allow(clippy::too_many_arguments)]
+    fn transit_constrained(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        kind: SegmentKind,
+        goal: &ArmQ,
+        gripper: GripperCommand,
+        upright: Option<(Isometry3<f64>, f64)>,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(), PlanFailure> {
         let t = Instant::now();
         let params = self.options.free_space;
         let start = self.q;
@@ -590,12 +687,20 @@ impl<B: TaskBackend> Planner<'_, B> {
             backend: &mut *self.backend,
             checks: 0,
             collision_s: 0.0,
+            kinematics_s: 0.0,
+            upright,
         };
-        let result = freespace::plan(&start, goal, &bounds, &mut oracle, rng, &params);
-        let (checks, coll) = (oracle.checks, oracle.collision_s);
+        let result = if upright.is_some() {
+            freespace::plan_constrained(&start, goal, &bounds, &mut oracle, rng, &params)
+        } else {
+            freespace::plan(&start, goal, &bounds, &mut oracle, rng, &params)
+        };
+        let (checks, coll, kin) = (oracle.checks, oracle.collision_s, oracle.kinematics_s);
         self.checks += checks;
         *self.time_s.entry("collision".into()).or_default() += coll;
-        *self.time_s.entry("free_space".into()).or_default() += t.elapsed().as_secs_f64() - coll;
+        *self.time_s.entry("ik".into()).or_default() += kin;
+        *self.time_s.entry("free_space".into()).or_default() +=
+            t.elapsed().as_secs_f64() - coll - kin;
         match result {
             Ok(p) => {
                 self.push(subtask, kind, p.waypoints, gripper, None);
@@ -615,7 +720,7 @@ impl<B: TaskBackend> Planner<'_, B> {
     ) -> Result<bool, PlanFailure> {
         let mut qs = Vec::new();
         for w in path.windows(2) {
-            qs.extend(freespace::interpolate(&w[0], &w[1], 0.02));
+            qs.extend(freespace::interpolate(&w[0], &w[1], UPRIGHT_STEP_M));
         }
         if qs.is_empty() {
             return Ok(true);
@@ -626,35 +731,56 @@ impl<B: TaskBackend> Planner<'_, B> {
             .tcp(&qs)
             .map_err(|e| self.fault(subtask, "transfer", e))?;
         self.add_time("ik", t);
-        Ok(poses.iter().all(|p| {
-            let z = (p * tcp_from_object).rotation * Vector3::z();
-            z.z >= tol.cos()
-        }))
+        Ok(upright_all(&poses, tcp_from_object, tol))
     }
 
-    /// Follows Cartesian transfer targets with the object attached; `Ok(false)` when IK, the orientation
-    /// condition or a collision rules this route out (another route may still work).
-    fn try_transfer(
+    /// Follows Cartesian transfer targets with the object attached; the path (not committed) or `None`
+    /// when IK, the orientation condition or a collision rules this route out (another may still work).
+    fn transfer_route(
         &mut self,
         sub: &str,
         targets: &[Isometry3<f64>],
         tcp_from_object: &Isometry3<f64>,
         upright_tolerance_rad: Option<f64>,
-        gripper: GripperCommand,
-    ) -> Result<bool, PlanFailure> {
-        let Ok(path) = self.follow(sub, "transfer", targets) else {
-            return Ok(false);
+    ) -> Result<Option<Vec<ArmQ>>, PlanFailure> {
+        let path = match self.follow(sub, "transfer", targets) {
+            Ok(path) => path,
+            Err(f) if faulty(&f) => return Err(f),
+            Err(_) => return Ok(None),
         };
         if let Some(t) = upright_tolerance_rad {
             if !self.upright_ok(sub, &path, tcp_from_object, t)? {
-                return Ok(false);
+                return Ok(None);
             }
         }
         if !self.path_free(sub, "transfer", &path, None)? {
-            return Ok(false);
+            return Ok(None);
         }
-        self.push(sub, SegmentKind::Transfer, path, gripper, None);
-        Ok(true)
+        Ok(Some(path))
+    }
+
+    /// The place descent from `q` (at the pre-place pose) to `place` by sequential IK, checked under the
+    /// place state (the object's supports may touch it); the planner's state and configuration are
+    /// restored. `Ok(Err)`: `place:ik`, `place:ik_discontinuity` or `place:collision`.
+    fn place_from(
+        &mut self,
+        sub: &str,
+        q: &ArmQ,
+        place: &Isometry3<f64>,
+        support: &[String],
+    ) -> Result<Result<Vec<ArmQ>, PlanFailure>, PlanFailure> {
+        let (q0, state) = (self.q, self.state.clone());
+        self.q = *q;
+        self.state.touching = support.to_vec();
+        self.set_state(sub, "place")?;
+        let r = self.route(sub, "place", &[*place]);
+        self.q = q0;
+        self.state = state;
+        self.set_state(sub, "transfer")?;
+        match r {
+            Err(f) if faulty(&f) => Err(f),
+            r => Ok(r),
+        }
     }
 
     /// Follows Cartesian poses from the current TCP pose (each leg interpolated) and checks the path;
@@ -867,13 +993,13 @@ impl<B: TaskBackend> Planner<'_, B> {
         }
         targets.extend(cartesian_line(&from, &preplace, 0.02, 0.1));
         let tol = step.upright_tolerance_rad;
-        let mut transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
-        // Up, over and down: raise to a safe height, move above the pre-place pose, descend; then the same
-        // lower (near the edge of the workspace a high route is out of reach), then the straight line.
+        // Routes, in order: the reference waypoints; up, over and down (raise to a safe height, move
+        // above the pre-place pose, descend), then the same lower (near the edge of the workspace a high
+        // route is out of reach), then the straight line. A route counts only when the place descent
+        // from its end solves and is free too (it follows the transfer and is otherwise the first
+        // segment to fail).
+        let mut routes = vec![targets];
         for raise in TRANSFER_RAISES_M {
-            if transferred {
-                break;
-            }
             let safe_z = lift.translation.z.max(preplace.translation.z) + raise;
             let up = Isometry3::from_parts(
                 Translation3::new(lift.translation.x, lift.translation.y, safe_z),
@@ -886,38 +1012,84 @@ impl<B: TaskBackend> Planner<'_, B> {
             let mut targets = cartesian_line(&lift, &up, 0.02, 0.1);
             targets.extend(cartesian_line(&up, &over, 0.02, 0.1));
             targets.extend(cartesian_line(&over, &preplace, 0.02, 0.1));
-            transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
+            routes.push(targets);
         }
-        if !transferred {
-            // A joint-space line to one of the pre-place solutions, if it keeps the orientation condition
-            // and is free; else RRT-Connect to the closest.
-            let goals = self.goal_qs(sub, "transfer", &preplace)?;
-            for q_goal in goals.iter().take(JOINT_LINE_GOALS) {
+        let mut place_failure: Option<PlanFailure> = None;
+        let mut chosen: Option<(Vec<ArmQ>, Vec<ArmQ>)> = None;
+        for targets in &routes {
+            let Some(path) = self.transfer_route(sub, targets, &tcp_from_object, tol)? else {
+                continue;
+            };
+            let Some(end) = path.last().copied() else {
+                continue;
+            };
+            match self.place_from(sub, &end, &place, &step.support)? {
+                Ok(descent) => {
+                    chosen = Some((path, descent));
+                    break;
+                }
+                Err(f) => place_failure = Some(f),
+            }
+        }
+        if chosen.is_none() {
+            // The pre-place IK solutions whose place descent works, closest first: a joint-space line to
+            // one of them if it keeps the orientation condition and is free, else RRT-Connect (on the
+            // upright manifold when the object must stay upright) to the closest.
+            let mut goals = Vec::new();
+            for q_goal in self.goal_qs(sub, "transfer", &preplace)? {
+                match self.place_from(sub, &q_goal, &place, &step.support)? {
+                    Ok(descent) => goals.push((q_goal, descent)),
+                    Err(f) => place_failure = Some(f),
+                }
+            }
+            if goals.is_empty() {
+                return Err(place_failure.unwrap_or_else(|| fail(sub, "place", "ik")));
+            }
+            for (q_goal, descent) in goals.iter().take(JOINT_LINE_GOALS) {
                 let path = vec![self.q, *q_goal];
                 let upright = match tol {
                     Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
                     None => true,
                 };
                 if upright && self.path_free(sub, "transfer", &path, None)? {
-                    self.push(sub, SegmentKind::Transfer, path, closed, None);
-                    transferred = true;
+                    chosen = Some((path, descent.clone()));
                     break;
                 }
             }
-        }
-        if !transferred {
-            let q_goal = self.goal_q(sub, "transfer", &preplace)?;
-            self.transit(sub, "transfer", SegmentKind::Transfer, &q_goal, closed, rng)?;
-            if let (Some(t), Some(seg)) = (tol, self.segments.last().cloned()) {
-                if !self.upright_ok(sub, &seg.path, &tcp_from_object, t)? {
-                    return Err(fail(sub, "transfer", "orientation"));
+            if chosen.is_none() {
+                let Some((q_goal, descent)) = goals.first().cloned() else {
+                    return Err(fail(sub, "place", "ik"));
+                };
+                let upright = tol.map(|t| (tcp_from_object, t));
+                self.transit_constrained(
+                    sub,
+                    "transfer",
+                    SegmentKind::Transfer,
+                    &q_goal,
+                    closed,
+                    upright,
+                    rng,
+                )?;
+                let Some(seg) = self.segments.pop() else {
+                    return Err(fail(sub, "transfer", "no_path"));
+                };
+                // The independent check of the planned transfer.
+                if let Some(t) = tol {
+                    if !self.upright_ok(sub, &seg.path, &tcp_from_object, t)? {
+                        return Err(fail(sub, "transfer", "orientation"));
+                    }
                 }
+                chosen = Some((seg.path, descent));
             }
         }
-        // Place onto the support.
+        let Some((transfer, descent)) = chosen else {
+            return Err(fail(sub, "transfer", "no_path"));
+        };
+        self.push(sub, SegmentKind::Transfer, transfer, closed, None);
+        // Place onto the support (the descent was checked under this state).
         self.state.touching = step.support.clone();
         self.set_state(sub, "place")?;
-        self.cartesian(sub, "place", SegmentKind::Place, &place, closed)?;
+        self.push(sub, SegmentKind::Place, descent, closed, None);
         self.hold(sub, GripperCommand::Open);
         // Release: the object stays at its goal; withdraw along the approach axis.
         self.state.attached = None;
