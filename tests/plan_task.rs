@@ -226,3 +226,58 @@ fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
         "the cup tilts {worst} rad > {tol} along the timed transfer"
     );
 }
+
+/// Cup-in-Drawer, run seed 0 (guidance): candidate 13 places the cup with a finger a few millimetres from
+/// the drawer's side, where opening fully collides (it failed `withdraw:collision`): it releases at a
+/// narrower opening, still wider than the grasp. Candidate 20's smooth grasp descent is one toppra finds
+/// "not controllable" (`timing:infeasible`): it is timed edge by edge. Both plan completely and pass the
+/// independent checker.
+#[test]
+fn cup_in_drawer_narrow_release_and_toppra_fallback_plan() {
+    use knowdemo::plan::trajectory::GripperCommand;
+    use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_in_drawer");
+    let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
+    let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
+    let config = CandidateConfig {
+        budget: 21,
+        seed: 0,
+        guidance: true,
+        reference_only: false,
+    };
+    let run = generate_candidates(&knowledge, &index, &config).unwrap();
+    let mut backend = DrakeTaskBackend::start().expect("bridge");
+    let limits = JointLimits::panda();
+    for candidate in [13, 20] {
+        let Some(Outcome::Candidate(c)) = run.attempts.get(candidate).map(|a| &a.outcome) else {
+            panic!("candidate {candidate} was not sampled");
+        };
+        let planned = knowdemo::plan::run::plan_one(
+            &mut backend,
+            &c.request,
+            &limits,
+            &TaskPlanOptions::default(),
+            0,
+        );
+        let plan = match planned.result {
+            Ok(p) => p,
+            Err(f) => panic!("candidate {candidate}: {} {:?}", f.key, f.detail),
+        };
+        let report = check_trajectory(&plan.trajectory, &limits, &CheckOptions::default());
+        assert!(report.is_ok(), "{report}");
+        if candidate == 13 {
+            let knowdemo::plan::request::Step::Transport(step) = &c.request.steps[0] else {
+                panic!("a transport step");
+            };
+            let withdraw = plan
+                .segments
+                .iter()
+                .find(|s| s.kind == SegmentKind::Withdraw)
+                .expect("a withdrawal");
+            let GripperCommand::Width { width_m } = withdraw.gripper else {
+                panic!("expected a partial opening, got {:?}", withdraw.gripper);
+            };
+            assert!(width_m > step.grasp_width_m && width_m < 0.08, "{width_m}");
+        }
+    }
+}

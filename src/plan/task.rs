@@ -1090,15 +1090,27 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.state.touching = step.support.clone();
         self.set_state(sub, "place")?;
         self.push(sub, SegmentKind::Place, descent, closed, None);
-        self.hold(sub, GripperCommand::Open);
-        // Release: the object stays at its goal; withdraw along the approach axis.
+        // Release: the object stays at its goal; the fingers open fully, or (a finger beside a wall, as
+        // a cup placed close to a drawer's side) only as far as is free; then withdraw along the
+        // approach axis.
+        let place_state = self.state.clone();
         self.state.attached = None;
-        self.state.fingers_m = FINGERS_OPEN_M;
         self.state
             .poses
             .insert(step.object.clone(), step.world_from_object_goal);
         self.state.touching = vec![];
         self.state.allowed = vec![step.object.clone()];
+        let fingers = self.release_fingers(sub, step.grasp_width_m)?;
+        let open = if fingers >= FINGERS_OPEN_M {
+            GripperCommand::Open
+        } else {
+            GripperCommand::Width {
+                width_m: 2.0 * fingers,
+            }
+        };
+        let release_state = std::mem::replace(&mut self.state, place_state);
+        self.hold(sub, open);
+        self.state = release_state;
         self.set_state(sub, "withdraw")?;
         // Along the approach axis; for a tilted top-down grasp, straight up when that is blocked.
         let withdraw = backed_off(&place, step.withdraw_m);
@@ -1117,6 +1129,35 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.push(sub, SegmentKind::Withdraw, path, open, None);
         self.state.allowed = vec![];
         Ok(())
+    }
+
+    /// The finger opening (m per finger) to release at, under the release state at the current
+    /// configuration: fully open when that is free, else the widest of [`RELEASE_CLEARANCES_M`] beyond the
+    /// grasp that is (fully open when none is: the withdrawal then reports the collision). Leaves the
+    /// opening in the state.
+    fn release_fingers(&mut self, sub: &str, grasp_width_m: f64) -> Result<f64, PlanFailure> {
+        let options = std::iter::once(FINGERS_OPEN_M).chain(
+            RELEASE_CLEARANCES_M
+                .iter()
+                .map(|c| grasp_width_m / 2.0 + c)
+                .filter(|f| *f < FINGERS_OPEN_M),
+        );
+        for fingers in options {
+            self.state.fingers_m = fingers;
+            self.set_state(sub, "withdraw")?;
+            let t = Instant::now();
+            let free = self
+                .backend
+                .free(&[self.q])
+                .map_err(|e| self.fault(sub, "withdraw", e))?;
+            self.add_time("collision", t);
+            self.checks += 1;
+            if free.first().copied().unwrap_or(false) {
+                return Ok(fingers);
+            }
+        }
+        self.state.fingers_m = FINGERS_OPEN_M;
+        Ok(FINGERS_OPEN_M)
     }
 
     /// Moves the riding objects' poses with the part, whose motion is that of the TCP rigidly attached
@@ -1477,6 +1518,9 @@ const PREGRASP_FALLBACK_M: [f64; 2] = [0.07, 0.05];
 const TRANSFER_RAISES_M: [f64; 3] = [0.10, 0.03, 0.0];
 /// A grasp approaches from the side when its approach axis's |z| is at most this.
 const SIDE_APPROACH_MAX_Z: f64 = 0.7;
+/// Finger clearances (m per finger) beyond the grasp tried for a release when opening fully collides,
+/// widest first; the closed command squeezed 5 mm per finger inside the grasp, so each releases.
+const RELEASE_CLEARANCES_M: [f64; 3] = [0.01, 0.005, 0.002];
 /// How far (m) a side-grasped object is raised off its support before it is slid out.
 const LIFT_OFF_SUPPORT_M: f64 = 0.015;
 /// How far (m) a side-grasped object is slid out against the approach before it is lifted, in order.
@@ -1661,7 +1705,7 @@ pub fn time_segments(
             )
             .map_err(timing_fail)?,
             path => {
-                timing::parameterize_toppra(
+                let toppra = timing::parameterize_toppra(
                     solver,
                     path,
                     scaled,
@@ -1674,9 +1718,15 @@ pub fn time_segments(
                         segment: Some(seg.kind),
                         ..ToppraOptions::default()
                     },
-                )
-                .map_err(timing_fail)?
-                .trajectory
+                );
+                match toppra {
+                    Ok(timed) => timed.trajectory,
+                    // Toppra occasionally finds a smooth, checked path "not controllable"; then the
+                    // path is timed edge by edge (rest to rest along exactly the checked edges).
+                    Err(e) => {
+                        edge_by_edge(path, scaled, options, seg).map_err(|_| timing_fail(e))?
+                    }
+                }
             }
         };
         parts.push(part);
@@ -1695,6 +1745,26 @@ pub fn time_segments(
         reason: e.reason().trim_start_matches("timing:").to_string(),
         detail: Some(e.to_string()),
     })
+}
+
+/// A path timed as rest-to-rest ruckig motions along its edges, joined.
+fn edge_by_edge(
+    path: &[ArmQ],
+    limits: &JointLimits,
+    options: &TaskPlanOptions,
+    seg: &PlannedSegment,
+) -> Result<JointTrajectory, timing::TimingError> {
+    let ruckig = RuckigOptions {
+        dt: options.dt,
+        gripper: seg.gripper,
+        segment: Some(seg.kind),
+        ..RuckigOptions::default()
+    };
+    let mut parts = Vec::new();
+    for w in path.windows(2) {
+        parts.push(timing::ruckig_rest_to_rest(&w[0], &w[1], limits, &ruckig)?);
+    }
+    timing::join_segments(&parts, limits, &ruckig)
 }
 
 /// The rotation of a TCP whose approach axis (z) is `approach` and closing axis (y) is as close as
