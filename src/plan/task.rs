@@ -16,11 +16,18 @@
 //! trajectory.
 //!
 //! Within a transport: the local segments (pre-grasp IK, approach, lift) are planned before the transit
-//! to the pre-grasp, since they fail most often and cost least; the pre-grasp backs off less when the full
-//! retreat is out of reach; a side grasp under an overhang is slid out (back, sideways or diagonally)
-//! before it is lifted; the transfer tries the reference waypoints, then up-over-down routes at two
-//! heights, then the straight line, then RRT-Connect; a tilted top-down withdrawal goes straight up when
-//! its own axis is blocked. When the sampled grasp cannot be planned, the transport's goal set (further
+//! to the pre-grasp, since they fail most often and cost least; the transit first tries one edge to a
+//! retreat behind the pre-grasp and the straight approach from it, then RRT-Connect; the pre-grasp backs
+//! off less when the full retreat is out of reach; a side grasp under an overhang is slid out (back,
+//! sideways or diagonally) before it is lifted, and a lift counts only when it ends clear of the
+//! supports; the transfer tries the reference waypoints, then up-over-down routes at two heights, then
+//! the straight line, then a joint-space line, then RRT-Connect, each only towards a pre-place
+//! configuration whose place descent solves and is free. With an upright condition the RRT-Connect runs
+//! on the manifold of upright configurations ([`freespace::plan_constrained`]: steps projected by IK,
+//! every edge checked for the orientation at 2 cm of robot motion), and the result is checked again for
+//! the orientation and densely for collisions. The release opens fully, or only as far as is free when a
+//! finger stands beside a wall; a tilted top-down withdrawal goes straight up when its own axis is
+//! blocked. A path toppra cannot time is timed edge by edge. When the sampled grasp cannot be planned, the transport's goal set (further
 //! grasps of the same rule, [`TransportStep::alternative_grasps`]) is tried in order, as a goal-set
 //! planner does.
 
@@ -662,6 +669,39 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.transit_constrained(subtask, segment, kind, goal, gripper, None, rng)
     }
 
+    /// A transit to the pre-grasp `q_pre` (at `pregrasp`) through a retreat [`VIA_RETREAT_M`] further
+    /// back along the approach axis: a joint-space edge from the current configuration to the retreat's
+    /// configuration (solved by sequential IK backward from `q_pre`, so the last leg is a straight
+    /// approach), checked densely as every path. Pushes it and returns `true` when it is free; `false`
+    /// (nothing pushed) lets the caller plan with RRT-Connect. A pre-grasp under an overhang is
+    /// usually reached this way without a search.
+    fn transit_via_retreat(
+        &mut self,
+        sub: &str,
+        pregrasp: &Isometry3<f64>,
+        q_pre: &ArmQ,
+        gripper: GripperCommand,
+    ) -> Result<bool, PlanFailure> {
+        let retreat = backed_off(pregrasp, VIA_RETREAT_M);
+        let (step_m, step_rad) = (
+            self.options.cartesian_step_m * 2.0,
+            self.options.cartesian_step_rad,
+        );
+        let line = cartesian_line(pregrasp, &retreat, step_m, step_rad);
+        let back = match self.chain(sub, "transit", &line, q_pre)? {
+            Ok(qs) => qs,
+            Err(_) => return Ok(false),
+        };
+        let mut path = vec![self.q];
+        path.extend(back.into_iter().rev());
+        path.push(*q_pre);
+        if !self.path_free(sub, "transit", &path, None)? {
+            return Ok(false);
+        }
+        self.push(sub, SegmentKind::Transit, path, gripper, None);
+        Ok(true)
+    }
+
     /// [`Planner::transit`], keeping a carried object upright when `upright` is
     /// `(tcp_from_object, tolerance_rad)` ([`freespace::plan_constrained`]).
     #[allow(clippy::too_many_arguments)]
@@ -829,10 +869,11 @@ impl<B: TaskBackend> Planner<'_, B> {
     ) -> Result<Isometry3<f64>, PlanFailure> {
         let straight = lifted(grasp, lift_m);
         let first = match self.route(sub, "lift", &[straight]) {
-            Ok(path) => {
+            Ok(path) if self.clear_of_supports(sub, &path)? => {
                 self.push(sub, SegmentKind::Lift, path, gripper, None);
                 return Ok(straight);
             }
+            Ok(_) => self.collision(sub, "lift"),
             Err(f) if faulty(&f) => return Err(f),
             Err(f) => f,
         };
@@ -865,15 +906,42 @@ impl<B: TaskBackend> Planner<'_, B> {
             );
             let up = lifted(&out, lift_m - LIFT_OFF_SUPPORT_M);
             match self.route(sub, "lift", &[off, out, up]) {
-                Ok(path) => {
+                Ok(path) if self.clear_of_supports(sub, &path)? => {
                     self.push(sub, SegmentKind::Lift, path, gripper, None);
                     return Ok(up);
                 }
+                Ok(_) => {}
                 Err(f) if faulty(&f) => return Err(f),
                 Err(_) => {}
             }
         }
         Err(first)
+    }
+
+    /// Whether a lift's last configuration is free with no support allowed to touch (the transfer's
+    /// state: a lift that ends within the touching depth of an overhang would leave the transfer no
+    /// collision-free start). The state is restored.
+    fn clear_of_supports(&mut self, sub: &str, path: &[ArmQ]) -> Result<bool, PlanFailure> {
+        let Some(end) = path.last().copied() else {
+            return Ok(true);
+        };
+        if self.state.touching.is_empty() {
+            return Ok(true);
+        }
+        let touching = std::mem::take(&mut self.state.touching);
+        self.set_state(sub, "lift")?;
+        let t = Instant::now();
+        let free = self.backend.free(&[end]);
+        self.add_time("collision", t);
+        self.checks += 1;
+        self.state.touching = touching;
+        let free = free.map_err(|e| self.fault(sub, "lift", e))?;
+        self.set_state(sub, "lift")?;
+        if free.first() == Some(&false) {
+            self.last_collision = Some(end);
+            return Ok(false);
+        }
+        Ok(true)
     }
 
     /// Plans a transport with its sampled grasp, then with each grasp of its goal set in turn (the
@@ -970,7 +1038,9 @@ impl<B: TaskBackend> Planner<'_, B> {
         };
         self.set_state(sub, "transit")?;
         self.q = start_q;
-        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        if !self.transit_via_retreat(sub, &pregrasp, &q_pre, open)? {
+            self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        }
         if let Some(seg) = self.segments.pop() {
             self.segments.insert(transit_at, seg);
         }
@@ -1521,6 +1591,8 @@ const SIDE_APPROACH_MAX_Z: f64 = 0.7;
 /// Finger clearances (m per finger) beyond the grasp tried for a release when opening fully collides,
 /// widest first; the closed command squeezed 5 mm per finger inside the grasp, so each releases.
 const RELEASE_CLEARANCES_M: [f64; 3] = [0.01, 0.005, 0.002];
+/// How much further (m) than the pre-grasp the retreat a transit first tries to pass through lies.
+const VIA_RETREAT_M: f64 = 0.15;
 /// How far (m) a side-grasped object is raised off its support before it is slid out.
 const LIFT_OFF_SUPPORT_M: f64 = 0.015;
 /// How far (m) a side-grasped object is slid out against the approach before it is lifted, in order.
