@@ -16,11 +16,18 @@
 //! trajectory.
 //!
 //! Within a transport: the local segments (pre-grasp IK, approach, lift) are planned before the transit
-//! to the pre-grasp, since they fail most often and cost least; the pre-grasp backs off less when the full
-//! retreat is out of reach; a side grasp under an overhang is slid out (back, sideways or diagonally)
-//! before it is lifted; the transfer tries the reference waypoints, then up-over-down routes at two
-//! heights, then the straight line, then RRT-Connect; a tilted top-down withdrawal goes straight up when
-//! its own axis is blocked. When the sampled grasp cannot be planned, the transport's goal set (further
+//! to the pre-grasp, since they fail most often and cost least; the transit first tries one edge to a
+//! retreat behind the pre-grasp and the straight approach from it, then RRT-Connect; the pre-grasp backs
+//! off less when the full retreat is out of reach; a side grasp under an overhang is slid out (back,
+//! sideways or diagonally) before it is lifted, and a lift counts only when it ends clear of the
+//! supports; the transfer tries the reference waypoints, then up-over-down routes at two heights, then
+//! the straight line, then a joint-space line, then RRT-Connect, each only towards a pre-place
+//! configuration whose place descent solves and is free. With an upright condition the RRT-Connect runs
+//! on the manifold of upright configurations ([`freespace::plan_constrained`]: steps projected by IK,
+//! every edge checked for the orientation at 2 cm of robot motion), and the result is checked again for
+//! the orientation and densely for collisions. The release opens fully, or only as far as is free when a
+//! finger stands beside a wall; a tilted top-down withdrawal goes straight up when its own axis is
+//! blocked. A path toppra cannot time is timed edge by edge. When the sampled grasp cannot be planned, the transport's goal set (further
 //! grasps of the same rule, [`TransportStep::alternative_grasps`]) is tried in order, as a goal-set
 //! planner does.
 
@@ -30,7 +37,9 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand_chacha::ChaCha8Rng;
 
-use super::freespace::{self, ArmQ, CollisionOracle, FreeSpaceError, FreeSpaceParams, JointBox};
+use super::freespace::{
+    self, ArmQ, CollisionOracle, ConstrainedOracle, FreeSpaceError, FreeSpaceParams, JointBox,
+};
 use super::limits::JointLimits;
 use super::request::{
     ArticulateStep, ArticulationMode, GraspOption, PlanRequest, Step, TransportStep,
@@ -292,6 +301,85 @@ struct Oracle<'b, B: TaskBackend> {
     backend: &'b mut B,
     checks: usize,
     collision_s: f64,
+    /// Seconds in forward and inverse kinematics (the constraint's projection and edge checks).
+    kinematics_s: f64,
+    /// The carried object's upright condition: `(tcp_from_object, tolerance_rad)`.
+    upright: Option<(Isometry3<f64>, f64)>,
+}
+
+/// Whether the object carried at `tcp_from_object` has its z axis within `tol` (rad) of the world's z
+/// at every world-from-TCP pose.
+fn upright_all(
+    world_from_tcp: &[Isometry3<f64>],
+    tcp_from_object: &Isometry3<f64>,
+    tol: f64,
+) -> bool {
+    world_from_tcp.iter().all(|p| {
+        let z = (p * tcp_from_object).rotation * Vector3::z();
+        z.z >= tol.cos()
+    })
+}
+
+/// A projected configuration is accepted as it is when the object's tilt is within this fraction of
+/// the tolerance; beyond it the TCP is rotated to hold the object exactly upright and solved by IK.
+const UPRIGHT_ACCEPT_FRACTION: f64 = 0.5;
+/// The interpolation step (m of robot motion) at which the upright condition is checked along an edge
+/// (the same as the transfer's final check, [`Planner::upright_ok`]).
+const UPRIGHT_STEP_M: f64 = 0.02;
+
+impl<B: TaskBackend> ConstrainedOracle for Oracle<'_, B> {
+    fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, B::Error> {
+        let Some((tcp_from_object, tol)) = self.upright else {
+            return Ok(Some(*q));
+        };
+        let t = Instant::now();
+        let r = self.project_upright(q, &tcp_from_object, tol);
+        self.kinematics_s += t.elapsed().as_secs_f64();
+        r
+    }
+
+    fn constraint_edge_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, B::Error> {
+        let Some((tcp_from_object, tol)) = self.upright else {
+            return Ok(true);
+        };
+        let t = Instant::now();
+        let qs = freespace::interpolate(a, b, UPRIGHT_STEP_M);
+        let poses = self.backend.tcp(&qs);
+        self.kinematics_s += t.elapsed().as_secs_f64();
+        Ok(upright_all(&poses?, &tcp_from_object, tol))
+    }
+}
+
+impl<B: TaskBackend> Oracle<'_, B> {
+    /// `q` itself when the object's tilt is within [`UPRIGHT_ACCEPT_FRACTION`] of `tol`; else the IK
+    /// solution (seeded at `q`) of the TCP rotated about the object's origin so that the object's z axis
+    /// is the world's; `None` when that IK does not converge.
+    fn project_upright(
+        &mut self,
+        q: &ArmQ,
+        tcp_from_object: &Isometry3<f64>,
+        tol: f64,
+    ) -> Result<Option<ArmQ>, B::Error> {
+        let poses = self.backend.tcp(&[*q])?;
+        let Some(world_from_tcp) = poses.first() else {
+            return Ok(None);
+        };
+        let world_from_object = world_from_tcp * tcp_from_object;
+        let z = world_from_object.rotation * Vector3::z();
+        if z.z >= (tol * UPRIGHT_ACCEPT_FRACTION).cos() {
+            return Ok(Some(*q));
+        }
+        let Some(fix) = UnitQuaternion::rotation_between(&z, &Vector3::z()) else {
+            return Ok(None);
+        };
+        let upright = Isometry3::from_parts(
+            world_from_object.translation,
+            fix * world_from_object.rotation,
+        );
+        let target = upright * tcp_from_object.inverse();
+        let sols = self.backend.ik_seeds(&target, &[*q])?;
+        Ok(sols.first().and_then(|(q, ok)| ok.then_some(*q)))
+    }
 }
 
 impl<B: TaskBackend> CollisionOracle for Oracle<'_, B> {
@@ -581,6 +669,55 @@ impl<B: TaskBackend> Planner<'_, B> {
         gripper: GripperCommand,
         rng: &mut ChaCha8Rng,
     ) -> Result<(), PlanFailure> {
+        self.transit_constrained(subtask, segment, kind, goal, gripper, None, rng)
+    }
+
+    /// A transit to the pre-grasp `q_pre` (at `pregrasp`) through a retreat [`VIA_RETREAT_M`] further
+    /// back along the approach axis: a joint-space edge from the current configuration to the retreat's
+    /// configuration (solved by sequential IK backward from `q_pre`, so the last leg is a straight
+    /// approach), checked densely as every path. Pushes it and returns `true` when it is free; `false`
+    /// (nothing pushed) lets the caller plan with RRT-Connect. A pre-grasp under an overhang is
+    /// usually reached this way without a search.
+    fn transit_via_retreat(
+        &mut self,
+        sub: &str,
+        pregrasp: &Isometry3<f64>,
+        q_pre: &ArmQ,
+        gripper: GripperCommand,
+    ) -> Result<bool, PlanFailure> {
+        let retreat = backed_off(pregrasp, VIA_RETREAT_M);
+        let (step_m, step_rad) = (
+            self.options.cartesian_step_m * 2.0,
+            self.options.cartesian_step_rad,
+        );
+        let line = cartesian_line(pregrasp, &retreat, step_m, step_rad);
+        let back = match self.chain(sub, "transit", &line, q_pre)? {
+            Ok(qs) => qs,
+            Err(_) => return Ok(false),
+        };
+        let mut path = vec![self.q];
+        path.extend(back.into_iter().rev());
+        path.push(*q_pre);
+        if !self.path_free(sub, "transit", &path, None)? {
+            return Ok(false);
+        }
+        self.push(sub, SegmentKind::Transit, path, gripper, None);
+        Ok(true)
+    }
+
+    /// [`Planner::transit`], keeping a carried object upright when `upright` is
+    /// `(tcp_from_object, tolerance_rad)` ([`freespace::plan_constrained`]).
+    #[allow(clippy::too_many_arguments)]
+    fn transit_constrained(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        kind: SegmentKind,
+        goal: &ArmQ,
+        gripper: GripperCommand,
+        upright: Option<(Isometry3<f64>, f64)>,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(), PlanFailure> {
         let t = Instant::now();
         let params = self.options.free_space;
         let start = self.q;
@@ -593,12 +730,20 @@ impl<B: TaskBackend> Planner<'_, B> {
             backend: &mut *self.backend,
             checks: 0,
             collision_s: 0.0,
+            kinematics_s: 0.0,
+            upright,
         };
-        let result = freespace::plan(&start, goal, &bounds, &mut oracle, rng, &params);
-        let (checks, coll) = (oracle.checks, oracle.collision_s);
+        let result = if upright.is_some() {
+            freespace::plan_constrained(&start, goal, &bounds, &mut oracle, rng, &params)
+        } else {
+            freespace::plan(&start, goal, &bounds, &mut oracle, rng, &params)
+        };
+        let (checks, coll, kin) = (oracle.checks, oracle.collision_s, oracle.kinematics_s);
         self.checks += checks;
         *self.time_s.entry("collision".into()).or_default() += coll;
-        *self.time_s.entry("free_space".into()).or_default() += t.elapsed().as_secs_f64() - coll;
+        *self.time_s.entry("ik".into()).or_default() += kin;
+        *self.time_s.entry("free_space".into()).or_default() +=
+            t.elapsed().as_secs_f64() - coll - kin;
         match result {
             Ok(p) => {
                 self.push(subtask, kind, p.waypoints, gripper, None);
@@ -618,7 +763,7 @@ impl<B: TaskBackend> Planner<'_, B> {
     ) -> Result<bool, PlanFailure> {
         let mut qs = Vec::new();
         for w in path.windows(2) {
-            qs.extend(freespace::interpolate(&w[0], &w[1], 0.02));
+            qs.extend(freespace::interpolate(&w[0], &w[1], UPRIGHT_STEP_M));
         }
         if qs.is_empty() {
             return Ok(true);
@@ -629,35 +774,56 @@ impl<B: TaskBackend> Planner<'_, B> {
             .tcp(&qs)
             .map_err(|e| self.fault(subtask, "transfer", e))?;
         self.add_time("ik", t);
-        Ok(poses.iter().all(|p| {
-            let z = (p * tcp_from_object).rotation * Vector3::z();
-            z.z >= tol.cos()
-        }))
+        Ok(upright_all(&poses, tcp_from_object, tol))
     }
 
-    /// Follows Cartesian transfer targets with the object attached; `Ok(false)` when IK, the orientation
-    /// condition or a collision rules this route out (another route may still work).
-    fn try_transfer(
+    /// Follows Cartesian transfer targets with the object attached; the path (not committed) or `None`
+    /// when IK, the orientation condition or a collision rules this route out (another may still work).
+    fn transfer_route(
         &mut self,
         sub: &str,
         targets: &[Isometry3<f64>],
         tcp_from_object: &Isometry3<f64>,
         upright_tolerance_rad: Option<f64>,
-        gripper: GripperCommand,
-    ) -> Result<bool, PlanFailure> {
-        let Ok(path) = self.follow(sub, "transfer", targets) else {
-            return Ok(false);
+    ) -> Result<Option<Vec<ArmQ>>, PlanFailure> {
+        let path = match self.follow(sub, "transfer", targets) {
+            Ok(path) => path,
+            Err(f) if faulty(&f) => return Err(f),
+            Err(_) => return Ok(None),
         };
         if let Some(t) = upright_tolerance_rad {
             if !self.upright_ok(sub, &path, tcp_from_object, t)? {
-                return Ok(false);
+                return Ok(None);
             }
         }
         if !self.path_free(sub, "transfer", &path, None)? {
-            return Ok(false);
+            return Ok(None);
         }
-        self.push(sub, SegmentKind::Transfer, path, gripper, None);
-        Ok(true)
+        Ok(Some(path))
+    }
+
+    /// The place descent from `q` (at the pre-place pose) to `place` by sequential IK, checked under the
+    /// place state (the object's supports may touch it); the planner's state and configuration are
+    /// restored. `Ok(Err)`: `place:ik`, `place:ik_discontinuity` or `place:collision`.
+    fn place_from(
+        &mut self,
+        sub: &str,
+        q: &ArmQ,
+        place: &Isometry3<f64>,
+        support: &[String],
+    ) -> Result<Result<Vec<ArmQ>, PlanFailure>, PlanFailure> {
+        let (q0, state) = (self.q, self.state.clone());
+        self.q = *q;
+        self.state.touching = support.to_vec();
+        self.set_state(sub, "place")?;
+        let r = self.route(sub, "place", &[*place]);
+        self.q = q0;
+        self.state = state;
+        self.set_state(sub, "transfer")?;
+        match r {
+            Err(f) if faulty(&f) => Err(f),
+            r => Ok(r),
+        }
     }
 
     /// Follows Cartesian poses from the current TCP pose (each leg interpolated) and checks the path;
@@ -706,10 +872,11 @@ impl<B: TaskBackend> Planner<'_, B> {
     ) -> Result<Isometry3<f64>, PlanFailure> {
         let straight = lifted(grasp, lift_m);
         let first = match self.route(sub, "lift", &[straight]) {
-            Ok(path) => {
+            Ok(path) if self.clear_of_supports(sub, &path)? => {
                 self.push(sub, SegmentKind::Lift, path, gripper, None);
                 return Ok(straight);
             }
+            Ok(_) => self.collision(sub, "lift"),
             Err(f) if faulty(&f) => return Err(f),
             Err(f) => f,
         };
@@ -742,15 +909,42 @@ impl<B: TaskBackend> Planner<'_, B> {
             );
             let up = lifted(&out, lift_m - LIFT_OFF_SUPPORT_M);
             match self.route(sub, "lift", &[off, out, up]) {
-                Ok(path) => {
+                Ok(path) if self.clear_of_supports(sub, &path)? => {
                     self.push(sub, SegmentKind::Lift, path, gripper, None);
                     return Ok(up);
                 }
+                Ok(_) => {}
                 Err(f) if faulty(&f) => return Err(f),
                 Err(_) => {}
             }
         }
         Err(first)
+    }
+
+    /// Whether a lift's last configuration is free with no support allowed to touch (the transfer's
+    /// state: a lift that ends within the touching depth of an overhang would leave the transfer no
+    /// collision-free start). The state is restored.
+    fn clear_of_supports(&mut self, sub: &str, path: &[ArmQ]) -> Result<bool, PlanFailure> {
+        let Some(end) = path.last().copied() else {
+            return Ok(true);
+        };
+        if self.state.touching.is_empty() {
+            return Ok(true);
+        }
+        let touching = std::mem::take(&mut self.state.touching);
+        self.set_state(sub, "lift")?;
+        let t = Instant::now();
+        let free = self.backend.free(&[end]);
+        self.add_time("collision", t);
+        self.checks += 1;
+        self.state.touching = touching;
+        let free = free.map_err(|e| self.fault(sub, "lift", e))?;
+        self.set_state(sub, "lift")?;
+        if free.first() == Some(&false) {
+            self.last_collision = Some(end);
+            return Ok(false);
+        }
+        Ok(true)
     }
 
     /// Plans a transport with its sampled grasp, then with each grasp of its goal set in turn (the
@@ -847,7 +1041,9 @@ impl<B: TaskBackend> Planner<'_, B> {
         };
         self.set_state(sub, "transit")?;
         self.q = start_q;
-        self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        if !self.transit_via_retreat(sub, &pregrasp, &q_pre, open)? {
+            self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
+        }
         if let Some(seg) = self.segments.pop() {
             self.segments.insert(transit_at, seg);
         }
@@ -870,13 +1066,13 @@ impl<B: TaskBackend> Planner<'_, B> {
         }
         targets.extend(cartesian_line(&from, &preplace, 0.02, 0.1));
         let tol = step.upright_tolerance_rad;
-        let mut transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
-        // Up, over and down: raise to a safe height, move above the pre-place pose, descend; then the same
-        // lower (near the edge of the workspace a high route is out of reach), then the straight line.
+        // Routes, in order: the reference waypoints; up, over and down (raise to a safe height, move
+        // above the pre-place pose, descend), then the same lower (near the edge of the workspace a high
+        // route is out of reach), then the straight line. A route counts only when the place descent
+        // from its end solves and is free too (it follows the transfer and is otherwise the first
+        // segment to fail).
+        let mut routes = vec![targets];
         for raise in TRANSFER_RAISES_M {
-            if transferred {
-                break;
-            }
             let safe_z = lift.translation.z.max(preplace.translation.z) + raise;
             let up = Isometry3::from_parts(
                 Translation3::new(lift.translation.x, lift.translation.y, safe_z),
@@ -889,47 +1085,105 @@ impl<B: TaskBackend> Planner<'_, B> {
             let mut targets = cartesian_line(&lift, &up, 0.02, 0.1);
             targets.extend(cartesian_line(&up, &over, 0.02, 0.1));
             targets.extend(cartesian_line(&over, &preplace, 0.02, 0.1));
-            transferred = self.try_transfer(sub, &targets, &tcp_from_object, tol, closed)?;
+            routes.push(targets);
         }
-        if !transferred {
-            // A joint-space line to one of the pre-place solutions, if it keeps the orientation condition
-            // and is free; else RRT-Connect to the closest.
-            let goals = self.goal_qs(sub, "transfer", &preplace)?;
-            for q_goal in goals.iter().take(JOINT_LINE_GOALS) {
+        let mut place_failure: Option<PlanFailure> = None;
+        let mut chosen: Option<(Vec<ArmQ>, Vec<ArmQ>)> = None;
+        for targets in &routes {
+            let Some(path) = self.transfer_route(sub, targets, &tcp_from_object, tol)? else {
+                continue;
+            };
+            let Some(end) = path.last().copied() else {
+                continue;
+            };
+            match self.place_from(sub, &end, &place, &step.support)? {
+                Ok(descent) => {
+                    chosen = Some((path, descent));
+                    break;
+                }
+                Err(f) => place_failure = Some(f),
+            }
+        }
+        if chosen.is_none() {
+            // The pre-place IK solutions whose place descent works, closest first: a joint-space line to
+            // one of them if it keeps the orientation condition and is free, else RRT-Connect (on the
+            // upright manifold when the object must stay upright) to the closest.
+            let mut goals = Vec::new();
+            for q_goal in self.goal_qs(sub, "transfer", &preplace)? {
+                match self.place_from(sub, &q_goal, &place, &step.support)? {
+                    Ok(descent) => goals.push((q_goal, descent)),
+                    Err(f) => place_failure = Some(f),
+                }
+            }
+            if goals.is_empty() {
+                return Err(place_failure.unwrap_or_else(|| fail(sub, "place", "ik")));
+            }
+            for (q_goal, descent) in goals.iter().take(JOINT_LINE_GOALS) {
                 let path = vec![self.q, *q_goal];
                 let upright = match tol {
                     Some(t) => self.upright_ok(sub, &path, &tcp_from_object, t)?,
                     None => true,
                 };
                 if upright && self.path_free(sub, "transfer", &path, None)? {
-                    self.push(sub, SegmentKind::Transfer, path, closed, None);
-                    transferred = true;
+                    chosen = Some((path, descent.clone()));
                     break;
                 }
             }
-        }
-        if !transferred {
-            let q_goal = self.goal_q(sub, "transfer", &preplace)?;
-            self.transit(sub, "transfer", SegmentKind::Transfer, &q_goal, closed, rng)?;
-            if let (Some(t), Some(seg)) = (tol, self.segments.last().cloned()) {
-                if !self.upright_ok(sub, &seg.path, &tcp_from_object, t)? {
-                    return Err(fail(sub, "transfer", "orientation"));
+            if chosen.is_none() {
+                let Some((q_goal, descent)) = goals.first().cloned() else {
+                    return Err(fail(sub, "place", "ik"));
+                };
+                let upright = tol.map(|t| (tcp_from_object, t));
+                self.transit_constrained(
+                    sub,
+                    "transfer",
+                    SegmentKind::Transfer,
+                    &q_goal,
+                    closed,
+                    upright,
+                    rng,
+                )?;
+                let Some(seg) = self.segments.pop() else {
+                    return Err(fail(sub, "transfer", "no_path"));
+                };
+                // The independent check of the planned transfer.
+                if let Some(t) = tol {
+                    if !self.upright_ok(sub, &seg.path, &tcp_from_object, t)? {
+                        return Err(fail(sub, "transfer", "orientation"));
+                    }
                 }
+                chosen = Some((seg.path, descent));
             }
         }
-        // Place onto the support.
+        let Some((transfer, descent)) = chosen else {
+            return Err(fail(sub, "transfer", "no_path"));
+        };
+        self.push(sub, SegmentKind::Transfer, transfer, closed, None);
+        // Place onto the support (the descent was checked under this state).
         self.state.touching = step.support.clone();
         self.set_state(sub, "place")?;
-        self.cartesian(sub, "place", SegmentKind::Place, &place, closed)?;
-        self.hold(sub, GripperCommand::Open);
-        // Release: the object stays at its goal; withdraw along the approach axis.
+        self.push(sub, SegmentKind::Place, descent, closed, None);
+        // Release: the object stays at its goal; the fingers open fully, or (a finger beside a wall, as
+        // a cup placed close to a drawer's side) only as far as is free; then withdraw along the
+        // approach axis.
+        let place_state = self.state.clone();
         self.state.attached = None;
-        self.state.fingers_m = FINGERS_OPEN_M;
         self.state
             .poses
             .insert(step.object.clone(), step.world_from_object_goal);
         self.state.touching = vec![];
         self.state.allowed = vec![step.object.clone()];
+        let fingers = self.release_fingers(sub, step.grasp_width_m)?;
+        let open = if fingers >= FINGERS_OPEN_M {
+            GripperCommand::Open
+        } else {
+            GripperCommand::Width {
+                width_m: 2.0 * fingers,
+            }
+        };
+        let release_state = std::mem::replace(&mut self.state, place_state);
+        self.hold(sub, open);
+        self.state = release_state;
         self.set_state(sub, "withdraw")?;
         // Along the approach axis; for a tilted top-down grasp, straight up when that is blocked.
         let withdraw = backed_off(&place, step.withdraw_m);
@@ -948,6 +1202,35 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.push(sub, SegmentKind::Withdraw, path, open, None);
         self.state.allowed = vec![];
         Ok(())
+    }
+
+    /// The finger opening (m per finger) to release at, under the release state at the current
+    /// configuration: fully open when that is free, else the widest of [`RELEASE_CLEARANCES_M`] beyond the
+    /// grasp that is (fully open when none is: the withdrawal then reports the collision). Leaves the
+    /// opening in the state.
+    fn release_fingers(&mut self, sub: &str, grasp_width_m: f64) -> Result<f64, PlanFailure> {
+        let options = std::iter::once(FINGERS_OPEN_M).chain(
+            RELEASE_CLEARANCES_M
+                .iter()
+                .map(|c| grasp_width_m / 2.0 + c)
+                .filter(|f| *f < FINGERS_OPEN_M),
+        );
+        for fingers in options {
+            self.state.fingers_m = fingers;
+            self.set_state(sub, "withdraw")?;
+            let t = Instant::now();
+            let free = self
+                .backend
+                .free(&[self.q])
+                .map_err(|e| self.fault(sub, "withdraw", e))?;
+            self.add_time("collision", t);
+            self.checks += 1;
+            if free.first().copied().unwrap_or(false) {
+                return Ok(fingers);
+            }
+        }
+        self.state.fingers_m = FINGERS_OPEN_M;
+        Ok(FINGERS_OPEN_M)
     }
 
     /// Moves the riding objects' poses with the part, whose motion is that of the TCP rigidly attached
@@ -1308,6 +1591,11 @@ const PREGRASP_FALLBACK_M: [f64; 2] = [0.07, 0.05];
 const TRANSFER_RAISES_M: [f64; 3] = [0.10, 0.03, 0.0];
 /// A grasp approaches from the side when its approach axis's |z| is at most this.
 const SIDE_APPROACH_MAX_Z: f64 = 0.7;
+/// Finger clearances (m per finger) beyond the grasp tried for a release when opening fully collides,
+/// widest first; the closed command squeezed 5 mm per finger inside the grasp, so each releases.
+const RELEASE_CLEARANCES_M: [f64; 3] = [0.01, 0.005, 0.002];
+/// How much further (m) than the pre-grasp the retreat a transit first tries to pass through lies.
+const VIA_RETREAT_M: f64 = 0.15;
 /// How far (m) a side-grasped object is raised off its support before it is slid out.
 const LIFT_OFF_SUPPORT_M: f64 = 0.015;
 /// How far (m) a side-grasped object is slid out against the approach before it is lifted, in order.
@@ -1492,7 +1780,7 @@ pub fn time_segments(
             )
             .map_err(timing_fail)?,
             path => {
-                timing::parameterize_toppra(
+                let toppra = timing::parameterize_toppra(
                     solver,
                     path,
                     scaled,
@@ -1505,9 +1793,15 @@ pub fn time_segments(
                         segment: Some(seg.kind),
                         ..ToppraOptions::default()
                     },
-                )
-                .map_err(timing_fail)?
-                .trajectory
+                );
+                match toppra {
+                    Ok(timed) => timed.trajectory,
+                    // Toppra occasionally finds a smooth, checked path "not controllable"; then the
+                    // path is timed edge by edge (rest to rest along exactly the checked edges).
+                    Err(e) => {
+                        edge_by_edge(path, scaled, options, seg).map_err(|_| timing_fail(e))?
+                    }
+                }
             }
         };
         parts.push(part);
@@ -1526,6 +1820,26 @@ pub fn time_segments(
         reason: e.reason().trim_start_matches("timing:").to_string(),
         detail: Some(e.to_string()),
     })
+}
+
+/// A path timed as rest-to-rest ruckig motions along its edges, joined.
+fn edge_by_edge(
+    path: &[ArmQ],
+    limits: &JointLimits,
+    options: &TaskPlanOptions,
+    seg: &PlannedSegment,
+) -> Result<JointTrajectory, timing::TimingError> {
+    let ruckig = RuckigOptions {
+        dt: options.dt,
+        gripper: seg.gripper,
+        segment: Some(seg.kind),
+        ..RuckigOptions::default()
+    };
+    let mut parts = Vec::new();
+    for w in path.windows(2) {
+        parts.push(timing::ruckig_rest_to_rest(&w[0], &w[1], limits, &ruckig)?);
+    }
+    timing::join_segments(&parts, limits, &ruckig)
 }
 
 /// The rotation of a TCP whose approach axis (z) is `approach` and closing axis (y) is as close as
