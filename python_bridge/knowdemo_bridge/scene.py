@@ -487,11 +487,26 @@ def render_rgb(built: Built, camera: dict) -> np.ndarray:
 def render(request: dict) -> dict:
     """Renders the layout from ``camera`` (default: the scene file's) to the PNG ``output``."""
     built = _built_from(request, renderer=True)
-    camera = request.get("camera") or camera_from_spec(built.spec)
-    rgb = render_rgb(built, camera)
+    try:
+        camera = request.get("camera") or camera_from_spec(built.spec)
+        rgb = render_rgb(built, camera)
+        robot = built.robot is not None
+    finally:
+        release(built)
     out = Path(request["output"])
     write_png(out, rgb)
-    return {"path": str(out), "width": int(rgb.shape[1]), "height": int(rgb.shape[0]), "robot": built.robot is not None}
+    return {"path": str(out), "width": int(rgb.shape[1]), "height": int(rgb.shape[0]), "robot": robot}
+
+
+def release(built: "Built") -> None:
+    """Frees a built diagram (and its renderer) now, on this thread. Drake's Python objects hold reference
+    cycles, so they would otherwise be freed by a later garbage collection on whichever thread runs it:
+    a VTK renderer destroyed on another thread than the one that made it crashed a multi-threaded test
+    binary (SIGSEGV)."""
+    import gc
+
+    built.__dict__.clear()
+    gc.collect()
 
 
 def describe(request: dict) -> dict:

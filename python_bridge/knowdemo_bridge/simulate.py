@@ -296,22 +296,37 @@ def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None) -> N
 def simulate(request: dict) -> dict:
     """Simulates ``trajectory`` (``time_s``, ``q``, ``qd``, ``gripper_width_m``, ``gripper_close`` per sample)
     from the layout; see the module docstring for the reply."""
+    wall0 = time.perf_counter()
+    _check_trajectory(request["trajectory"])
+    sim = _sim_for(request)
+    try:
+        return _rollout(request, sim, wall0)
+    finally:
+        # The plant and its renderer are freed now, on this thread (see scene.release).
+        built = sim.built
+        sim.__dict__.clear()
+        scene_mod.release(built)
+
+
+def _check_trajectory(traj: dict) -> None:
+    n = len(traj["time_s"])
+    if n == 0 or not all(len(traj[k]) == n for k in ("q", "qd", "gripper_width_m", "gripper_close")):
+        raise ValueError("trajectory: time_s, q, qd, gripper_width_m and gripper_close must be equally long and non-empty")
+
+
+def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     from pydrake.systems.analysis import Simulator
 
-    wall0 = time.perf_counter()
     traj = request["trajectory"]
     times = np.asarray(traj["time_s"], float)
     qs = np.asarray(traj["q"], float).reshape(-1, 7)
     qds = np.asarray(traj["qd"], float).reshape(-1, 7)
     widths = np.asarray(traj["gripper_width_m"], float)
     closes = [bool(c) for c in traj["gripper_close"]]
-    if len(times) == 0 or not (len(times) == len(qs) == len(qds) == len(widths) == len(closes)):
-        raise ValueError("trajectory: time_s, q, qd, gripper_width_m and gripper_close must be equally long and non-empty")
     rate = float(request.get("rate_hz", 10.0))
     settle = float(request.get("settle_s", 1.0))
     force = float(request.get("grasp_force_n", 50.0))
     control_dt = float(request.get("control_dt", 4e-3))
-    sim = _sim_for(request)
     b = sim.built
     plant = b.plant
     # x0: a fresh context at the layout, the robot at the trajectory's start
