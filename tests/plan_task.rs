@@ -97,7 +97,9 @@ fn first_complete_plan(task: &str, budget: usize) -> knowdemo::plan::task::TaskP
 
 #[test]
 fn drawer_storage_plans_completely_with_the_drawer_opened_and_closed() {
-    let plan = first_complete_plan("drawer_storage", 2);
+    // Four candidates: the planner completes about 5-7 of 8 Drawer Storage candidates (more with the
+    // panel push, whose contact varies), so two were too few once the candidates changed.
+    let plan = first_complete_plan("drawer_storage", 4);
     let moving: Vec<&str> = plan
         .segments
         .iter()
