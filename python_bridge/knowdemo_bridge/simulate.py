@@ -179,7 +179,6 @@ class _Sim:
         b = self.built
         plant = b.plant
         self.time_step = time_step
-        self.default_context = b.context.Clone()
         self.arm = [plant.GetJointByName(n, b.robot) for n in scene_mod.ARM_JOINTS]
         self.fingers = [plant.GetJointByName(n, b.robot) for n in scene_mod.FINGER_JOINTS]
         # desired-state layout of the robot instance's actuated joints (actuator order)
@@ -329,8 +328,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     control_dt = float(request.get("control_dt", 4e-3))
     b = sim.built
     plant = b.plant
-    # x0: a fresh context at the layout, the robot at the trajectory's start
-    b.context.SetTimeStateAndParametersFrom(sim.default_context)
+    # x0: the newly built plant's context at the layout, the robot at the trajectory's start
     scene_mod.set_layout(b, request.get("layout") or scene_mod.nominal_layout(b.spec))
     ctx = b.plant_context
     for j, q in zip(sim.arm, qs[0]):

@@ -434,6 +434,20 @@ fn joint_goal(
         .min(upper)
 }
 
+/// The hand at `world_from_tcp` with the fingers `width_m` apart, as a [`Grasp`] in the world frame for
+/// [`GraspFilter`]'s clearance checks (no contacts of its own).
+fn hand_at(world_from_tcp: &Isometry3<f64>, width_m: f64) -> Grasp {
+    Grasp {
+        object_from_gripper: *world_from_tcp,
+        contacts: [Point3::origin(), Point3::origin()],
+        normals: [Vector3::z_axis(), Vector3::z_axis()],
+        width_m,
+        approach: Vector3::z_axis(),
+        axis: Vector3::y_axis(),
+        quality: 1.0,
+    }
+}
+
 /// Clearance (m) a pushing hand keeps from the pushed entity's other contact parts.
 pub const PUSH_PART_CLEARANCE_M: f64 = 0.003;
 
@@ -450,6 +464,7 @@ fn push_hits_other_part(
 ) -> Option<String> {
     let link = index.part(entity, pushed).ok()?.part.link.clone();
     let parts = index.parts(entity).ok()?;
+    let hand = hand_at(world_from_tcp, 0.0);
     for p in parts {
         let kind = p.region().map(|r| r.kind);
         if p.part.name == pushed || p.part.link != link || kind != Some(RegionKind::ContactPatch) {
@@ -469,15 +484,6 @@ fn push_hits_other_part(
             obstacles: &obstacles,
             clearance_m: PUSH_PART_CLEARANCE_M,
             check_pregrasp: true,
-        };
-        let hand = Grasp {
-            object_from_gripper: *world_from_tcp,
-            contacts: [Point3::origin(), Point3::origin()],
-            normals: [Vector3::z_axis(), Vector3::z_axis()],
-            width_m: 0.0,
-            approach: Vector3::z_axis(),
-            axis: Vector3::y_axis(),
-            quality: 1.0,
         };
         if filter.check(&hand, &Isometry3::identity()).is_some() {
             return Some(format!(
@@ -1785,16 +1791,7 @@ fn articulate(
         clearance_m: 0.0,
         check_pregrasp: true,
     };
-    let dummy = Grasp {
-        object_from_gripper: first,
-        contacts: [Point3::origin(), Point3::origin()],
-        normals: [Vector3::z_axis(), Vector3::z_axis()],
-        width_m: width,
-        approach: Vector3::z_axis(),
-        axis: Vector3::y_axis(),
-        quality: 1.0,
-    };
-    if let Some(reason) = clear.check(&dummy, &Isometry3::identity()) {
+    if let Some(reason) = clear.check(&hand_at(&first, width), &Isometry3::identity()) {
         return Err(fail(
             "gripper_collision",
             format!(
