@@ -16,7 +16,7 @@ pose, filled from the world's current *state*:
   resting on its support at the start of a lift and the end of a placement).
 
 Only pairs with a robot body (or the carried object) are checked: objects resting on each other are not
-collisions. Infeasible is a result: checks return booleans.
+collisions (SceneGraph filters environment pairs altogether, so its queries do not compute them either). Infeasible is a result: checks return booleans.
 """
 
 from __future__ import annotations
@@ -53,6 +53,10 @@ class World:
     filtered: list = field(default_factory=list)
     padded: list = field(default_factory=list)
     attached_key: tuple | None = None
+    #: Robot clearance (m) by arm configuration (its bytes) and influence distance, under the current
+    #: state (emptied by every state change): RRT tree nodes and path waypoints are the ends of many
+    #: checked edges.
+    clearances: dict = field(default_factory=dict)
 
 
 _WORLDS: dict[int, World] = {}
@@ -104,7 +108,9 @@ def open_world(request: dict) -> dict:
 _BY_SCENE: dict = {}
 
 
-def _build_world(spec, edge_step: float) -> int:
+def _build_world(spec, edge_step: float, exclude_environment: bool = True) -> int:
+    """Builds a planning world and registers it; ``exclude_environment=False`` keeps SceneGraph's
+    environment-environment pairs (only to compare against: the checker's results are the same)."""
     from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
     from . import scene as scene_mod
@@ -124,6 +130,8 @@ def _build_world(spec, edge_step: float) -> int:
     robot = add_panda(plant, parser)
     apply_disabled_pairs(plant, scene_graph, robot)
     plant.Finalize()
+    if exclude_environment:
+        _exclude_environment_pairs(plant, scene_graph, instances)
     diagram = builder.Build()
     checker = SceneGraphCollisionChecker(
         model=diagram,
@@ -158,6 +166,21 @@ def _build_world(spec, edge_step: float) -> int:
     return wid
 
 
+def _exclude_environment_pairs(plant, scene_graph, instances: dict) -> None:
+    """Filters every pair of environment geometries in SceneGraph itself. The checker never reports them
+    (only pairs with a robot body count), but SceneGraph's queries computed them all the same, at every
+    check: objects resting on the table, the drawer in its cabinet and the absent entities parked on top
+    of each other, several in contact, each query. Robot pairs are unchanged."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    ids = []
+    for inst in instances.values():
+        for b in plant.GetBodyIndices(inst):
+            ids.extend(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
+    if ids:
+        scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
+
+
 def _park(q: np.ndarray, start: int) -> None:
     q[start : start + 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, PARK_Z]
 
@@ -186,6 +209,7 @@ def _set_layout(world: World, spec, layout: dict) -> None:
     world.layout = layout
     world.base_q = q
     world.state = {"q": q.copy()}
+    world.clearances = {}
 
 
 def close_world(request: dict) -> dict:
@@ -221,6 +245,7 @@ def set_state(request: dict) -> dict:
 
     world = _world(request["world"])
     plant, checker = world.plant, world.checker
+    world.clearances = {}
     # Undo the previous segment's filters and attachments.
     for a, b in world.filtered:
         checker.SetCollisionFilteredBetween(a, b, False)
@@ -376,100 +401,75 @@ def min_clearance(request: dict) -> dict:
 
 def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.ndarray, influence_m: float = 0.04) -> tuple:
     """Whether the piecewise-linear arm path through ``waypoints`` ``(M, 7)`` is collision-free, by
-    conservative advancement: at each evaluated configuration the robot clearance ``d`` (over every checked
-    pair, padding included) bounds how far any robot point may move before the next evaluation; the step
-    is ``max(d, max_step_m)`` of swept distance, where a joint step ``dq`` sweeps at most
-    ``sum(radii * |dq|)`` metres. So no point moves more than ``max_step_m`` through unseen space, as with
-    dense checking, but free space is crossed in far fewer evaluations. Runs of short legs (sweeping at
-    most ``DENSE_PER_CLEARANCE * max_step_m`` each, as along Cartesian interaction paths) are checked
-    densely instead, in one batch: there plain checks are cheaper than clearance queries, with the same
-    ``max_step_m`` guarantee.
+    conservative advancement. At an evaluated configuration the robot clearance ``d`` (over every checked
+    pair, padding included, capped at ``influence_m``) bounds how far any robot point may move without a
+    collision; a joint step ``dq`` moves a robot point at most ``sum(radii * |dq|)`` metres (the sweep).
 
-    Returns ``(free, evaluations, index of the first colliding configuration's edge or -1, q or None)``."""
+    The waypoints are evaluated first (the last one first: a blocked path usually ends in the obstacle),
+    then each leg from both ends alternately, advancing by ``max(d, max_step_m)`` of sweep from the
+    nearest evaluated configuration on that side, until the two evaluated configurations ``s0 < s1``
+    facing each other satisfy ``s1 - s0 < d0 + d1`` (their clearance balls cover the gap) or
+    ``s1 - s0 <= max_step_m`` (a dense step). So no robot point moves more than ``max_step_m`` between
+    evaluated configurations unless the clearance proves the motion free, as with dense checking, but free
+    space is crossed in far fewer evaluations and a collision at either end is found at once.
+    Clearances are cached per world state (an RRT tree node is the end of many edges).
+
+    Returns ``(free, evaluations, index of the colliding edge or -1, the colliding configuration or None)``
+    where evaluations counts the clearance queries made (cached ones are free)."""
     world = _world(wid)
     pts = np.asarray(waypoints, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 7 or pts.shape[0] < 1:
         raise ValueError(f"waypoints must have shape (M, 7), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("waypoints contain NaN or infinite values")
     radii = np.asarray(radii, dtype=np.float64)
     checker = world.checker
-    base = world.state.get("q", world.base_q)
-    full = base.copy()
+    full = world.state.get("q", world.base_q).copy()
+    arm_index = world.arm_index
+    cache = world.clearances
+    if len(cache) > CLEARANCE_CACHE_MAX:
+        cache.clear()
     evaluations = 0
 
-    def clearance(q_arm: np.ndarray) -> float:
-        full[world.arm_index] = q_arm
-        c = checker.CalcRobotClearance(full, influence_m)
-        return float(np.min(c.distances())) if c.size() else influence_m
-
-    def dense_first_collision(k0: int, k1: int):
-        """Checks legs ``k0 .. k1-1`` densely (at most ``max_step_m`` of robot motion apart) in one batch;
-        returns ``(evaluations, (leg, q) of the first colliding configuration or None)``."""
-        configs, legs = [], []
-        for k in range(k0, k1):
-            a, b = pts[k], pts[k + 1]
-            n = max(1, int(np.ceil(float(np.sum(radii * np.abs(b - a))) / max_step_m)))
-            for i in range(1, n + 1):
-                q = a + (b - a) * (i / n)
-                f = base.copy()
-                f[world.arm_index] = q
-                configs.append(f)
-                legs.append((k, q))
-        if not configs:
-            return 0, None
-        free = checker.CheckConfigsCollisionFree(configs, parallelize=False)
-        for ok, leg in zip(free, legs):
-            if not ok:
-                return len(configs), leg
-        return len(configs), None
-
-    # The start: one collision check.
-    first = base.copy()
-    first[world.arm_index] = pts[0]
-    evaluations += 1
-    if not checker.CheckConfigCollisionFree(first):
-        return False, evaluations, 0, pts[0].tolist()
-    d = None
-    k = 0
-    m = pts.shape[0] - 1
-    while k < m:
-        # Short legs (Cartesian interaction paths, 1 cm apart) are cheaper to check densely in one batch
-        # than by clearance queries (one clearance query costs about DENSE_PER_CLEARANCE checks).
-        k1 = k
-        while k1 < m and np.sum(radii * np.abs(pts[k1 + 1] - pts[k1])) <= DENSE_PER_CLEARANCE * max_step_m:
-            k1 += 1
-        if k1 > k:
-            n, hit = dense_first_collision(k, k1)
-            evaluations += n
-            if hit is not None:
-                return False, evaluations, hit[0], hit[1].tolist()
-            k, d = k1, None
-            continue
-        a, b = pts[k], pts[k + 1]
+    def clearance(q: np.ndarray) -> float:
+        nonlocal evaluations
+        key = (q.tobytes(), influence_m)
+        d = cache.get(key)
         if d is None:
-            d = clearance(a)
+            full[arm_index] = q
+            c = checker.CalcRobotClearance(full, influence_m)
+            d = float(np.min(c.distances())) if c.size() else influence_m
+            d = min(d, influence_m)
+            cache[key] = d
             evaluations += 1
-            if d <= 0.0:
-                return False, evaluations, k, a.tolist()
+        return d
+
+    m = pts.shape[0] - 1
+    ends = [0.0] * (m + 1)
+    for k in [m, *range(m)] if m > 0 else [0]:
+        d = clearance(pts[k])
+        if d <= 0.0:
+            return False, evaluations, max(k - 1, 0), pts[k].tolist()
+        ends[k] = d
+    for k in range(m):
+        a, b = pts[k], pts[k + 1]
         sweep = float(np.sum(radii * np.abs(b - a)))
-        s = 0.0
-        while True:
-            step = max(d, max_step_m)
-            if sweep <= 1e-12 or s + step >= sweep:
-                s = sweep
-                q = b
+        s0, s1, d0, d1 = 0.0, sweep, ends[k], ends[k + 1]
+        front = True
+        while s1 - s0 >= d0 + d1 and s1 - s0 > max_step_m:
+            if front:
+                s0 += max(d0, max_step_m)
+                q = a + (b - a) * (s0 / sweep)
+                d0 = d = clearance(q)
             else:
-                s += step
-                q = a + (b - a) * (s / sweep)
-            d = clearance(q)
-            evaluations += 1
+                s1 -= max(d1, max_step_m)
+                q = a + (b - a) * (s1 / sweep)
+                d1 = d = clearance(q)
             if d <= 0.0:
                 return False, evaluations, k, q.tolist()
-            if s >= sweep:
-                break
-        k += 1
+            front = not front
     return True, evaluations, -1, None
 
 
-#: Roughly how many plain collision checks one clearance query (influence 4 cm) costs, measured on the
-#: bundled scenes (a check 0.15-0.4 ms, a clearance query 0.3-0.7 ms).
-DENSE_PER_CLEARANCE = 2
+#: Cached clearances per world state at most (the cache is emptied beyond).
+CLEARANCE_CACHE_MAX = 200_000
