@@ -14,6 +14,10 @@
 //! and every edge (tree edges, the direct edge and shortcuts) must keep the constraint at each of its
 //! densely interpolated configurations ([`ConstrainedOracle::constraint_edge_ok`]) before it is checked
 //! for collisions.
+//!
+//! Seeded planning ([`plan_seeded`]): the goal tree starts as a given branch leading away from the goal
+//! (its edges checked as any other), so a goal at the end of a narrow passage (a pre-grasp under an
+//! overhang) is connected to from where the passage opens.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -365,7 +369,34 @@ pub fn plan<O: CollisionOracle>(
     rng: &mut ChaCha8Rng,
     params: &FreeSpaceParams,
 ) -> Result<FreePath, FreeSpaceError<O::Error>> {
-    search_path(start, goal, bounds, Unconstrained(oracle), rng, params)
+    search_path(start, goal, &[], bounds, Unconstrained(oracle), rng, params)
+}
+
+/// As [`plan`], with the goal tree grown first along `goal_branch`: configurations leading away from
+/// `goal` (each a short step from the previous one, the first from `goal`), such as the retreat behind a
+/// pre-grasp under an overhang. Its edges are checked as any tree edge, from the goal outwards, and the
+/// branch ends at the first blocked one (or one outside `bounds`); the search then connects to any of its
+/// nodes, so a goal at the end of a narrow passage is reached from where the passage opens.
+///
+/// Errors: as [`plan`].
+pub fn plan_seeded<O: CollisionOracle>(
+    start: &ArmQ,
+    goal: &ArmQ,
+    goal_branch: &[ArmQ],
+    bounds: &JointBox,
+    oracle: &mut O,
+    rng: &mut ChaCha8Rng,
+    params: &FreeSpaceParams,
+) -> Result<FreePath, FreeSpaceError<O::Error>> {
+    search_path(
+        start,
+        goal,
+        goal_branch,
+        bounds,
+        Unconstrained(oracle),
+        rng,
+        params,
+    )
 }
 
 /// As [`plan`], on the constraint manifold of `oracle`: `start` and `goal` must satisfy the constraint
@@ -381,12 +412,13 @@ pub fn plan_constrained<O: ConstrainedOracle>(
     rng: &mut ChaCha8Rng,
     params: &FreeSpaceParams,
 ) -> Result<FreePath, FreeSpaceError<O::Error>> {
-    search_path(start, goal, bounds, Constrained(oracle), rng, params)
+    search_path(start, goal, &[], bounds, Constrained(oracle), rng, params)
 }
 
 fn search_path<O: Space>(
     start: &ArmQ,
     goal: &ArmQ,
+    goal_branch: &[ArmQ],
     bounds: &JointBox,
     oracle: O,
     rng: &mut ChaCha8Rng,
@@ -422,6 +454,16 @@ fn search_path<O: Space>(
     }
     let mut a = Tree::new(*start);
     let mut b = Tree::new(*goal);
+    let mut tip = 0;
+    for q in goal_branch {
+        let Some(from) = b.nodes.get(tip).copied() else {
+            break;
+        };
+        if !bounds.contains(q) || !search.budget_left() || !search.edge_free(&from, q)? {
+            break;
+        }
+        tip = b.add(*q, tip);
+    }
     let mut a_is_start = true;
     for iteration in 1..=params.max_iterations {
         if !search.budget_left() {
@@ -711,6 +753,98 @@ mod tests {
         };
         let e = plan_constrained(&start, &goal, &bounds(), &mut oracle, &mut rng, &params);
         assert!(matches!(e, Err(FreeSpaceError::NoPath { .. })), "{e:?}");
+    }
+
+    /// A pocket around `GOAL`: the shell 0.3 < max_i |q_i - g_i| < 0.5 is blocked except a corridor
+    /// 0.06 wide along +q0; inside and outside the shell is free.
+    struct Pocket {
+        asked: usize,
+    }
+
+    const POCKET_GOAL: ArmQ = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+    impl CollisionOracle for Pocket {
+        type Error = String;
+        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+            self.asked += qs.len();
+            Ok(qs
+                .iter()
+                .map(|q| {
+                    let d: ArmQ = std::array::from_fn(|i| q[i] - POCKET_GOAL[i]);
+                    let far = d.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+                    let corridor = d[0] > 0.0 && d[1..].iter().all(|x| x.abs() < 0.06);
+                    !(0.3 < far && far < 0.5) || corridor
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn a_seeded_goal_tree_leads_out_of_a_narrow_passage() {
+        let start = [-1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        // Out of the pocket through the corridor, 0.1 rad apart.
+        let branch: Vec<ArmQ> = (1..=7)
+            .map(|k| {
+                let mut q = POCKET_GOAL;
+                q[0] += 0.1 * k as f64;
+                q
+            })
+            .collect();
+        let params = FreeSpaceParams {
+            max_iterations: 300,
+            ..FreeSpaceParams::default()
+        };
+        let mut oracle = Pocket { asked: 0 };
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let unseeded = plan(
+            &start,
+            &POCKET_GOAL,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &params,
+        );
+        assert!(
+            matches!(unseeded, Err(FreeSpaceError::NoPath { .. })),
+            "{unseeded:?}"
+        );
+        oracle.asked = 0;
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let p = plan_seeded(
+            &start,
+            &POCKET_GOAL,
+            &branch,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &params,
+        )
+        .unwrap();
+        assert_eq!(p.waypoints.first(), Some(&start));
+        assert_eq!(p.waypoints.last(), Some(&POCKET_GOAL));
+        assert_eq!(p.checks, oracle.asked);
+        for w in p.waypoints.windows(2) {
+            let pts = interpolate(&w[0], &w[1], 0.005);
+            assert!(
+                oracle.free(&pts).unwrap().iter().all(|f| *f),
+                "edge {w:?} is blocked"
+            );
+        }
+        // A branch is cut at its first blocked edge: the corridor after a step into the shell is unused.
+        let mut wrong = POCKET_GOAL;
+        wrong[1] = 0.4;
+        let cut_branch: Vec<ArmQ> = std::iter::once(wrong).chain(branch.clone()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let cut = plan_seeded(
+            &start,
+            &POCKET_GOAL,
+            &cut_branch,
+            &bounds(),
+            &mut oracle,
+            &mut rng,
+            &params,
+        );
+        assert!(matches!(cut, Err(FreeSpaceError::NoPath { .. })), "{cut:?}");
     }
 
     #[test]

@@ -15,9 +15,10 @@
 //! and sampling stay [`PLANNING_LIMIT_MARGIN_RAD`] within them) and are checked again on the timed
 //! trajectory.
 //!
-//! Within a transport: the local segments (pre-grasp IK, approach, lift) are planned before the transit
-//! to the pre-grasp, since they fail most often and cost least; the transit first tries one edge to a
-//! retreat behind the pre-grasp and the straight approach from it, then RRT-Connect; the pre-grasp backs
+//! Within a transport: every other segment (pre-grasp IK, approach, lift, transfer, place, release,
+//! withdrawal) is planned before the transit to the pre-grasp, since they fail more often and cost less
+//! than a search; the transit first tries one edge to a retreat behind the pre-grasp and the straight
+//! approach from it, then RRT-Connect with the goal tree grown along that retreat; the pre-grasp backs
 //! off less when the full retreat is out of reach; a side grasp under an overhang is slid out (back,
 //! sideways or diagonally) before it is lifted, and a lift counts only when it ends clear of the
 //! supports; the transfer tries the reference waypoints, then up-over-down routes at two heights, then
@@ -669,44 +670,57 @@ impl<B: TaskBackend> Planner<'_, B> {
         gripper: GripperCommand,
         rng: &mut ChaCha8Rng,
     ) -> Result<(), PlanFailure> {
-        self.transit_constrained(subtask, segment, kind, goal, gripper, None, rng)
+        self.transit_constrained(subtask, segment, kind, goal, &[], gripper, None, rng)
     }
 
     /// A transit to the pre-grasp `q_pre` (at `pregrasp`) through a retreat [`VIA_RETREAT_M`] further
-    /// back along the approach axis: a joint-space edge from the current configuration to the retreat's
-    /// configuration (solved by sequential IK backward from `q_pre`, so the last leg is a straight
-    /// approach), checked densely as every path. Pushes it and returns `true` when it is free; `false`
-    /// (nothing pushed) lets the caller plan with RRT-Connect. A pre-grasp under an overhang is
-    /// usually reached this way without a search.
+    /// back along the approach axis. First a joint-space edge from the current configuration to the
+    /// retreat's configuration (solved by sequential IK backward from `q_pre`, so the last leg is a
+    /// straight approach), checked as every path; when it is blocked, RRT-Connect with the goal tree
+    /// grown from `q_pre` along the retreat first ([`freespace::plan_seeded`]), so the search connects
+    /// where the retreat leaves an overhang rather than exploring the narrow space under it. Pushes the
+    /// transit.
     fn transit_via_retreat(
         &mut self,
         sub: &str,
         pregrasp: &Isometry3<f64>,
         q_pre: &ArmQ,
         gripper: GripperCommand,
-    ) -> Result<bool, PlanFailure> {
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(), PlanFailure> {
         let retreat = backed_off(pregrasp, VIA_RETREAT_M);
         let (step_m, step_rad) = (
             self.options.cartesian_step_m * 2.0,
             self.options.cartesian_step_rad,
         );
         let line = cartesian_line(pregrasp, &retreat, step_m, step_rad);
-        let back = match self.chain(sub, "transit", &line, q_pre)? {
-            Ok(qs) => qs,
-            Err(_) => return Ok(false),
-        };
-        let mut path = vec![self.q];
-        path.extend(back.into_iter().rev());
-        path.push(*q_pre);
-        if !self.path_free(sub, "transit", &path, None)? {
-            return Ok(false);
+        let back = self
+            .chain(sub, "transit", &line, q_pre)?
+            .unwrap_or_default();
+        if !back.is_empty() {
+            let mut path = vec![self.q];
+            path.extend(back.iter().rev().copied());
+            path.push(*q_pre);
+            if self.path_free(sub, "transit", &path, None)? {
+                self.push(sub, SegmentKind::Transit, path, gripper, None);
+                return Ok(());
+            }
         }
-        self.push(sub, SegmentKind::Transit, path, gripper, None);
-        Ok(true)
+        self.transit_constrained(
+            sub,
+            "transit",
+            SegmentKind::Transit,
+            q_pre,
+            &back,
+            gripper,
+            None,
+            rng,
+        )
     }
 
     /// [`Planner::transit`], keeping a carried object upright when `upright` is
-    /// `(tcp_from_object, tolerance_rad)` ([`freespace::plan_constrained`]).
+    /// `(tcp_from_object, tolerance_rad)` ([`freespace::plan_constrained`]), or with the goal tree grown
+    /// along `goal_branch` first when unconstrained ([`freespace::plan_seeded`]).
     #[allow(clippy::too_many_arguments)]
     fn transit_constrained(
         &mut self,
@@ -714,6 +728,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         segment: &'static str,
         kind: SegmentKind,
         goal: &ArmQ,
+        goal_branch: &[ArmQ],
         gripper: GripperCommand,
         upright: Option<(Isometry3<f64>, f64)>,
         rng: &mut ChaCha8Rng,
@@ -736,7 +751,15 @@ impl<B: TaskBackend> Planner<'_, B> {
         let result = if upright.is_some() {
             freespace::plan_constrained(&start, goal, &bounds, &mut oracle, rng, &params)
         } else {
-            freespace::plan(&start, goal, &bounds, &mut oracle, rng, &params)
+            freespace::plan_seeded(
+                &start,
+                goal,
+                goal_branch,
+                &bounds,
+                &mut oracle,
+                rng,
+                &params,
+            )
         };
         let (checks, coll, kin) = (oracle.checks, oracle.collision_s, oracle.kinematics_s);
         self.checks += checks;
@@ -1012,8 +1035,9 @@ impl<B: TaskBackend> Planner<'_, B> {
             }
         }
         let q_pre = q_pre?;
-        // The local interaction segments (approach, close, lift) are planned from the pre-grasp first:
-        // they fail most often and cost little; the transit to the pre-grasp is inserted before them after.
+        // The rest of the transport (approach, close, lift, transfer, place, release, withdraw) is planned
+        // from the pre-grasp first: it fails more often and costs less than a search; the transit to the
+        // pre-grasp is planned last and inserted before it.
         let (start_q, transit_at) = (self.q, self.segments.len());
         self.q = q_pre;
         // Approach: the fingers may touch the object.
@@ -1030,25 +1054,14 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.state.touching = step.support.clone();
         self.set_state(sub, "lift")?;
         let lift = self.lift(sub, &grasp, step.lift_m, closed)?;
-        // Now the transit from the start to the pre-grasp, under the transit state.
-        let (lift_q, lift_state) = (self.q, self.state.clone());
-        self.state = WorldState {
+        // The transit from the start to the pre-grasp is planned last, under the state before the pick.
+        let transit_state = WorldState {
             fingers_m: FINGERS_OPEN_M,
             attached: None,
             allowed: vec![],
             touching: vec![],
-            ..lift_state.clone()
+            ..self.state.clone()
         };
-        self.set_state(sub, "transit")?;
-        self.q = start_q;
-        if !self.transit_via_retreat(sub, &pregrasp, &q_pre, open)? {
-            self.transit(sub, "transit", SegmentKind::Transit, &q_pre, open, rng)?;
-        }
-        if let Some(seg) = self.segments.pop() {
-            self.segments.insert(transit_at, seg);
-        }
-        self.q = lift_q;
-        self.state = lift_state;
         // Transfer without supports touching.
         self.state.touching = vec![];
         self.set_state(sub, "transfer")?;
@@ -1139,6 +1152,7 @@ impl<B: TaskBackend> Planner<'_, B> {
                     "transfer",
                     SegmentKind::Transfer,
                     &q_goal,
+                    &[],
                     closed,
                     upright,
                     rng,
@@ -1201,6 +1215,17 @@ impl<B: TaskBackend> Planner<'_, B> {
         };
         self.push(sub, SegmentKind::Withdraw, path, open, None);
         self.state.allowed = vec![];
+        // Now the transit from the start to the pre-grasp, inserted before the approach.
+        let (end_q, end_state) = (self.q, std::mem::replace(&mut self.state, transit_state));
+        self.set_state(sub, "transit")?;
+        self.q = start_q;
+        let transit = self.transit_via_retreat(sub, &pregrasp, &q_pre, GripperCommand::Open, rng);
+        self.q = end_q;
+        self.state = end_state;
+        transit?;
+        if let Some(seg) = self.segments.pop() {
+            self.segments.insert(transit_at, seg);
+        }
         Ok(())
     }
 
