@@ -406,13 +406,15 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
     collision; a joint step ``dq`` moves a robot point at most ``sum(radii * |dq|)`` metres (the sweep).
 
     The waypoints are evaluated first (the last one first: a blocked path usually ends in the obstacle),
-    then each leg from both ends alternately, advancing by ``max(d, max_step_m)`` of sweep from the
-    nearest evaluated configuration on that side, until the two evaluated configurations ``s0 < s1``
-    facing each other satisfy ``s1 - s0 < d0 + d1`` (their clearance balls cover the gap) or
-    ``s1 - s0 <= max_step_m`` (a dense step). So no robot point moves more than ``max_step_m`` between
-    evaluated configurations unless the clearance proves the motion free, as with dense checking, but free
-    space is crossed in far fewer evaluations and a collision at either end is found at once.
-    Clearances are cached per world state (an RRT tree node is the end of many edges).
+    then each leg's gaps: a gap between evaluated configurations ``s0 < s1`` (positions in sweep along
+    the leg, clearances ``d0``, ``d1``) is closed when ``s1 - s0 < d0 + d1`` (their clearance balls cover
+    it) or ``s1 - s0 <= max_step_m`` (a dense step); otherwise it is split at the middle of the part the
+    balls leave uncovered, or, next to a configuration closer than ``max_step_m`` to an obstacle, one
+    dense step from it. So no robot point moves more than ``max_step_m`` between evaluated
+    configurations unless the clearance proves the motion free, as with dense checking, but free space is
+    crossed in far fewer evaluations, and a collision at an end or in the middle of a leg (where a
+    shortcut cuts a corner) is found first. Clearances are cached per world state (an RRT tree node is
+    the end of many edges).
 
     Returns ``(free, evaluations, index of the colliding edge or -1, the colliding configuration or None)``
     where evaluations counts the clearance queries made (cached ones are free)."""
@@ -422,6 +424,8 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
         raise ValueError(f"waypoints must have shape (M, 7), got {pts.shape}")
     if not np.all(np.isfinite(pts)):
         raise ValueError("waypoints contain NaN or infinite values")
+    if not max_step_m > 0.0:
+        raise ValueError(f"max_step_m must be positive, got {max_step_m}")
     radii = np.asarray(radii, dtype=np.float64)
     checker = world.checker
     full = world.state.get("q", world.base_q).copy()
@@ -451,23 +455,27 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
         if d <= 0.0:
             return False, evaluations, max(k - 1, 0), pts[k].tolist()
         ends[k] = d
+    dense = max_step_m + 1e-12
     for k in range(m):
         a, b = pts[k], pts[k + 1]
         sweep = float(np.sum(radii * np.abs(b - a)))
-        s0, s1, d0, d1 = 0.0, sweep, ends[k], ends[k + 1]
-        front = True
-        while s1 - s0 >= d0 + d1 and s1 - s0 > max_step_m:
-            if front:
-                s0 += max(d0, max_step_m)
-                q = a + (b - a) * (s0 / sweep)
-                d0 = d = clearance(q)
+        gaps = [(0.0, ends[k], sweep, ends[k + 1])]
+        while gaps:
+            s0, d0, s1, d1 = gaps.pop()
+            if s1 - s0 < d0 + d1 or s1 - s0 <= dense:
+                continue
+            if d0 >= max_step_m and d1 >= max_step_m:
+                s = 0.5 * (s0 + d0 + s1 - d1)
+            elif d0 <= d1:
+                s = s0 + max_step_m
             else:
-                s1 -= max(d1, max_step_m)
-                q = a + (b - a) * (s1 / sweep)
-                d1 = d = clearance(q)
+                s = s1 - max_step_m
+            q = a + (b - a) * (s / sweep)
+            d = clearance(q)
             if d <= 0.0:
                 return False, evaluations, k, q.tolist()
-            front = not front
+            gaps.append((s, d, s1, d1))
+            gaps.append((s0, d0, s, d))
     return True, evaluations, -1, None
 
 

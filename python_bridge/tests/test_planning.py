@@ -89,8 +89,8 @@ def test_free_edges_keep_the_dense_step_between_evaluated_configurations(world):
     w = planning._world(world)
     checker = w.checker
     rng = np.random.default_rng(0)
-    # Short edges from configurations within 1 cm of an obstacle, where dense steps are needed.
-    a = tight_configurations(world, rng, 60)
+    # Short edges from configurations within 3 mm of an obstacle, where dense steps are needed.
+    a = tight_configurations(world, rng, 60, within=0.003)
     b = np.clip(a + rng.uniform(-0.06, 0.06, size=a.shape), LOWER, UPPER)
     checked, dense = 0, 0
     try:
