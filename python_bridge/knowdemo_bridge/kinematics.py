@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .robot import panda
@@ -43,6 +45,14 @@ def jacobian(frame: str, q: np.ndarray) -> np.ndarray:
 #: How far (rad) IK solutions stay inside the arm's position limits.
 LIMIT_MARGIN_RAD = 0.01
 
+#: A solve stops as unsolved once, after ``STALL_AFTER`` iterations, its error is above ``STALL_RATIO``
+#: times the error ``STALL_WINDOW`` iterations earlier: a target held off by a joint limit plateaus while
+#: the full budget ran (200 iterations, most of the IK time in planning: on Cup-to-Cabinet 42% fewer
+#: iterations, 6 of 3944 solves that converged lost, all after a plateau).
+STALL_AFTER = 10
+STALL_WINDOW = 5
+STALL_RATIO = 0.95
+
 
 def ik(
     frame: str,
@@ -54,7 +64,8 @@ def ik(
     limit_margin: float = LIMIT_MARGIN_RAD,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Damped-least-squares 6-D pose IK of the arm joints within joint limits (kept ``limit_margin`` rad
-    inside them, so that a trajectory timed through the solutions does not overshoot a limit).
+    inside them, so that a trajectory timed through the solutions does not overshoot a limit). A solve
+    whose error stalls (see ``STALL_RATIO``) stops early, unsolved.
 
     ``targets``: ``(N, 4, 4)`` world-from-frame poses; ``seeds``: ``(N, 7)`` or ``(N, 9)``. Returns
     ``(q (N, 9), solved (N,) bool, error (N,))`` where error is the norm of the 6-D log error (metres and
@@ -77,26 +88,34 @@ def ik(
     qs = np.empty_like(seeds)
     solved = np.zeros(targets.shape[0], dtype=bool)
     errors = np.empty(targets.shape[0])
-    eye6 = np.eye(6)
+    damped = damping * np.eye(6)
+    local = pin.ReferenceFrame.LOCAL
+    jacobians, placement, frame_jacobian = pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian
+    log6, jlog6, solve = pin.log6, pin.Jlog6, np.linalg.solve
+    history = []
     for n in range(targets.shape[0]):
         target = pin.SE3(targets[n][:3, :3], targets[n][:3, 3])
-        q = np.clip(seeds[n].copy(), lower, upper)
+        q = np.minimum(np.maximum(seeds[n], lower), upper)
         err_norm = np.inf
-        for _ in range(max_iters):
-            pin.framesForwardKinematics(model, data, q)
-            current_from_target = data.oMf[fid].actInv(target)
-            err = pin.log6(current_from_target).vector
-            err_norm = float(np.linalg.norm(err))
+        history.clear()
+        for it in range(max_iters):
+            # The joint Jacobians' pass computes the joint placements too (as forwardKinematics does).
+            jacobians(model, data, q)
+            current_from_target = placement(model, data, fid).actInv(target)
+            err = log6(current_from_target).vector
+            err_norm = math.sqrt(err.dot(err))
             if err_norm < tol:
                 solved[n] = True
                 break
-            pin.computeJointJacobians(model, data, q)
-            J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)[:, :7]
-            J = -pin.Jlog6(current_from_target.inverse()) @ J
-            dq = -J.T @ np.linalg.solve(J @ J.T + damping * eye6, err)
-            step = np.zeros(robot.nq)
-            step[:7] = dq
-            q = np.clip(pin.integrate(model, q, step), lower, upper)
+            if it >= STALL_AFTER and err_norm > STALL_RATIO * history[it - STALL_WINDOW]:
+                break
+            history.append(err_norm)
+            J = -jlog6(current_from_target.inverse()) @ frame_jacobian(model, data, fid, local)[:, :7]
+            dq = -J.T @ solve(J @ J.T + damped, err)
+            # The arm joints are revolute: integration is addition.
+            q = q.copy()
+            q[:7] += dq
+            q = np.minimum(np.maximum(q, lower), upper)
         qs[n] = q
         errors[n] = err_norm
     return qs, solved, errors
