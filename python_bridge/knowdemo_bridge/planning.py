@@ -57,6 +57,10 @@ class World:
     #: state (emptied by every state change): RRT tree nodes and path waypoints are the ends of many
     #: checked edges.
     clearances: dict = field(default_factory=dict)
+    #: Spheres enclosing each moving robot body's collision geometry (see :class:`SweepModel`).
+    sweep: "SweepModel | None" = None
+    #: Spheres enclosing the carried object, in the hand frame: ``(centres (k, 3), radii (k,))``.
+    attached_spheres: tuple | None = None
 
 
 _WORLDS: dict[int, World] = {}
@@ -160,6 +164,7 @@ def _build_world(spec, edge_step: float, exclude_environment: bool = True) -> in
         checker.model(), plant, checker, robot, instances, roots, {}, np.zeros(plant.num_positions()),
         arm_index, finger_index, joint_index, free_index,
     )
+    world.sweep = SweepModel.of_robot(plant, checker.model().scene_graph().model_inspector(), robot)
     wid = _NEXT_ID[0]
     _NEXT_ID[0] += 1
     _WORLDS[wid] = world
@@ -262,6 +267,7 @@ def set_state(request: dict) -> dict:
         checker.RemoveAllAddedCollisionShapes()
         world.attached_ids = []
         world.attached_key = None
+        world.attached_spheres = None
     q = world.base_q.copy()
     for name, value in request.get("joints", {}).items():
         if name not in world.joint_index:
@@ -289,6 +295,7 @@ def set_state(request: dict) -> dict:
             for gid in plant.GetCollisionGeometriesForBody(body):
                 pieces.append((inspector.GetShape(gid), X_OB @ inspector.GetPoseInFrame(gid)))
         hull = _hull_of(pieces)
+        world.attached_spheres = _enclosing_spheres(_shape_points(pieces, X_HO))
         if hull is not None:
             # One convex hull instead of the object's pieces: it encloses them (conservative: a carried
             # object only grows) and costs one shape per query instead of one per piece.
@@ -314,6 +321,138 @@ def set_state(request: dict) -> dict:
             world.padded.append((hand_body, body))
     world.state = {"q": q}
     return {"positions": int(q.shape[0]), "attached": world.attached_ids, "allowed": len(world.filtered)}
+
+
+def _shape_points(pieces, X=None) -> np.ndarray:
+    """Points ``(n, 3)`` whose convex hull encloses every shape of ``[(shape, X_OG)]``, in frame O (or in
+    the frame ``X`` maps O into): hull vertices of meshes and convexes, box corners, a sphere's bounding
+    cube, a cylinder's or capsule's bounding box."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
+
+    cube = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    out = []
+    for shape, X_OG in pieces:
+        if isinstance(shape, (Convex, Mesh)):
+            h = shape.GetConvexHull()
+            local = np.array([h.vertex(i) for i in range(h.num_vertices())])
+        elif isinstance(shape, Box):
+            local = cube * (np.array([shape.width(), shape.depth(), shape.height()]) / 2.0)
+        elif isinstance(shape, Sphere):
+            local = cube * shape.radius()
+        elif isinstance(shape, Cylinder):
+            local = cube * np.array([shape.radius(), shape.radius(), shape.length() / 2.0])
+        elif isinstance(shape, Capsule):
+            r = shape.radius()
+            local = cube * np.array([r, r, shape.length() / 2.0 + r])
+        else:
+            raise ValueError(f"no enclosing points for a {type(shape).__name__} shape")
+        X_G = X_OG if X is None else X @ X_OG
+        out.append(local @ X_G.rotation().matrix().T + X_G.translation())
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+#: Spheres per body (or carried object) enclosing its collision geometry for the sweep bounds.
+SPHERES_PER_BODY = 6
+
+
+def _enclosing_spheres(points: np.ndarray, count: int = SPHERES_PER_BODY) -> tuple:
+    """``(centres (k, 3), radii (k,))``: ``points`` split into ``count`` slabs along their principal
+    axis, one sphere around each (centre the slab's centroid, radius its farthest point, plus 1 µm). Every
+    point lies in a sphere, so a convex function's maximum over the points' hull (a distance from an
+    axis) is at most its maximum over the spheres."""
+    if points.shape[0] == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    centred = points - points.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    order = np.argsort(centred @ vt[0])
+    centres, radii = [], []
+    for chunk in np.array_split(order, min(count, points.shape[0])):
+        p = points[chunk]
+        c = p.mean(axis=0)
+        centres.append(c)
+        radii.append(float(np.max(np.linalg.norm(p - c, axis=1))) + 1e-6)
+    return np.asarray(centres), np.asarray(radii)
+
+
+@dataclass
+class SweepModel:
+    """How far a joint motion can move the robot at a configuration: spheres enclosing each moving body's
+    collision geometry, expressed in the frame of the Pinocchio joint that carries the body (the arm
+    joints 1-7, the hand on joint 7, each finger on its own joint), and the last arm joint each body
+    follows. :meth:`axis_radii` gives, per arm joint, the largest distance of the bodies after it (and a
+    carried object) from its axis."""
+
+    joint_ids: np.ndarray  # (n,) per sphere, the Pinocchio joint carrying it
+    centres: np.ndarray  # (n, 3), each in that joint's frame
+    radii: np.ndarray  # (n,)
+    joint_of: np.ndarray  # (n,) the index (0-6) of the last arm joint each sphere follows
+    hand_in_joint7: np.ndarray  # (4, 4) panda_hand's frame in joint 7's
+
+    @staticmethod
+    def of_robot(plant, inspector, instance) -> "SweepModel":
+        from .robot import panda
+
+        robot = panda()
+        model = robot.model
+        for i in range(1, 8):
+            if model.names[i] != f"panda_joint{i}":
+                raise ValueError(f"Pinocchio's joint {i} is {model.names[i]!r}, not panda_joint{i}")
+        joint_ids, centres, radii, joint_of = [], [], [], []
+        for k, name in enumerate([f"panda_link{i}" for i in range(1, 8)] + GRIPPER_BODIES):
+            body = plant.GetBodyByName(name, instance)
+            pieces = [(inspector.GetShape(g), inspector.GetPoseInFrame(g)) for g in plant.GetCollisionGeometriesForBody(body)]
+            frame = model.frames[robot.frame_id(name)]
+            X = frame.placement.homogeneous  # the link's frame in its joint's
+            c, r = _enclosing_spheres(_shape_points(pieces))
+            centres.append(c @ X[:3, :3].T + X[:3, 3])
+            radii.append(r)
+            joint_ids += [frame.parentJoint] * len(r)
+            joint_of += [min(k, 6)] * len(r)
+        hand = model.frames[robot.frame_id("panda_hand")]
+        if hand.parentJoint != 7:
+            raise ValueError("panda_hand is not carried by panda_joint7 in the Pinocchio model")
+        return SweepModel(
+            np.asarray(joint_ids), np.concatenate(centres), np.concatenate(radii), np.asarray(joint_of),
+            hand.placement.homogeneous,
+        )
+
+    def axis_radii(self, q_arm: np.ndarray, fingers: float, attached: tuple | None) -> np.ndarray:
+        """``(N, 7)`` for arm configurations ``(N, 7)``: per arm joint, an upper bound (m) on the distance
+        from its axis of any point of the bodies after it, the carried object included (``attached``:
+        spheres in the hand frame)."""
+        import pinocchio as pin
+
+        from .robot import panda
+
+        robot = panda()
+        model, data = robot.model, robot.data
+        q_arm = np.atleast_2d(np.asarray(q_arm, dtype=np.float64))
+        n = q_arm.shape[0]
+        q = np.empty(robot.nq)
+        q[7:] = fingers
+        joints = np.empty((n, model.njoints, 4, 4))
+        for c in range(n):
+            q[:7] = q_arm[c]
+            pin.forwardKinematics(model, data, q)
+            for j in range(1, model.njoints):
+                joints[c, j] = data.oMi[j].homogeneous
+        rot, trans = joints[:, :, :3, :3], joints[:, :, :3, 3]
+        ids = self.joint_ids
+        centres = np.einsum("cnij,nj->cni", rot[:, ids], self.centres) + trans[:, ids]
+        radii, joint_of = self.radii, self.joint_of
+        if attached is not None and attached[1].size:
+            local = attached[0] @ self.hand_in_joint7[:3, :3].T + self.hand_in_joint7[:3, 3]
+            carried = np.einsum("cij,nj->cni", rot[:, 7], local) + trans[:, 7][:, None, :]
+            centres = np.concatenate([centres, carried], axis=1)
+            radii = np.concatenate([radii, attached[1]])
+            joint_of = np.concatenate([joint_of, np.full(attached[1].size, 6)])
+        origins = trans[:, 1:8]  # (N, 7, 3): Pinocchio's joint i is panda_joint{i}
+        axes = rot[:, 1:8, :, 2]  # each rotates about its z
+        d = centres[:, None, :, :] - origins[:, :, None, :]  # (N, 7, spheres, 3)
+        along = np.einsum("cjnk,cjk->cjn", d, axes)
+        dist = np.sqrt(np.maximum(np.einsum("cjnk,cjnk->cjn", d, d) - along * along, 0.0)) + radii
+        distal = joint_of[None, :] >= np.arange(7)[:, None]
+        return np.max(np.where(distal[None], dist, 0.0), axis=2)
 
 
 def _hull_of(pieces):
@@ -403,18 +542,20 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
     """Whether the piecewise-linear arm path through ``waypoints`` ``(M, 7)`` is collision-free, by
     conservative advancement. At an evaluated configuration the robot clearance ``d`` (over every checked
     pair, padding included, capped at ``influence_m``) bounds how far any robot point may move without a
-    collision; a joint step ``dq`` moves a robot point at most ``sum(radii * |dq|)`` metres (the sweep).
+    collision. How far a joint motion moves a robot point is bounded per evaluated configuration
+    (:func:`sweep_bound`): the bodies' distances from each joint axis there (:meth:`SweepModel.axis_radii`),
+    grown by what the later joints can change them along the step, never more than the global bound
+    ``sum(radii * |dq|)`` (``radii``: any robot point's largest distance from each axis).
 
     The waypoints are evaluated first (the last one first: a blocked path usually ends in the obstacle),
-    then each leg's gaps: a gap between evaluated configurations ``s0 < s1`` (positions in sweep along
-    the leg, clearances ``d0``, ``d1``) is closed when ``s1 - s0 < d0 + d1`` (their clearance balls cover
-    it) or ``s1 - s0 <= max_step_m`` (a dense step); otherwise it is split at the middle of the part the
-    balls leave uncovered, or, next to a configuration closer than ``max_step_m`` to an obstacle, one
-    dense step from it. So no robot point moves more than ``max_step_m`` between evaluated
-    configurations unless the clearance proves the motion free, as with dense checking, but free space is
-    crossed in far fewer evaluations, and a collision at an end or in the middle of a leg (where a
-    shortcut cuts a corner) is found first. Clearances are cached per world state (an RRT tree node is
-    the end of many edges).
+    then each leg's gaps: a gap between two evaluated configurations is closed when their clearance balls
+    cover it or when one of them bounds the motion across it by ``max_step_m`` (a dense step); otherwise it
+    is split at the middle of the part the balls leave uncovered, or, next to a configuration closer than
+    ``max_step_m`` to an obstacle, one dense step from it. So no robot point moves more than ``max_step_m``
+    between evaluated configurations unless the clearance proves the motion free, as with dense checking,
+    but free space is crossed in far fewer evaluations, and a collision at an end or in the middle of a leg
+    (where a shortcut cuts a corner) is found first. Clearances are cached per world state (an RRT tree
+    node is the end of many edges).
 
     Returns ``(free, evaluations, index of the colliding edge or -1, the colliding configuration or None)``
     where evaluations counts the clearance queries made (cached ones are free)."""
@@ -430,6 +571,7 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
     checker = world.checker
     full = world.state.get("q", world.base_q).copy()
     arm_index = world.arm_index
+    fingers = float(full[world.finger_index[0]])
     cache = world.clearances
     if len(cache) > CLEARANCE_CACHE_MAX:
         cache.clear()
@@ -442,41 +584,90 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
         if d is None:
             full[arm_index] = q
             c = checker.CalcRobotClearance(full, influence_m)
-            d = float(np.min(c.distances())) if c.size() else influence_m
-            d = min(d, influence_m)
-            cache[key] = d
+            d = cache[key] = min(float(np.min(c.distances())) if c.size() else influence_m, influence_m)
             evaluations += 1
         return d
 
     m = pts.shape[0] - 1
     ends = [0.0] * (m + 1)
     for k in [m, *range(m)] if m > 0 else [0]:
-        d = clearance(pts[k])
-        if d <= 0.0:
+        ends[k] = clearance(pts[k])
+        if ends[k] <= 0.0:
             return False, evaluations, max(k - 1, 0), pts[k].tolist()
-        ends[k] = d
-    dense = max_step_m + 1e-12
+    # Axis radii at the waypoints (one batch; cached per state with the clearances); along a leg, bounded
+    # from its nearer end.
+    keys = [("radii", p.tobytes()) for p in pts]
+    missing = [k for k, key in enumerate(keys) if key not in cache]
+    if missing:
+        for k, r in zip(missing, world.sweep.axis_radii(pts[missing], fingers, world.attached_spheres)):
+            cache[keys[k]] = r
     for k in range(m):
         a, b = pts[k], pts[k + 1]
-        sweep = float(np.sum(radii * np.abs(b - a)))
-        gaps = [(0.0, ends[k], sweep, ends[k + 1])]
+        bound = SweepBound(np.abs(b - a), radii, cache[keys[k]], cache[keys[k + 1]])
+        if bound.total <= 0.0:
+            continue
+        gaps = [(0.0, ends[k], bound.linear(0.0), 1.0, ends[k + 1], bound.linear(1.0))]
         while gaps:
-            s0, d0, s1, d1 = gaps.pop()
-            if s1 - s0 < d0 + d1 or s1 - s0 <= dense:
+            t0, d0, a0, t1, d1, a1 = gaps.pop()
+            h = t1 - t0
+            reach0, reach1 = bound.reach(a0, d0), bound.reach(a1, d1)
+            if h < reach0 + reach1 or min(bound.sweep(a0, h), bound.sweep(a1, h)) <= max_step_m + 1e-12:
                 continue
             if d0 >= max_step_m and d1 >= max_step_m:
-                s = 0.5 * (s0 + d0 + s1 - d1)
+                t = 0.5 * (t0 + reach0 + t1 - reach1)
             elif d0 <= d1:
-                s = s0 + max_step_m
+                t = t0 + bound.reach(a0, max_step_m)
             else:
-                s = s1 - max_step_m
-            q = a + (b - a) * (s / sweep)
+                t = t1 - bound.reach(a1, max_step_m)
+            q = a + (b - a) * t
             d = clearance(q)
             if d <= 0.0:
                 return False, evaluations, k, q.tolist()
-            gaps.append((s, d, s1, d1))
-            gaps.append((s0, d0, s, d))
+            at = bound.linear(t)
+            gaps.append((t, d, at, t1, d1, a1))
+            gaps.append((t0, d0, a0, t, d, at))
     return True, evaluations, -1, None
+
+
+class SweepBound:
+    """Bounds on how far a robot point moves along a leg ``q(t) = a + t (b - a)``, ``t`` in [0, 1], with
+    ``delta = |b - a|``, given the axis radii ``r_a``, ``r_b`` at its ends (:meth:`SweepModel.axis_radii`).
+
+    Where the bodies after joint ``i`` lie within ``r_i`` of its axis, a parameter step ``h`` moves any
+    point at most ``A h + B h^2 / 2``, ``A = sum_i delta_i r_i``, ``B = sum_i delta_i c_i`` with
+    ``c_i = sum_{j > i} R_j delta_j``: a point's speed is at most ``sum_i delta_i`` times its distance from
+    axis ``i``, and only the later joints change that distance, by at most ``R_j delta_j`` each per unit of
+    ``t`` (``R``: the global radii, any robot point's largest distance from each axis). So inside the leg
+    ``r_i(t) <= min(r_a,i + c_i t, r_b,i + c_i (1 - t), R_i)``. Never more than the global ``total h``,
+    ``total = sum_i R_i delta_i``."""
+
+    def __init__(self, delta: np.ndarray, global_radii: np.ndarray, r_a: np.ndarray, r_b: np.ndarray):
+        self.delta = delta
+        self.global_radii = global_radii
+        self.later = np.concatenate([np.cumsum((global_radii * delta)[::-1])[::-1][1:], [0.0]])
+        self.total = float(np.sum(global_radii * delta))
+        self.b = float(np.sum(delta * self.later))
+        self.r_a, self.r_b = r_a, r_b
+
+    def linear(self, t: float) -> float:
+        """``A`` at parameter ``t``."""
+        r = np.minimum(np.minimum(self.r_a + self.later * t, self.r_b + self.later * (1.0 - t)), self.global_radii)
+        return float(np.dot(self.delta, r))
+
+    def sweep(self, a: float, h: float) -> float:
+        """The largest displacement (m) over a parameter step ``h`` from a configuration with ``A = a``."""
+        return min(a * h + 0.5 * self.b * h * h, self.total * h)
+
+    def reach(self, a: float, distance: float) -> float:
+        """The largest parameter step from a configuration with ``A = a`` that moves no point more than
+        ``distance`` (m)."""
+        if distance <= 0.0:
+            return 0.0
+        linear = distance / self.total
+        if self.b <= 0.0:
+            return max(linear, distance / a) if a > 0.0 else np.inf
+        quadratic = 2.0 * distance / (a + np.sqrt(a * a + 2.0 * self.b * distance))
+        return max(linear, quadratic)
 
 
 #: Cached clearances per world state at most (the cache is emptied beyond).

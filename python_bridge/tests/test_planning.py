@@ -82,12 +82,160 @@ def dense_first_collision(wid, a, b, step):
     return None if hit.size == 0 else qs[hit[0]]
 
 
+class ExactRadii:
+    """Per arm joint, the largest distance from its axis of the collision-geometry vertices of the bodies
+    after it (and of a carried object), from Drake's own poses: independent of SweepModel's spheres and
+    Pinocchio."""
+
+    BODIES = [f"panda_link{i}" for i in range(1, 8)] + ["panda_hand", "panda_leftfinger", "panda_rightfinger"]
+
+    def __init__(self, wid, attached_points=None):
+        from pydrake.geometry import Box, Convex, Mesh
+
+        w = planning._world(wid)
+        self.w, self.plant = w, w.plant
+        self.ctx = self.plant.CreateDefaultContext()
+        inspector = w.checker.model().scene_graph().model_inspector()
+        self.points = {}
+        for name in self.BODIES:
+            body = self.plant.GetBodyByName(name, w.robot)
+            pts = []
+            for g in self.plant.GetCollisionGeometriesForBody(body):
+                shape, X = inspector.GetShape(g), inspector.GetPoseInFrame(g)
+                if isinstance(shape, (Convex, Mesh)):
+                    h = shape.GetConvexHull()
+                    v = np.array([h.vertex(i) for i in range(h.num_vertices())])
+                else:
+                    assert isinstance(shape, Box)
+                    half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+                    v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+                pts.append(v @ X.rotation().matrix().T + X.translation())
+            self.points[name] = np.concatenate(pts)
+        if attached_points is not None:
+            self.points["panda_hand"] = np.concatenate([self.points["panda_hand"], attached_points])
+        self.joints = [self.plant.GetJointByName(f"panda_joint{i}", w.robot) for i in range(1, 8)]
+
+    def __call__(self, q):
+        full = planning._full(self.w, np.asarray([q]))[0]
+        self.plant.SetPositions(self.ctx, full)
+        world = {}
+        for name, p in self.points.items():
+            X = self.plant.EvalBodyPoseInWorld(self.ctx, self.plant.GetBodyByName(name, self.w.robot))
+            world[name] = p @ X.rotation().matrix().T + X.translation()
+        out = np.zeros(7)
+        for i, joint in enumerate(self.joints):
+            X = joint.frame_on_parent().CalcPoseInWorld(self.ctx)
+            axis = X.rotation().matrix() @ joint.revolute_axis()
+            distal = np.concatenate([world[n] for n in self.BODIES[i:]])
+            out[i] = np.max(np.linalg.norm(np.cross(distal - X.translation(), axis), axis=1))
+        return out
+
+
+def motion_bound(radii_at, delta, h):
+    """The test's own bound on any robot point's motion over a parameter step h along a leg with joint
+    changes delta, from a configuration with exact axis radii radii_at (as documented in planning)."""
+    later = np.array([np.sum(RADII[i + 1 :] * delta[i + 1 :]) for i in range(7)])
+    a = np.sum(delta * np.minimum(radii_at, RADII))
+    return min(a * h + 0.5 * np.sum(delta * later) * h * h, np.sum(RADII * delta) * h)
+
+
+def motion_reach(radii_at, delta, distance):
+    """The largest h with motion_bound <= distance (bisection on the test's own bound)."""
+    lo, hi = 0.0, 1.0
+    if motion_bound(radii_at, delta, hi) <= distance:
+        return np.inf
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if motion_bound(radii_at, delta, mid) <= distance else (lo, mid)
+    return lo
+
+
+def test_sweep_spheres_bound_the_exact_axis_distances(world):
+    """SweepModel.axis_radii is never below the exact largest distance of the robot's collision geometry
+    (and a carried cup) from each joint axis, over random configurations; and the exact distances stay
+    within the planner's global radii."""
+    rng = np.random.default_rng(5)
+    qs = rng.uniform(LOWER, UPPER, size=(150, 7))
+    w = planning._world(world)
+    for attached in (None, {"entity": "cup", "hand_from_object": [0.0, 0.0, 0.16, 0.7071068, 0.7071068, 0.0, 0.0]}):
+        reset(world, attached=attached, fingers=0.035)
+        points = None
+        if attached is not None:
+            from pydrake.geometry import Convex, Mesh
+
+            inspector = w.checker.model().scene_graph().model_inspector()
+            body = w.plant.GetBodyByName("cup", w.instances["cup"])
+            X_HO = planning._pose7(attached["hand_from_object"])
+            pts = []
+            for g in w.plant.GetCollisionGeometriesForBody(body):
+                shape, X = inspector.GetShape(g), X_HO @ inspector.GetPoseInFrame(g)
+                assert isinstance(shape, (Convex, Mesh))
+                h = shape.GetConvexHull()
+                v = np.array([h.vertex(i) for i in range(h.num_vertices())])
+                pts.append(v @ X.rotation().matrix().T + X.translation())
+            points = np.concatenate(pts)
+        exact = ExactRadii(world, points)
+        slack = []
+        for q, bound in zip(qs, w.sweep.axis_radii(qs, 0.035, w.attached_spheres)):
+            e = exact(q)
+            assert np.all(bound >= e - 1e-9), (q, bound, e)
+            assert np.all(e <= RADII), (q, e)
+            slack.append(bound - e)
+        # Tight enough to be worth it: within 5 cm of the exact distances on average.
+        assert np.mean(slack) < 0.05
+    reset(world)
+
+
+def test_sweep_bounds_hold_along_long_legs(world):
+    """SweepBound (with SweepModel's radii at the leg's ends) is never below the largest displacement of
+    any collision-geometry vertex over a part of the leg, sampled finely, from its start, its middle and
+    its end, for legs from folded to stretched arms (where the axis distances change along the leg)."""
+    reset(world)
+    w = planning._world(world)
+    exact = ExactRadii(world)
+    rng = np.random.default_rng(6)
+    folded = np.array([0.0, -1.2, 0.0, -2.9, 0.0, 1.8, 0.8])
+    stretched = np.array([0.0, 1.2, 0.0, -0.2, 0.0, 1.0, 0.8])
+    worst = 0.0
+    for _ in range(12):
+        a = np.clip(folded + rng.uniform(-0.3, 0.3, 7), LOWER, UPPER)
+        b = np.clip(stretched + rng.uniform(-0.3, 0.3, 7) + np.array([2.0, 0, 0, 0, 0, 0, 0]) * rng.uniform(-1, 1), LOWER, UPPER)
+        r_a, r_b = w.sweep.axis_radii(np.stack([a, b]), 0.04, None)
+        bound = planning.SweepBound(np.abs(b - a), RADII, r_a, r_b)
+        ts = np.linspace(0.0, 1.0, 401)
+        positions = []
+        for t in ts:
+            full = planning._full(w, np.asarray([a + t * (b - a)]))[0]
+            exact.plant.SetPositions(exact.ctx, full)
+            pts = []
+            for name, p in exact.points.items():
+                X = exact.plant.EvalBodyPoseInWorld(exact.ctx, exact.plant.GetBodyByName(name, w.robot))
+                pts.append(p @ X.rotation().matrix().T + X.translation())
+            positions.append(np.concatenate(pts))
+        positions = np.asarray(positions)
+        for start, direction in ((0, 1), (200, 1), (200, -1), (400, -1)):
+            a_at = bound.linear(ts[start])
+            for k in (25, 50, 100, 200, 400):
+                end = start + direction * k
+                if not 0 <= end <= 400:
+                    continue
+                part = positions[min(start, end) : max(start, end) + 1]
+                moved = float(np.max(np.linalg.norm(part - positions[start], axis=2)))
+                allowed = bound.sweep(a_at, k / 400)
+                assert moved <= allowed + 1e-9, (start, direction, k, moved, allowed)
+                worst = max(worst, moved / allowed)
+    # The bound is not vacuous.
+    assert worst > 0.3
+    reset(world)
+
+
 def test_free_edges_keep_the_dense_step_between_evaluated_configurations(world):
-    """On every edge reported free, consecutive evaluated configurations are at most STEP of sweep apart
-    unless their clearance balls cover the gap between them."""
+    """On every edge reported free, consecutive evaluated configurations are at most STEP of robot motion
+    apart (by exact axis distances at either one) unless their clearance balls cover the gap."""
     reset(world)
     w = planning._world(world)
     checker = w.checker
+    exact = ExactRadii(world)
     rng = np.random.default_rng(0)
     # Short edges from configurations within 3 mm of an obstacle, where dense steps are needed.
     a = tight_configurations(world, rng, 60, within=0.003)
@@ -102,20 +250,23 @@ def test_free_edges_keep_the_dense_step_between_evaluated_configurations(world):
             if not free:
                 continue
             checked += 1
-            sweep = float(np.sum(RADII * np.abs(qb - qa)))
-            # Every query lies on the edge: its position s along the sweep.
+            delta = np.abs(qb - qa)
+            # Every query lies on the edge: its parameter t.
             along = []
             for q, d in rec.queries:
                 t = float(np.dot(q - qa, qb - qa) / np.dot(qb - qa, qb - qa))
                 assert np.allclose(q, qa + t * (qb - qa), atol=1e-9)
-                along.append((t * sweep, d))
-            along.sort()
+                along.append((t, d, exact(q)))
+            along.sort(key=lambda x: x[0])
             assert along[0][0] == pytest.approx(0.0, abs=1e-12)
-            assert along[-1][0] == pytest.approx(sweep, abs=1e-9)
-            for (s0, d0), (s1, d1) in zip(along, along[1:]):
+            assert along[-1][0] == pytest.approx(1.0, abs=1e-9)
+            for (t0, d0, r0), (t1, d1, r1) in zip(along, along[1:]):
                 assert d0 > 0 and d1 > 0
-                assert s1 - s0 <= STEP + 1e-12 or s1 - s0 < d0 + d1, (s0, d0, s1, d1)
-                dense += s1 - s0 >= d0 + d1
+                h = t1 - t0
+                step = min(motion_bound(r0, delta, h), motion_bound(r1, delta, h))
+                covered = h < motion_reach(r0, delta, d0) + motion_reach(r1, delta, d1)
+                assert step <= STEP + 1e-9 or covered, (t0, d0, t1, d1, step)
+                dense += not covered
     finally:
         w.checker = checker
     assert checked >= 10, "too few free edges to test"
