@@ -45,10 +45,12 @@ def jacobian(frame: str, q: np.ndarray) -> np.ndarray:
 #: How far (rad) IK solutions stay inside the arm's position limits.
 LIMIT_MARGIN_RAD = 0.01
 
-#: A solve stops as unsolved once, after ``STALL_AFTER`` iterations, its error is above ``STALL_RATIO``
-#: times the error ``STALL_WINDOW`` iterations earlier: a target held off by a joint limit plateaus while
-#: the full budget ran (200 iterations, most of the IK time in planning: on Cup-to-Cabinet 42% fewer
-#: iterations, 6 of 3944 solves that converged lost, all after a plateau).
+#: With ``stall=True`` a solve stops as unsolved once, after ``STALL_AFTER`` iterations, its error is above
+#: ``STALL_RATIO`` times the error ``STALL_WINDOW`` iterations earlier. A target held off by a joint limit
+#: plateaus while the full budget runs (200 iterations): the planner's projections onto the upright
+#: manifold, where a failed solve only rejects one RRT step, spent most of the IK time in Cup-to-Cabinet
+#: planning that way (42% fewer iterations over all solves of a run, 6 of 3944 converging solves lost,
+#: all after a plateau).
 STALL_AFTER = 10
 STALL_WINDOW = 5
 STALL_RATIO = 0.95
@@ -62,10 +64,11 @@ def ik(
     tol: float = 1e-4,
     damping: float = 1e-6,
     limit_margin: float = LIMIT_MARGIN_RAD,
+    stall: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Damped-least-squares 6-D pose IK of the arm joints within joint limits (kept ``limit_margin`` rad
-    inside them, so that a trajectory timed through the solutions does not overshoot a limit). A solve
-    whose error stalls (see ``STALL_RATIO``) stops early, unsolved.
+    inside them, so that a trajectory timed through the solutions does not overshoot a limit). With
+    ``stall``, a solve whose error stalls (see ``STALL_RATIO``) stops early, unsolved.
 
     ``targets``: ``(N, 4, 4)`` world-from-frame poses; ``seeds``: ``(N, 7)`` or ``(N, 9)``. Returns
     ``(q (N, 9), solved (N,) bool, error (N,))`` where error is the norm of the 6-D log error (metres and
@@ -107,7 +110,7 @@ def ik(
             if err_norm < tol:
                 solved[n] = True
                 break
-            if it >= STALL_AFTER and err_norm > STALL_RATIO * history[it - STALL_WINDOW]:
+            if stall and it >= STALL_AFTER and err_norm > STALL_RATIO * history[it - STALL_WINDOW]:
                 break
             history.append(err_norm)
             J = -jlog6(current_from_target.inverse()) @ frame_jacobian(model, data, fid, local)[:, :7]

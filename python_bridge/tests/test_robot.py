@@ -99,3 +99,31 @@ def test_world_mesh_keeps_cavities(tmp_path):
                                       "pose": [hand[0], hand[1], hand[2] - 0.1, 1, 0, 0, 0]}]})
     assert collision.check(HOME[None])[0]
     collision.set_world({"objects": []})
+
+
+def test_stalled_solves_stop_early_only_when_asked(monkeypatch):
+    """An unreachable target: the full budget without ``stall``, a few iterations with it (counted as
+    Jacobian passes); reachable targets from nearby seeds solve the same either way."""
+    import pinocchio as pin
+
+    passes = []
+    real = pin.computeJointJacobians
+    monkeypatch.setattr(pin, "computeJointJacobians", lambda *a: (passes.append(1), real(*a))[1])
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.5]
+    for stall, expected in ((False, 200), (True, None)):
+        passes.clear()
+        _, solved, _ = kinematics.ik("panda_hand_tcp", far[None], HOME[None], stall=stall)
+        assert not solved[0]
+        if expected is None:
+            assert len(passes) < 40
+        else:
+            assert len(passes) == expected
+    rng = np.random.default_rng(1)
+    qs = HOME + rng.normal(0, 0.3, size=(20, 7))
+    targets = kinematics.fk(["panda_hand_tcp"], qs)[:, 0]
+    seeds = qs + rng.normal(0, 0.1, size=qs.shape)
+    a = kinematics.ik("panda_hand_tcp", targets, seeds)
+    b = kinematics.ik("panda_hand_tcp", targets, seeds, stall=True)
+    assert a[1].sum() >= 15
+    assert np.array_equal(a[1], b[1]) and np.array_equal(a[0][a[1]], b[0][b[1]])

@@ -217,4 +217,20 @@ impl TaskBackend for DrakeTaskBackend {
         let targets = vec![*target; seeds.len()];
         self.backend.ik(TCP, &targets, seeds)
     }
+
+    /// Stops a stalled solve early (`knowdemo_ffi::kinematics::ik_stop_stalled`).
+    fn project_ik(
+        &mut self,
+        target: &Isometry3<f64>,
+        seed: &ArmQ,
+    ) -> Result<Option<ArmQ>, BackendError> {
+        let t = [super::row_major_from_isometry(target)];
+        let sol =
+            knowdemo_ffi::kinematics::ik_stop_stalled(self.backend.bridge(), TCP, &t, seed, 7)?;
+        Ok(sol
+            .q
+            .first()
+            .zip(sol.solved.first())
+            .and_then(|(q, ok)| ok.then(|| std::array::from_fn(|i| q[i]))))
+    }
 }

@@ -153,7 +153,9 @@ impl Default for FreeSpaceParams {
         FreeSpaceParams {
             max_step_m: 0.005,
             extend_rad: 0.35,
-            max_iterations: 2000,
+            // 2000 before the path checks got ~4x cheaper; a pre-grasp near a joint limit (Cup-to-Cabinet
+            // candidate 18 of seed 0) needed more for some random streams.
+            max_iterations: 4000,
             max_checks: 60_000,
             shortcut_attempts: 60,
         }

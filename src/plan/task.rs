@@ -104,6 +104,17 @@ pub trait TaskBackend: ToppraSolver {
         target: &Isometry3<f64>,
         seeds: &[ArmQ],
     ) -> Result<Vec<(ArmQ, bool)>, Self::Error>;
+    /// IK of one TCP target from `seed` for a projection onto a constraint: `None` when unsolved. A
+    /// backend may give up early on a solve that stalls (a failed projection only rejects a step); the
+    /// default is [`TaskBackend::ik_seeds`].
+    fn project_ik(
+        &mut self,
+        target: &Isometry3<f64>,
+        seed: &ArmQ,
+    ) -> Result<Option<ArmQ>, Self::Error> {
+        let sols = self.ik_seeds(target, &[*seed])?;
+        Ok(sols.first().and_then(|(q, ok)| ok.then_some(*q)))
+    }
     /// Whether the piecewise-linear path through `path` is collision-free with no robot point moving more
     /// than `max_step_m` between evaluated configurations; returns `(free, evaluations, first colliding
     /// configuration)`. The default checks the dense interpolation with [`TaskBackend::free`]; a backend
@@ -378,8 +389,7 @@ impl<B: TaskBackend> Oracle<'_, B> {
             fix * world_from_object.rotation,
         );
         let target = upright * tcp_from_object.inverse();
-        let sols = self.backend.ik_seeds(&target, &[*q])?;
-        Ok(sols.first().and_then(|(q, ok)| ok.then_some(*q)))
+        self.backend.project_ik(&target, q)
     }
 }
 
