@@ -74,31 +74,40 @@ def ik(
     ``(q (N, 9), solved (N,) bool, error (N,))`` where error is the norm of the 6-D log error (metres and
     radians mixed, as usual for this method). Unsolved targets are a result, not an exception.
     """
-    import pinocchio as pin
-
     robot = panda()
-    model, data = robot.model, robot.data
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 3 or targets.shape[1:] != (4, 4):
         raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
     seeds = robot.full_q(seeds)
     if seeds.shape[0] != targets.shape[0]:
         raise ValueError(f"{targets.shape[0]} targets but {seeds.shape[0]} seeds")
+    return _solve(robot, frame, targets, seeds, False, max_iters, tol, damping, limit_margin, stall)
+
+
+def _solve(robot, frame, targets, seeds, chained, max_iters, tol, damping, limit_margin, stall):
+    """The solves of :func:`ik` (``chained=False``: one per target from its seed) and of
+    :func:`ik_sequence` (``chained=True``: from ``seeds[0]``, then each from the previous solution, ending
+    at the first unsolved target, the rest reported unsolved there with infinite error)."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.data
     fid = robot.frame_id(frame)
     lower, upper = robot.lower.copy(), robot.upper.copy()
     lower[:7] += limit_margin
     upper[:7] -= limit_margin
-    qs = np.empty_like(seeds)
-    solved = np.zeros(targets.shape[0], dtype=bool)
-    errors = np.empty(targets.shape[0])
+    count = targets.shape[0]
+    qs = np.empty((count, robot.nq))
+    solved = np.zeros(count, dtype=bool)
+    errors = np.empty(count)
     damped = damping * np.eye(6)
     local = pin.ReferenceFrame.LOCAL
     jacobians, placement, frame_jacobian = pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian
     log6, jlog6, solve = pin.log6, pin.Jlog6, np.linalg.solve
     history = []
-    for n in range(targets.shape[0]):
+    q = seeds[0] if seeds.shape[0] else None
+    for n in range(count):
         target = pin.SE3(targets[n][:3, :3], targets[n][:3, 3])
-        q = np.minimum(np.maximum(seeds[n], lower), upper)
+        q = np.minimum(np.maximum(q if chained else seeds[n], lower), upper)
         err_norm = np.inf
         history.clear()
         for it in range(max_iters):
@@ -121,6 +130,10 @@ def ik(
             q = np.minimum(np.maximum(q, lower), upper)
         qs[n] = q
         errors[n] = err_norm
+        if chained and not solved[n]:
+            qs[n + 1 :] = q
+            errors[n + 1 :] = np.inf
+            break
     return qs, solved, errors
 
 
@@ -142,6 +155,8 @@ def ik_sequence(
         raise ValueError(f"targets must have shape (N, 4, 4), got {targets.shape}")
     robot = panda()
     current = robot.full_q(np.asarray(seed, dtype=np.float64).reshape(1, -1))
+    if stop_at_failure:
+        return _solve(robot, frame, targets, current, True, max_iters, tol, 1e-6, LIMIT_MARGIN_RAD, False)
     qs = np.empty((targets.shape[0], robot.nq))
     solved = np.zeros(targets.shape[0], dtype=bool)
     errors = np.empty(targets.shape[0])
@@ -149,8 +164,4 @@ def ik_sequence(
         q, ok, err = ik(frame, targets[n : n + 1], current, max_iters=max_iters, tol=tol)
         qs[n], solved[n], errors[n] = q[0], ok[0], err[0]
         current = q
-        if stop_at_failure and not ok[0]:
-            qs[n + 1 :] = q[0]
-            errors[n + 1 :] = np.inf
-            break
     return qs, solved, errors
