@@ -541,8 +541,8 @@ def min_clearance(request: dict) -> dict:
 def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.ndarray, influence_m: float = 0.04) -> tuple:
     """Whether the piecewise-linear arm path through ``waypoints`` ``(M, 7)`` is collision-free, by
     conservative advancement. At an evaluated configuration the robot clearance ``d`` (over every checked
-    pair, padding included, capped at ``influence_m``) bounds how far any robot point may move without a
-    collision. How far a joint motion moves a robot point is bounded per evaluated configuration
+    pair, padding included, capped at ``influence_m`` at the waypoints and between ``INFLUENCE_MIN_M`` and
+    ``INFLUENCE_MAX_M`` inside a leg) bounds how far any robot point may move without a collision. How far a joint motion moves a robot point is bounded per evaluated configuration
     (:func:`sweep_bound`): the bodies' distances from each joint axis there (:meth:`SweepModel.axis_radii`),
     grown by what the later joints can change them along the step, never more than the global bound
     ``sum(radii * |dq|)`` (``radii``: any robot point's largest distance from each axis).
@@ -577,14 +577,15 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
         cache.clear()
     evaluations = 0
 
-    def clearance(q: np.ndarray) -> float:
+    def clearance(q: np.ndarray, influence: float = influence_m) -> float:
+        """The robot clearance at ``q``, capped at ``influence`` (pairs farther are not computed)."""
         nonlocal evaluations
-        key = (q.tobytes(), influence_m)
+        key = (q.tobytes(), influence)
         d = cache.get(key)
         if d is None:
             full[arm_index] = q
-            c = checker.CalcRobotClearance(full, influence_m)
-            d = cache[key] = min(float(np.min(c.distances())) if c.size() else influence_m, influence_m)
+            c = checker.CalcRobotClearance(full, influence)
+            d = cache[key] = min(float(np.min(c.distances())) if c.size() else influence, influence)
             evaluations += 1
         return d
 
@@ -620,7 +621,7 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
             else:
                 t = t1 - bound.reach(a1, max_step_m)
             q = a + (b - a) * t
-            d = clearance(q)
+            d = clearance(q, min(max(2.0 * min(d0, d1), INFLUENCE_MIN_M), INFLUENCE_MAX_M))
             if d <= 0.0:
                 return False, evaluations, k, q.tolist()
             at = bound.linear(t)
@@ -669,6 +670,13 @@ class SweepBound:
         quadratic = 2.0 * distance / (a + np.sqrt(a * a + 2.0 * self.b * distance))
         return max(linear, quadratic)
 
+
+#: Inside a leg, a clearance is queried up to twice the smaller clearance of the gap's ends, within
+#: these (m): a query costs more the more pairs lie within its distance, so near obstacles a short one
+#: suffices and in free space a long one crosses more per query (on the recorded Cup-to-Cabinet calls 16%
+#: less time than 4 cm everywhere).
+INFLUENCE_MIN_M = 0.015
+INFLUENCE_MAX_M = 0.08
 
 #: Cached clearances per world state at most (the cache is emptied beyond).
 CLEARANCE_CACHE_MAX = 200_000
