@@ -76,3 +76,52 @@ fn plan_rejects_a_missing_task_with_exit_2() {
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("/nonexistent/task"));
 }
+
+#[test]
+fn plan_only_replans_the_named_candidate_of_the_same_run() {
+    let out = tempfile::tempdir().unwrap();
+    let task = concat!(env!("CARGO_MANIFEST_DIR"), "/models/tasks/cup_in_drawer");
+    let run = knowdemo()
+        .args([
+            "plan",
+            task,
+            "--candidates",
+            "3",
+            "--seed",
+            "3",
+            "--only",
+            "2",
+            "--out",
+        ])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["candidates"], 1);
+    assert_eq!(summary["outcomes"][0]["candidate"], 2);
+    if summary["complete_plans"] == 1 {
+        assert!(out.path().join("plans/candidate_002.json").is_file());
+    }
+}
+
+#[test]
+fn plan_rejects_an_only_index_outside_the_run_with_exit_2() {
+    let task = concat!(env!("CARGO_MANIFEST_DIR"), "/models/tasks/cup_in_drawer");
+    let run = knowdemo()
+        .args(["plan", task, "--candidates", "3", "--only", "1,3"])
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("--only") && stderr.contains("candidate 3"),
+        "{stderr}"
+    );
+}

@@ -24,6 +24,27 @@ mod study_modes;
 #[error("{0}")]
 pub struct InputError(pub String);
 
+/// Shows one progress line on stderr: rewritten in place on a terminal, one line each otherwise (so a
+/// log or a pipe gets readable lines, not one long run of carriage returns).
+pub(crate) fn progress_line(line: &str) {
+    use std::io::{IsTerminal, Write};
+    let mut err = std::io::stderr();
+    if err.is_terminal() {
+        let _ = write!(err, "\r\x1b[2K{line}");
+    } else {
+        let _ = writeln!(err, "{line}");
+    }
+    let _ = err.flush();
+}
+
+/// Ends a run of [`progress_line`]s (a newline after the last in-place line on a terminal).
+pub(crate) fn progress_done() {
+    use std::io::IsTerminal;
+    if std::io::stderr().is_terminal() {
+        eprintln!();
+    }
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "knowdemo",

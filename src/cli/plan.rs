@@ -3,7 +3,6 @@
 //! / N, failures by segment and reason and time per stage; writes each complete plan (JSON and CSV) and
 //! `DIR/summary.json`.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -39,6 +38,10 @@ pub struct Args {
     /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
     #[arg(long, default_value_t = 0.5)]
     pub speed: f64,
+    /// Plan only these candidates (indices among the N sampled, comma-separated), e.g. to replan the
+    /// failures of an earlier run: the same seed samples the same candidates.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<usize>,
 }
 
 /// Prints the final table of a planning run.
@@ -95,7 +98,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let run = super::candidates::load_run(&args.task, &config)?;
     let sampling_s = t.elapsed().as_secs_f64();
-    let items = run_items(&run);
+    if let Some(bad) = args.only.iter().find(|i| **i >= args.candidates) {
+        return Err(anyhow::Error::new(crate::cli::InputError(format!(
+            "--only: candidate {bad} is not among the {} sampled (0..{})",
+            args.candidates, args.candidates
+        ))));
+    }
+    let mut items = run_items(&run);
+    if !args.only.is_empty() {
+        let mut k = 0;
+        items.retain(|_| {
+            k += 1;
+            args.only.contains(&(k - 1))
+        });
+    }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let limits = JointLimits::panda();
     let options = TaskPlanOptions {
@@ -113,12 +129,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             out: args.out.as_deref(),
         },
         |done, total, complete| {
-            eprint!("\rplanning {done}/{total} candidates, {complete} complete");
-            let _ = std::io::stderr().flush();
+            super::progress_line(&format!(
+                "planning {done}/{total} candidates, {complete} complete"
+            ));
         },
     )
     .context("planning")?;
-    eprintln!();
+    super::progress_done();
     summary.time_s.insert("sampling".into(), sampling_s);
     summary
         .time_s

@@ -7,7 +7,6 @@
 //! - `knowdemo study modes --out DIR [--budget B] [--seed S]`: verified execution modes (Table 1), see
 //!   [`super::study_modes`].
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -133,15 +132,14 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
                 &items,
                 &settings,
                 |done, total, complete| {
-                    eprint!(
-                        "\r{task} ({}): planned {done}/{total}, {complete} complete",
+                    super::progress_line(&format!(
+                        "{task} ({}): planned {done}/{total}, {complete} complete",
                         config.name()
-                    );
-                    let _ = std::io::stderr().flush();
+                    ));
                 },
             )
             .with_context(|| format!("{task} ({})", config.name()))?;
-            eprintln!();
+            super::progress_done();
             study.rows.push(row);
             study.metrics.extend(metrics);
         }
