@@ -131,3 +131,100 @@ fn a_single_waypoint_is_a_single_sample_at_rest() {
     assert_eq!(timed.trajectory.samples[0].q, q);
     assert_eq!(timed.trajectory.samples[0].qd, [0.0; ARM_DOF]);
 }
+
+/// A timer whose "world" accepts only configurations on the straight edges of `path` (within 1e-6 rad):
+/// what the collision checker checked, and nothing else.
+struct OnTheEdges<'a> {
+    backend: &'a TimingBackend,
+    path: Vec<JointVector>,
+    checks: usize,
+}
+
+impl OnTheEdges<'_> {
+    fn on_edges(&self, q: &JointVector) -> bool {
+        self.path.windows(2).any(|w| {
+            let (a, b) = (w[0], w[1]);
+            let d: Vec<f64> = (0..ARM_DOF).map(|i| b[i] - a[i]).collect();
+            let len2: f64 = d.iter().map(|x| x * x).sum();
+            let s =
+                ((0..ARM_DOF).map(|i| (q[i] - a[i]) * d[i]).sum::<f64>() / len2).clamp(0.0, 1.0);
+            (0..ARM_DOF).all(|i| (a[i] + s * d[i] - q[i]).abs() < 1e-6)
+        })
+    }
+}
+
+impl knowdemo::plan::timing::ToppraSolver for OnTheEdges<'_> {
+    fn toppra(
+        &self,
+        request: &knowdemo::plan::timing::ToppraRequest,
+    ) -> Result<knowdemo::plan::timing::ToppraResponse, knowdemo::plan::timing::SolverFailure> {
+        self.backend.toppra(request)
+    }
+}
+
+impl knowdemo::plan::task::SegmentTimer for OnTheEdges<'_> {
+    fn timed_free(
+        &mut self,
+        _seg: &knowdemo::plan::task::PlannedSegment,
+        qs: &[JointVector],
+    ) -> Result<bool, knowdemo::plan::task::PlanFailure> {
+        self.checks += 1;
+        Ok(qs.iter().all(|q| self.on_edges(q)))
+    }
+}
+
+#[test]
+fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them() {
+    use knowdemo::plan::task::{time_segments, PlannedSegment, TaskPlanOptions, WorldState};
+    let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
+    let limits = JointLimits::panda();
+    // A transit with sharp corners: the smooth timing cuts them, off the straight edges.
+    let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let mut path = vec![home];
+    for (k, dq) in [
+        [0.6, 0.3, -0.4, 0.4, 0.5, -0.3, 0.6],
+        [-0.5, 0.2, 0.5, 0.3, -0.6, 0.4, -0.5],
+    ]
+    .iter()
+    .cycle()
+    .take(4)
+    .enumerate()
+    {
+        let last = path[k];
+        path.push(std::array::from_fn(|i| last[i] + dq[i]));
+    }
+    assert!(path.iter().all(|q| limits.contains(q)));
+    let segment = PlannedSegment {
+        subtask: "move".into(),
+        kind: SegmentKind::Transit,
+        path: path.clone(),
+        gripper: GripperCommand::Open,
+        attached: None,
+        moving_joint: None,
+        state: WorldState::default(),
+    };
+    let mut timer = OnTheEdges {
+        backend: &backend,
+        path: path.clone(),
+        checks: 0,
+    };
+    let options = TaskPlanOptions::default();
+    let traj = time_segments(
+        &mut timer,
+        std::slice::from_ref(&segment),
+        &limits,
+        &options,
+    )
+    .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail));
+    // The smooth timing was checked and rejected, the edge-by-edge one checked and kept.
+    assert_eq!(timer.checks, 2);
+    assert!(traj.samples.iter().all(|s| timer.on_edges(&s.q)));
+    let end = traj.samples.last().unwrap().q;
+    assert!((0..ARM_DOF).all(|i| (end[i] - path[4][i]).abs() < 1e-9));
+    // An interaction segment is not re-checked (its waypoints are 1 cm apart).
+    let mut interaction = segment.clone();
+    interaction.kind = SegmentKind::Grasp;
+    timer.checks = 0;
+    time_segments(&mut timer, &[interaction], &limits, &options).unwrap();
+    assert_eq!(timer.checks, 0);
+}

@@ -607,6 +607,33 @@ impl<B: TaskBackend> Planner<'_, B> {
             .ok_or_else(|| fail(subtask, segment, "goal_in_collision"))
     }
 
+    /// Whether `target` has an IK solution (collisions aside) from the local seeds or, failing those,
+    /// from seeds spread over the joint range.
+    fn reachable(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        target: &Isometry3<f64>,
+    ) -> Result<bool, PlanFailure> {
+        let mid: ArmQ =
+            std::array::from_fn(|i| 0.5 * (self.bounds.lower[i] + self.bounds.upper[i]));
+        for batch in [
+            vec![self.q, crate::plan::task::HOME, mid],
+            spread_seeds(&self.bounds, SPREAD_IK_SEEDS),
+        ] {
+            let t = Instant::now();
+            let sols = self
+                .backend
+                .ik_seeds(target, &batch)
+                .map_err(|e| self.fault(subtask, segment, e))?;
+            self.add_time("ik", t);
+            if sols.iter().any(|s| s.1) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
     /// The collision-free IK solutions of a free-space goal from several seeds, closest to `self.q`
     /// first (not empty). Errors: `ik` (none converged), `goal_in_collision`, or a fault.
     fn goal_qs(
@@ -626,37 +653,44 @@ impl<B: TaskBackend> Planner<'_, B> {
                     .clamp(self.bounds.lower[i], self.bounds.upper[i])
             }));
         }
-        let t = Instant::now();
-        let sols = self
-            .backend
-            .ik_seeds(target, &seeds)
-            .map_err(|e| self.fault(subtask, segment, e))?;
-        self.add_time("ik", t);
-        let mut solved: Vec<ArmQ> = sols.into_iter().filter(|s| s.1).map(|s| s.0).collect();
-        if solved.is_empty() {
-            return Err(fail(subtask, segment, "ik"));
+        let mut reason = "ik";
+        // The local seeds first; when none gives a collision-free solution, seeds spread over the whole
+        // joint range (near the edge of the workspace, or where the nearby solution collides, the
+        // solution is often in another branch: a roll of the wrist, the elbow the other way).
+        for batch in [seeds, spread_seeds(&self.bounds, SPREAD_IK_SEEDS)] {
+            let t = Instant::now();
+            let sols = self
+                .backend
+                .ik_seeds(target, &batch)
+                .map_err(|e| self.fault(subtask, segment, e))?;
+            self.add_time("ik", t);
+            let mut solved: Vec<ArmQ> = sols.into_iter().filter(|s| s.1).map(|s| s.0).collect();
+            if solved.is_empty() {
+                continue;
+            }
+            let t = Instant::now();
+            let free = self
+                .backend
+                .free(&solved)
+                .map_err(|e| self.fault(subtask, segment, e))?;
+            self.add_time("collision", t);
+            self.checks += solved.len();
+            let q0 = self.q;
+            let dist = |q: &ArmQ| (0..7).map(|i| (q[i] - q0[i]).powi(2)).sum::<f64>();
+            let mut ok: Vec<ArmQ> = solved
+                .drain(..)
+                .zip(free)
+                .filter(|(_, f)| *f)
+                .map(|(q, _)| q)
+                .collect();
+            ok.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
+            ok.dedup_by(|a, b| (0..7).all(|i| (a[i] - b[i]).abs() < 1e-3));
+            if !ok.is_empty() {
+                return Ok(ok);
+            }
+            reason = "goal_in_collision";
         }
-        let t = Instant::now();
-        let free = self
-            .backend
-            .free(&solved)
-            .map_err(|e| self.fault(subtask, segment, e))?;
-        self.add_time("collision", t);
-        self.checks += solved.len();
-        let q0 = self.q;
-        let dist = |q: &ArmQ| (0..7).map(|i| (q[i] - q0[i]).powi(2)).sum::<f64>();
-        let mut ok: Vec<ArmQ> = solved
-            .drain(..)
-            .zip(free)
-            .filter(|(_, f)| *f)
-            .map(|(q, _)| q)
-            .collect();
-        ok.sort_by(|a, b| dist(a).total_cmp(&dist(b)));
-        ok.dedup_by(|a, b| (0..7).all(|i| (a[i] - b[i]).abs() < 1e-3));
-        if ok.is_empty() {
-            return Err(fail(subtask, segment, "goal_in_collision"));
-        }
-        Ok(ok)
+        Err(fail(subtask, segment, reason))
     }
 
     /// Free-space motion to `goal` (RRT-Connect when the direct edge is blocked).
@@ -826,6 +860,45 @@ impl<B: TaskBackend> Planner<'_, B> {
         }
     }
 
+    /// Place descents found from the place pose: its collision-free IK solutions (under the place state,
+    /// the supports touching), and from each of the first [`PLACE_FIRST_GOALS`] the Cartesian climb to
+    /// `preplace`, reversed; `(pre-place configuration, descent)` pairs. The planner's state and
+    /// configuration are restored.
+    fn descents_to(
+        &mut self,
+        sub: &str,
+        place: &Isometry3<f64>,
+        preplace: &Isometry3<f64>,
+        support: &[String],
+    ) -> Result<Vec<(ArmQ, Vec<ArmQ>)>, PlanFailure> {
+        let (q0, state) = (self.q, self.state.clone());
+        self.state.touching = support.to_vec();
+        self.set_state(sub, "place")?;
+        let places = match self.goal_qs(sub, "place", place) {
+            Ok(qs) => qs,
+            Err(f) if faulty(&f) => return Err(f),
+            Err(_) => Vec::new(),
+        };
+        let mut out = Vec::new();
+        for q_place in places.into_iter().take(PLACE_FIRST_GOALS) {
+            self.q = q_place;
+            match self.route(sub, "place", &[*preplace]) {
+                Ok(mut climb) => {
+                    climb.reverse();
+                    if let Some(q_pre) = climb.first().copied() {
+                        out.push((q_pre, climb));
+                    }
+                }
+                Err(f) if faulty(&f) => return Err(f),
+                Err(_) => {}
+            }
+        }
+        self.q = q0;
+        self.state = state;
+        self.set_state(sub, "transfer")?;
+        Ok(out)
+    }
+
     /// Follows Cartesian poses from the current TCP pose (each leg interpolated) and checks the path;
     /// returns it without committing it. Errors: `ik`, `ik_discontinuity`, `collision` or a fault.
     fn route(
@@ -957,12 +1030,37 @@ impl<B: TaskBackend> Planner<'_, B> {
     ) -> Result<(), PlanFailure> {
         let (q, n, state) = (self.q, self.segments.len(), self.state.clone());
         let mut first = None;
-        let options = std::iter::once(GraspOption {
+        // Each grasp, then the same grasp turned half a turn about the approach axis (the fingers
+        // swapped: the same contacts for a symmetric parallel gripper, but another wrist roll, which
+        // is often what reaches a placement at the edge of the workspace).
+        let options: Vec<GraspOption> = std::iter::once(GraspOption {
             object_from_gripper: step.object_from_gripper,
             grasp_width_m: step.grasp_width_m,
         })
-        .chain(step.alternative_grasps.iter().copied());
-        for option in options {
+        .chain(step.alternative_grasps.iter().copied())
+        .flat_map(|g| [g, flipped(&g)])
+        .collect();
+        let clearance = self.options.place_clearance_m;
+        let place_of = |g: &GraspOption| {
+            lifted(
+                &(step.world_from_object_goal * g.object_from_gripper),
+                clearance,
+            )
+        };
+        for (k, option) in options.iter().enumerate() {
+            // After the sampled grasp, a grasp is tried only if its grasp and place poses both have an
+            // IK solution: an unreachable placement would otherwise fail only after the transfer.
+            if k > 0 {
+                let grasp = step.world_from_object_start * option.object_from_gripper;
+                if !self.reachable(&step.subtask, "grasp", &grasp)?
+                    || !self.reachable(&step.subtask, "place", &place_of(option))?
+                {
+                    if first.is_none() {
+                        first = Some((0, fail(&step.subtask, "place", "ik")));
+                    }
+                    continue;
+                }
+            }
             let mut tried = step.clone();
             tried.object_from_gripper = option.object_from_gripper;
             tried.grasp_width_m = option.grasp_width_m;
@@ -1109,10 +1207,26 @@ impl<B: TaskBackend> Planner<'_, B> {
             // one of them if it keeps the orientation condition and is free, else RRT-Connect (on the
             // upright manifold when the object must stay upright) to the closest.
             let mut goals = Vec::new();
-            for q_goal in self.goal_qs(sub, "transfer", &preplace)? {
+            let preplace_qs = match self.goal_qs(sub, "transfer", &preplace) {
+                Ok(qs) => qs,
+                Err(f) if faulty(&f) => return Err(f),
+                Err(f) => {
+                    place_failure = Some(f);
+                    Vec::new()
+                }
+            };
+            for q_goal in preplace_qs {
                 match self.place_from(sub, &q_goal, &place, &step.support)? {
                     Ok(descent) => goals.push((q_goal, descent)),
                     Err(f) => place_failure = Some(f),
+                }
+            }
+            if goals.is_empty() {
+                // Goal first: the place pose solved directly (it is the harder one to reach: lower, and
+                // the object's support below the hand), and the descent found by climbing from it to
+                // the pre-place pose.
+                for (q_goal, descent) in self.descents_to(sub, &place, &preplace, &step.support)? {
+                    goals.push((q_goal, descent));
                 }
             }
             if goals.is_empty() {
@@ -1584,6 +1698,39 @@ pub const PLANNING_LIMIT_MARGIN_RAD: f64 = 0.01;
 /// How many pre-place IK solutions a joint-space transfer line is tried to.
 const JOINT_LINE_GOALS: usize = 4;
 
+/// How many IK seeds spread over the joint range a free-space goal tries when the local seeds fail.
+const SPREAD_IK_SEEDS: usize = 24;
+/// How many place-pose solutions a goal-first place descent climbs from.
+const PLACE_FIRST_GOALS: usize = 4;
+
+/// `g` turned half a turn about the TCP's approach axis (z): the fingers swapped.
+fn flipped(g: &GraspOption) -> GraspOption {
+    GraspOption {
+        object_from_gripper: g.object_from_gripper
+            * Isometry3::rotation(Vector3::z() * std::f64::consts::PI),
+        grasp_width_m: g.grasp_width_m,
+    }
+}
+
+/// `n` arm configurations spread over `bounds` by a Halton sequence (bases 2, 3, 5, ... 17), the same
+/// every time: deterministic seeds that cover the joint range evenly.
+fn spread_seeds(bounds: &JointBox, n: usize) -> Vec<ArmQ> {
+    const BASES: [u64; 7] = [2, 3, 5, 7, 11, 13, 17];
+    (1..=n as u64)
+        .map(|k| {
+            std::array::from_fn(|i| {
+                let (mut f, mut x, mut r) = (1.0, 0.0, k);
+                while r > 0 {
+                    f /= BASES[i] as f64;
+                    x += f * (r % BASES[i]) as f64;
+                    r /= BASES[i];
+                }
+                bounds.lower[i] + x * (bounds.upper[i] - bounds.lower[i])
+            })
+        })
+        .collect()
+}
+
 /// Shorter pre-grasp retreats (m) tried when the configured one has no collision-free IK solution.
 const PREGRASP_FALLBACK_M: [f64; 2] = [0.07, 0.05];
 /// Heights (m) above the higher of lift and pre-place the up-over-down transfer routes rise to, in order;
@@ -1700,7 +1847,10 @@ pub fn plan_task<B: TaskBackend>(
         }
     }
     let t = Instant::now();
-    let trajectory = time_segments(&*planner.backend, &planner.segments, limits, options)?;
+    let segments = std::mem::take(&mut planner.segments);
+    let trajectory = time_segments(&mut planner, &segments, limits, options);
+    planner.segments = segments;
+    let trajectory = trajectory?;
     planner.add_time("timing", t);
     Ok(TaskPlan {
         segments: planner.segments,
@@ -1710,10 +1860,40 @@ pub fn plan_task<B: TaskBackend>(
     })
 }
 
-/// Times planned segments: toppra for multi-waypoint paths, ruckig for straight edges, holds for the
-/// gripper; the joined trajectory passes the independent checker.
+/// What timing needs besides toppra: a collision check of timed configurations under a segment's state.
+pub trait SegmentTimer: ToppraSolver {
+    /// Whether the configurations `qs` (in order, checked as a path) of `seg` are collision-free under
+    /// `seg.state`.
+    fn timed_free(&mut self, seg: &PlannedSegment, qs: &[ArmQ]) -> Result<bool, PlanFailure>;
+}
+
+impl<B: TaskBackend> ToppraSolver for Planner<'_, B> {
+    fn toppra(
+        &self,
+        request: &timing::ToppraRequest,
+    ) -> Result<timing::ToppraResponse, timing::SolverFailure> {
+        self.backend.toppra(request)
+    }
+}
+
+impl<B: TaskBackend> SegmentTimer for Planner<'_, B> {
+    fn timed_free(&mut self, seg: &PlannedSegment, qs: &[ArmQ]) -> Result<bool, PlanFailure> {
+        self.state = seg.state.clone();
+        self.set_state(&seg.subtask, "timing")?;
+        self.path_free(&seg.subtask, "timing", qs, None)
+    }
+}
+
+/// Times planned segments: toppra for multi-waypoint paths, ruckig for straight edges (phase-synchronised:
+/// exactly the edge), holds for the gripper; the joined trajectory passes the independent checker.
+///
+/// A smooth toppra timing of a free-space path (transit, transfer) follows the checked waypoints but not
+/// exactly the straight edges between them, so its timed configurations are checked again with
+/// [`SegmentTimer::timed_free`]; when they collide, the path is timed edge by edge instead
+/// (rest to rest along exactly the checked edges), and `timing:collision` is the failure if even that
+/// collides.
 pub fn time_segments(
-    solver: &impl ToppraSolver,
+    timer: &mut impl SegmentTimer,
     segments: &[PlannedSegment],
     limits: &JointLimits,
     options: &TaskPlanOptions,
@@ -1781,7 +1961,7 @@ pub fn time_segments(
             .map_err(timing_fail)?,
             path => {
                 let toppra = timing::parameterize_toppra(
-                    solver,
+                    &*timer,
                     path,
                     scaled,
                     &ToppraOptions {
@@ -1794,8 +1974,22 @@ pub fn time_segments(
                         ..ToppraOptions::default()
                     },
                 );
+                let free_space = matches!(seg.kind, SegmentKind::Transit | SegmentKind::Transfer);
                 match toppra {
-                    Ok(timed) => timed.trajectory,
+                    Ok(timed) => {
+                        let qs: Vec<ArmQ> = timed.trajectory.samples.iter().map(|s| s.q).collect();
+                        if !free_space || timer.timed_free(seg, &qs)? {
+                            timed.trajectory
+                        } else {
+                            let exact =
+                                edge_by_edge(path, scaled, options, seg).map_err(timing_fail)?;
+                            let qs: Vec<ArmQ> = exact.samples.iter().map(|s| s.q).collect();
+                            if !timer.timed_free(seg, &qs)? {
+                                return Err(fail(&seg.subtask, "timing", "collision"));
+                            }
+                            exact
+                        }
+                    }
                     // Toppra occasionally finds a smooth, checked path "not controllable"; then the
                     // path is timed edge by edge (rest to rest along exactly the checked edges).
                     Err(e) => {
@@ -1860,6 +2054,58 @@ pub fn tcp_rotation(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spread_seeds_are_distinct_inside_the_bounds_and_cover_them() {
+        let bounds = JointBox {
+            lower: [-2.0, -1.0, -2.0, -3.0, -2.0, 0.0, -2.0],
+            upper: [2.0, 1.0, 2.0, -0.1, 2.0, 3.7, 2.0],
+        };
+        let seeds = spread_seeds(&bounds, SPREAD_IK_SEEDS);
+        assert_eq!(seeds.len(), SPREAD_IK_SEEDS);
+        assert_eq!(seeds, spread_seeds(&bounds, SPREAD_IK_SEEDS));
+        for i in 0..7 {
+            let (lo, hi) = (bounds.lower[i], bounds.upper[i]);
+            assert!(seeds.iter().all(|q| q[i] > lo && q[i] < hi));
+            // Both halves of every joint's range get seeds.
+            let mid = 0.5 * (lo + hi);
+            let below = seeds.iter().filter(|q| q[i] < mid).count();
+            assert!(
+                (6..=18).contains(&below),
+                "joint {i}: {below} below the middle"
+            );
+        }
+        for (a, q) in seeds.iter().enumerate() {
+            for p in &seeds[a + 1..] {
+                assert!((0..7).any(|i| (q[i] - p[i]).abs() > 1e-6));
+            }
+        }
+    }
+
+    #[test]
+    fn a_flipped_grasp_keeps_the_tcp_and_approach_and_swaps_the_fingers() {
+        let g = GraspOption {
+            object_from_gripper: Isometry3::from_parts(
+                Translation3::new(0.01, -0.02, 0.05),
+                UnitQuaternion::from_euler_angles(0.3, -1.2, 0.7),
+            ),
+            grasp_width_m: 0.06,
+        };
+        let f = flipped(&g);
+        let (a, b) = (g.object_from_gripper, f.object_from_gripper);
+        assert!((a.translation.vector - b.translation.vector).norm() < 1e-12);
+        assert!((a.rotation * Vector3::z() - b.rotation * Vector3::z()).norm() < 1e-12);
+        assert!((a.rotation * Vector3::y() + b.rotation * Vector3::y()).norm() < 1e-12);
+        assert!(
+            (flipped(&f)
+                .object_from_gripper
+                .rotation
+                .angle_to(&a.rotation))
+            .abs()
+                < 1e-9
+        );
+        assert_eq!(f.grasp_width_m, g.grasp_width_m);
+    }
 
     #[test]
     fn cartesian_lines_respect_steps_and_end_exactly() {

@@ -29,7 +29,7 @@ use std::collections::BTreeMap;
 
 use rsruckig::prelude::{
     ControlInterface, DurationDiscretization, InputParameter, Ruckig, RuckigResult,
-    ThrowErrorHandler, Trajectory,
+    Synchronization, ThrowErrorHandler, Trajectory,
 };
 use serde::{Deserialize, Serialize};
 
@@ -613,18 +613,28 @@ pub fn ruckig_segment(
     )
 }
 
-/// [`ruckig_segment`] from rest at `from` to rest at `to`: a free-space transition.
+/// [`ruckig_segment`] from rest at `from` to rest at `to`, phase-synchronised: every joint follows the
+/// same normalised profile, so the motion stays on the straight joint-space edge from `from` to `to`
+/// (the edge the collision checker checked), not merely inside its bounding box.
 pub fn ruckig_rest_to_rest(
     from: &JointVector,
     to: &JointVector,
     limits: &JointLimits,
     options: &RuckigOptions,
 ) -> Result<JointTrajectory, TimingError> {
-    ruckig_segment(
-        &JointState::at_rest(*from),
-        &JointState::at_rest(*to),
+    limits.validate()?;
+    check_dt(options.dt)?;
+    check_in_limits(limits, 0, from)?;
+    check_in_limits(limits, 1, to)?;
+    let (a, b) = (JointState::at_rest(*from), JointState::at_rest(*to));
+    let mut input = ruckig_input(&a, limits);
+    fill(&mut input.target_position, to);
+    input.synchronization = Synchronization::Phase;
+    let trajectory = ruckig_calculate(&input, options.dt)?;
+    checked(
+        sample_ruckig(&trajectory, options.dt, Some(&b), options),
         limits,
-        options,
+        &options.check,
     )
 }
 
