@@ -1865,6 +1865,10 @@ pub trait SegmentTimer: ToppraSolver {
     /// Whether the configurations `qs` (in order, checked as a path) of `seg` are collision-free under
     /// `seg.state`.
     fn timed_free(&mut self, seg: &PlannedSegment, qs: &[ArmQ]) -> Result<bool, PlanFailure>;
+    /// What the last failed [`SegmentTimer::timed_free`] collided with, when known.
+    fn collision_detail(&mut self) -> Option<String> {
+        None
+    }
 }
 
 impl<B: TaskBackend> ToppraSolver for Planner<'_, B> {
@@ -1881,6 +1885,10 @@ impl<B: TaskBackend> SegmentTimer for Planner<'_, B> {
         self.state = seg.state.clone();
         self.set_state(&seg.subtask, "timing")?;
         self.path_free(&seg.subtask, "timing", qs, None)
+    }
+
+    fn collision_detail(&mut self) -> Option<String> {
+        self.last_collision.and_then(|q| self.backend.explain(&q))
     }
 }
 
@@ -1985,7 +1993,14 @@ pub fn time_segments(
                                 edge_by_edge(path, scaled, options, seg).map_err(timing_fail)?;
                             let qs: Vec<ArmQ> = exact.samples.iter().map(|s| s.q).collect();
                             if !timer.timed_free(seg, &qs)? {
-                                return Err(fail(&seg.subtask, "timing", "collision"));
+                                let pairs = timer.collision_detail().unwrap_or_default();
+                                return Err(PlanFailure {
+                                    detail: Some(format!(
+                                        "the {:?} segment timed edge by edge collides: {pairs}",
+                                        seg.kind
+                                    )),
+                                    ..fail(&seg.subtask, "timing", "collision")
+                                });
                             }
                             exact
                         }
