@@ -227,6 +227,48 @@ fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
         worst <= tol,
         "the cup tilts {worst} rad > {tol} along the timed transfer"
     );
+    // Free space kept the planning margin from the environment; interaction segments used the exact
+    // geometry; the timed free-space motion is clear of the exact geometry.
+    let margin = TaskPlanOptions::default().env_padding_m;
+    assert!(
+        margin > 0.0025,
+        "the margin must exceed half the 5 mm check step"
+    );
+    for seg in &plan.segments {
+        let free_space = matches!(seg.kind, SegmentKind::Transit | SegmentKind::Transfer);
+        let expected = if free_space { margin } else { 0.0 };
+        assert_eq!(seg.state.padding_m, expected, "{:?}", seg.kind);
+        if !free_space {
+            continue;
+        }
+        backend.set_state(&seg.state).unwrap();
+        let inner = &seg.path[1..seg.path.len() - 1];
+        if !inner.is_empty() {
+            assert!(
+                backend.free(inner).unwrap().iter().all(|f| *f),
+                "a {:?} waypoint is within the margin",
+                seg.kind
+            );
+        }
+        let exact = knowdemo::plan::task::WorldState {
+            padding_m: 0.0,
+            ..seg.state.clone()
+        };
+        backend.set_state(&exact).unwrap();
+        let timed: Vec<[f64; 7]> = plan
+            .trajectory
+            .samples
+            .iter()
+            .filter(|s| s.segment == Some(seg.kind))
+            .map(|s| s.q)
+            .collect();
+        let clearance = backend.min_clearance(&timed, 0.05).unwrap();
+        assert!(
+            clearance.is_some_and(|d| d > 0.0),
+            "the timed {:?} comes within {clearance:?} m",
+            seg.kind
+        );
+    }
 }
 
 /// Cup-in-Drawer, run seed 0 (guidance): candidate 13 places the cup with a finger a few millimetres from

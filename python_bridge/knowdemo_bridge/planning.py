@@ -13,7 +13,10 @@ pose, filled from the world's current *state*:
 - ``allowed``: entities (or ``entity/link``) the gripper may touch in this segment (the drawer handle while
   it is grasped, the door panel while it is pushed),
 - ``touching``: entities the hand and what it carries may touch up to ``TOUCH_M`` deep (a carried object
-  resting on its support at the start of a lift and the end of a placement).
+  resting on its support at the start of a lift and the end of a placement),
+- ``padding``: how far (m) every robot body (and the carried object) must stay from the environment. The
+  planner keeps a margin of at least half its check step, so that a link cannot touch a surface between
+  two checked configurations; the timed trajectory is checked again with 0 (the exact geometry).
 
 Only pairs with a robot body (or the carried object) are checked: objects resting on each other are not
 collisions (SceneGraph filters environment pairs altogether, so its queries do not compute them either). Infeasible is a result: checks return booleans.
@@ -32,6 +35,8 @@ GRIPPER_BODIES = ["panda_hand", "panda_leftfinger", "panda_rightfinger"]
 PARK_Z = -50.0
 #: How deep (m) a carried object may touch its support while leaving or reaching it.
 TOUCH_M = 0.005
+#: The largest environment padding ``set_state`` accepts (m).
+MAX_PADDING_M = 0.05
 
 
 @dataclass
@@ -52,6 +57,9 @@ class World:
     attached_ids: list = field(default_factory=list)
     filtered: list = field(default_factory=list)
     padded: list = field(default_factory=list)
+    #: The padding (m) of every robot-environment pair under the current state (``set_state``'s
+    #: ``padding``): a margin kept from the environment while planning, 0 to check the exact geometry.
+    padding: float = 0.0
     attached_key: tuple | None = None
     #: Robot clearance (m) by arm configuration (its bytes) and influence distance, under the current
     #: state (emptied by every state change): RRT tree nodes and path waypoints are the ends of many
@@ -245,18 +253,25 @@ def _bodies(world: World, names: list[str]):
 
 def set_state(request: dict) -> dict:
     """Sets the world's segment state: ``{"world", "joints": {"entity/joint": q}, "fingers": m,
-    "attached": {"entity": id, "hand_from_object": [x y z qw qx qy qz]} | null, "allowed": [names]}``."""
+    "attached": {"entity": id, "hand_from_object": [x y z qw qx qy qz]} | null, "allowed": [names],
+    "touching": [names], "padding": m}`` (see the module doc). Raises ValueError before changing anything
+    when the padding is not within [0, MAX_PADDING_M]."""
     from pydrake.geometry import Box, Convex, Mesh  # noqa: F401 - shape types come from the inspector
 
     world = _world(request["world"])
     plant, checker = world.plant, world.checker
+    padding = float(request.get("padding", 0.0))
+    if not (np.isfinite(padding) and 0.0 <= padding <= MAX_PADDING_M):
+        raise ValueError(f"padding must be within [0, {MAX_PADDING_M}] m, got {padding}")
     world.clearances = {}
     # Undo the previous segment's filters and attachments.
     for a, b in world.filtered:
         checker.SetCollisionFilteredBetween(a, b, False)
     world.filtered = []
-    for a, b in world.padded:
-        checker.SetPaddingBetween(a, b, 0.0)
+    if padding != world.padding or world.padded:
+        # Every robot-environment pair, the resting contacts of the previous state included.
+        checker.SetPaddingAllRobotEnvironmentPairs(padding)
+        world.padding = padding
     world.padded = []
     attached = request.get("attached")
     key = (attached["entity"], tuple(float(v) for v in attached["hand_from_object"])) if attached else None

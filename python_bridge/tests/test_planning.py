@@ -363,3 +363,44 @@ def test_environment_pair_filters_change_no_robot_result():
         assert 0 < results[0][0].sum() < len(qs)
     for wid in ids:
         planning.close_world({"world": wid})
+
+
+def test_padding_keeps_a_margin_and_zero_checks_the_exact_geometry(world):
+    """``set_state``'s padding: configurations closer to the environment than it are blocked, clearances
+    shrink by it, resting contacts (``touching``) keep their own allowance under it, and padding 0 gives
+    back the exact geometry's results; values outside [0, MAX_PADDING_M] are refused."""
+    rng = np.random.default_rng(5)
+    tight = tight_configurations(world, rng, 12, within=0.004)
+    w = planning._world(world)
+
+    def clearances(qs):
+        out = []
+        for full in planning._full(w, qs):
+            c = w.checker.CalcRobotClearance(full, 0.04)
+            out.append(float(np.min(c.distances())) if c.size() else 0.04)
+        return np.asarray(out)
+
+    reset(world)
+    exact = clearances(tight)
+    assert np.all(planning.check(world, tight)) and np.all((exact > 0) & (exact < 0.004))
+    reset(world, padding=0.005)
+    assert not np.any(planning.check(world, tight))
+    assert np.allclose(clearances(tight), exact - 0.005, atol=1e-9)
+    # A path through them is blocked too (the clearance cache belongs to the state).
+    assert not planning.path_clear(world, tight[:1], STEP, RADII)[0]
+    reset(world, padding=0.0)
+    assert np.all(planning.check(world, tight))
+    assert np.allclose(clearances(tight), exact, atol=1e-9)
+    # A support the hand touches keeps -TOUCH_M, whatever the padding.
+    hand = w.plant.GetBodyByName("panda_hand", w.robot)
+    table = planning._bodies(w, ["table"])[0]
+    reset(world, padding=0.003, touching=["table"])
+    assert w.checker.GetPaddingBetween(hand, table) == -planning.TOUCH_M
+    link7 = w.plant.GetBodyByName("panda_link7", w.robot)
+    assert w.checker.GetPaddingBetween(link7, table) == 0.003
+    reset(world, padding=0.003)
+    assert w.checker.GetPaddingBetween(hand, table) == 0.003
+    for bad in (-0.001, float("nan"), 1.0):
+        with pytest.raises(ValueError, match="padding"):
+            reset(world, padding=bad)
+    reset(world)

@@ -94,6 +94,7 @@ impl TaskBackend for DrakeTaskBackend {
                 "attached": attached,
                 "allowed": state.allowed,
                 "touching": state.touching,
+                "padding": state.padding_m,
             }),
         )?;
         Ok(())

@@ -71,6 +71,10 @@ pub struct WorldState {
     pub allowed: Vec<String>,
     /// Entities the hand and the carried object may touch a few millimetres deep (supports).
     pub touching: Vec<String>,
+    /// How far (m) the robot and the carried object must stay from the environment: the planning margin
+    /// ([`TaskPlanOptions::env_padding_m`]) in free space (transits and transfers), 0 (the exact
+    /// geometry) along interaction segments and when a timed trajectory is checked again.
+    pub padding_m: f64,
 }
 
 /// What the complete-task planner needs from the robot backend.
@@ -180,6 +184,13 @@ pub struct TaskPlanOptions {
     pub carry_acceleration: f64,
     /// Sampling period of the timed trajectory (s).
     pub dt: f64,
+    /// The margin (m) free-space paths (transits, transfers) keep from the environment. A path is
+    /// checked so that no robot point moves more than `free_space.max_step_m` between evaluated
+    /// configurations, so a link can still dip up to half that step into a surface between two of them;
+    /// a margin of more than half the step keeps the exact geometry clear, which the timed trajectory
+    /// is checked against. (Without it, 5 of 47 Cup-to-Cabinet plans grazed the drawer, cabinet or
+    /// table when timed.) Interaction segments touch and stay close by design and use the exact geometry.
+    pub env_padding_m: f64,
 }
 
 impl Default for TaskPlanOptions {
@@ -195,6 +206,7 @@ impl Default for TaskPlanOptions {
             speed: 0.5,
             carry_acceleration: 0.25,
             dt: 0.01,
+            env_padding_m: 0.003,
         }
     }
 }
@@ -430,6 +442,9 @@ struct Planner<'b, B: TaskBackend> {
     last_collision: Option<ArmQ>,
     /// The state last sent to the backend (unchanged states are not sent again).
     applied: Option<WorldState>,
+    /// Plan free space without the margin ([`TaskPlanOptions::env_padding_m`]): set while a search
+    /// retries from an end that lies within the margin.
+    exact_free_space: bool,
 }
 
 impl<B: TaskBackend> Planner<'_, B> {
@@ -463,6 +478,15 @@ impl<B: TaskBackend> Planner<'_, B> {
     }
 
     fn set_state(&mut self, subtask: &str, segment: &'static str) -> Result<(), PlanFailure> {
+        // Free space keeps the planning margin (its paths are timed smoothly between checked
+        // configurations); interaction segments, which touch and stay close by design, and the timed
+        // check use the exact geometry.
+        self.state.padding_m =
+            if matches!(segment, "transit" | "transfer") && !self.exact_free_space {
+                self.options.env_padding_m
+            } else {
+                0.0
+            };
         if self.applied.as_ref() == Some(&self.state) {
             return Ok(());
         }
@@ -777,6 +801,44 @@ impl<B: TaskBackend> Planner<'_, B> {
         upright: Option<(Isometry3<f64>, f64)>,
         rng: &mut ChaCha8Rng,
     ) -> Result<(), PlanFailure> {
+        let result = self.search(goal, goal_branch, upright, rng);
+        let result = match result {
+            // An end closer to the environment than the margin (the end of a lift out of a drawer, a
+            // pre-grasp beside a wall) is free in the exact geometry, as its segment checked: search
+            // there without the margin, and the timed check keeps the path clear.
+            Err(FreeSpaceError::StartInCollision | FreeSpaceError::GoalInCollision)
+                if self.state.padding_m > 0.0 =>
+            {
+                self.exact_free_space = true;
+                let retried = match self.set_state(subtask, segment) {
+                    Ok(()) => Ok(self.search(goal, goal_branch, upright, rng)),
+                    Err(f) => Err(f),
+                };
+                self.exact_free_space = false;
+                self.set_state(subtask, segment)?;
+                retried?
+            }
+            r => r,
+        };
+        match result {
+            Ok(p) => {
+                self.push(subtask, kind, p.waypoints, gripper, None);
+                Ok(())
+            }
+            Err(FreeSpaceError::Oracle(e)) => Err(self.fault(subtask, segment, e)),
+            Err(e) => Err(fail(subtask, segment, e.reason())),
+        }
+    }
+
+    /// RRT-Connect from the current configuration to `goal` under the applied state (see
+    /// [`Planner::transit_constrained`]), its checks and time added to the planner's.
+    fn search(
+        &mut self,
+        goal: &ArmQ,
+        goal_branch: &[ArmQ],
+        upright: Option<(Isometry3<f64>, f64)>,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<freespace::FreePath, FreeSpaceError<B::Error>> {
         let t = Instant::now();
         let params = self.options.free_space;
         let start = self.q;
@@ -811,14 +873,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         *self.time_s.entry("ik".into()).or_default() += kin;
         *self.time_s.entry("free_space".into()).or_default() +=
             t.elapsed().as_secs_f64() - coll - kin;
-        match result {
-            Ok(p) => {
-                self.push(subtask, kind, p.waypoints, gripper, None);
-                Ok(())
-            }
-            Err(FreeSpaceError::Oracle(e)) => Err(self.fault(subtask, segment, e)),
-            Err(e) => Err(fail(subtask, segment, e.reason())),
-        }
+        result
     }
 
     fn upright_ok(
@@ -878,12 +933,18 @@ impl<B: TaskBackend> Planner<'_, B> {
         q: &ArmQ,
         place: &Isometry3<f64>,
         support: &[String],
+        withdraw_m: f64,
     ) -> Result<Result<Vec<ArmQ>, PlanFailure>, PlanFailure> {
         let (q0, state) = (self.q, self.state.clone());
         self.q = *q;
         self.state.touching = support.to_vec();
         self.set_state(sub, "place")?;
-        let r = self.route(sub, "place", &[*place]);
+        let mut r = self.route(sub, "place", &[*place]);
+        if let Some(q_place) = r.as_ref().ok().and_then(|d| d.last().copied()) {
+            if !self.withdrawal_solves(sub, &q_place, place, withdraw_m)? {
+                r = Err(fail(sub, "withdraw", "ik"));
+            }
+        }
         self.q = q0;
         self.state = state;
         self.set_state(sub, "transfer")?;
@@ -903,6 +964,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         place: &Isometry3<f64>,
         preplace: &Isometry3<f64>,
         support: &[String],
+        withdraw_m: f64,
     ) -> Result<Vec<(ArmQ, Vec<ArmQ>)>, PlanFailure> {
         let (q0, state) = (self.q, self.state.clone());
         self.state.touching = support.to_vec();
@@ -914,6 +976,9 @@ impl<B: TaskBackend> Planner<'_, B> {
         };
         let mut out = Vec::new();
         for q_place in places.into_iter().take(PLACE_FIRST_GOALS) {
+            if !self.withdrawal_solves(sub, &q_place, place, withdraw_m)? {
+                continue;
+            }
             self.q = q_place;
             match self.route(sub, "place", &[*preplace]) {
                 Ok(mut climb) => {
@@ -930,6 +995,35 @@ impl<B: TaskBackend> Planner<'_, B> {
         self.state = state;
         self.set_state(sub, "transfer")?;
         Ok(out)
+    }
+
+    /// Whether the withdrawal after a release at `place` (configuration `q_place`) solves: sequential IK
+    /// along the approach axis `withdraw_m` back, or, for a grasp that is not from the side, straight up
+    /// (the two withdrawals the release tries). Kinematics only: its collisions are checked under the
+    /// release state once the descent is chosen, but a place configuration whose withdrawal leaves the
+    /// arm's reach (another IK branch of the same pose does not) is rejected here, where another one can
+    /// still be chosen.
+    fn withdrawal_solves(
+        &mut self,
+        sub: &str,
+        q_place: &ArmQ,
+        place: &Isometry3<f64>,
+        withdraw_m: f64,
+    ) -> Result<bool, PlanFailure> {
+        let (step_m, step_rad) = (
+            self.options.cartesian_step_m,
+            self.options.cartesian_step_rad,
+        );
+        let back = cartesian_line(place, &backed_off(place, withdraw_m), step_m, step_rad);
+        if self.chain(sub, "withdraw", &back, q_place)?.is_ok() {
+            return Ok(true);
+        }
+        let approach = place.rotation * Vector3::z();
+        if -approach.z < SIDE_APPROACH_MAX_Z {
+            return Ok(false);
+        }
+        let up = cartesian_line(place, &lifted(place, withdraw_m), step_m, step_rad);
+        Ok(self.chain(sub, "withdraw", &up, q_place)?.is_ok())
     }
 
     /// Follows Cartesian poses from the current TCP pose (each leg interpolated) and checks the path;
@@ -1217,7 +1311,7 @@ impl<B: TaskBackend> Planner<'_, B> {
             let Some(end) = path.last().copied() else {
                 continue;
             };
-            match self.place_from(sub, &end, &place, &step.support)? {
+            match self.place_from(sub, &end, &place, &step.support, step.withdraw_m)? {
                 Ok(descent) => {
                     chosen = Some((path, descent));
                     break;
@@ -1239,7 +1333,7 @@ impl<B: TaskBackend> Planner<'_, B> {
                 }
             };
             for q_goal in preplace_qs {
-                match self.place_from(sub, &q_goal, &place, &step.support)? {
+                match self.place_from(sub, &q_goal, &place, &step.support, step.withdraw_m)? {
                     Ok(descent) => goals.push((q_goal, descent)),
                     Err(f) => place_failure = Some(f),
                 }
@@ -1248,7 +1342,9 @@ impl<B: TaskBackend> Planner<'_, B> {
                 // Goal first: the place pose solved directly (it is the harder one to reach: lower, and
                 // the object's support below the hand), and the descent found by climbing from it to
                 // the pre-place pose.
-                for (q_goal, descent) in self.descents_to(sub, &place, &preplace, &step.support)? {
+                for (q_goal, descent) in
+                    self.descents_to(sub, &place, &preplace, &step.support, step.withdraw_m)?
+                {
                     goals.push((q_goal, descent));
                 }
             }
@@ -1861,6 +1957,7 @@ pub fn plan_task<B: TaskBackend>(
         time_s: BTreeMap::new(),
         last_collision: None,
         applied: None,
+        exact_free_space: false,
     };
     planner.add_time("world", t_open);
     // Objects placed so far with their supports: those placed on an articulated entity ride on it.
@@ -1917,6 +2014,8 @@ impl<B: TaskBackend> ToppraSolver for Planner<'_, B> {
 
 impl<B: TaskBackend> SegmentTimer for Planner<'_, B> {
     fn timed_free(&mut self, seg: &PlannedSegment, qs: &[ArmQ]) -> Result<bool, PlanFailure> {
+        // The exact geometry ("timing" has no margin): the plan kept one, the timed motion must only
+        // stay clear.
         self.state = seg.state.clone();
         self.set_state(&seg.subtask, "timing")?;
         self.path_free(&seg.subtask, "timing", qs, None)
