@@ -228,3 +228,90 @@ fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them()
     time_segments(&mut timer, &[interaction], &limits, &options).unwrap();
     assert_eq!(timer.checks, 0);
 }
+
+/// A timer for which every timed motion is free (free space without obstacles).
+struct Unobstructed<'a> {
+    backend: &'a TimingBackend,
+}
+
+impl knowdemo::plan::timing::ToppraSolver for Unobstructed<'_> {
+    fn toppra(
+        &self,
+        request: &knowdemo::plan::timing::ToppraRequest,
+    ) -> Result<knowdemo::plan::timing::ToppraResponse, knowdemo::plan::timing::SolverFailure> {
+        self.backend.toppra(request)
+    }
+}
+
+impl knowdemo::plan::task::SegmentTimer for Unobstructed<'_> {
+    fn timed_free(
+        &mut self,
+        _seg: &knowdemo::plan::task::PlannedSegment,
+        _qs: &[JointVector],
+    ) -> Result<bool, knowdemo::plan::task::PlanFailure> {
+        Ok(true)
+    }
+}
+
+#[test]
+fn transits_are_timed_at_the_transit_speed_and_everything_else_at_the_speed() {
+    use knowdemo::plan::task::{time_segments, PlannedSegment, TaskPlanOptions, WorldState};
+    let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
+    let limits = JointLimits::panda();
+    let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let away: JointVector = [0.8, -0.3, -0.4, -1.8, 0.5, 1.9, 0.2];
+    // A straight edge (ruckig) and a multi-waypoint path (toppra) on the same joint motion.
+    let path = vec![
+        home,
+        std::array::from_fn(|i| home[i] + 0.5 * (away[i] - home[i]) + 0.05),
+        away,
+    ];
+    let segment = |kind, path: Vec<JointVector>| PlannedSegment {
+        subtask: "move".into(),
+        kind,
+        path,
+        gripper: GripperCommand::Open,
+        attached: None,
+        moving_joint: None,
+        state: WorldState::default(),
+    };
+    let mut timer = Unobstructed { backend: &backend };
+    let options = TaskPlanOptions {
+        speed: 0.4,
+        transit_speed: 0.8,
+        ..TaskPlanOptions::default()
+    };
+    for p in [vec![home, away], path.clone()] {
+        let timed = |kind| {
+            let mut timer = Unobstructed { backend: &backend };
+            time_segments(&mut timer, &[segment(kind, p.clone())], &limits, &options)
+                .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail))
+        };
+        let transit = timed(SegmentKind::Transit);
+        let withdraw = timed(SegmentKind::Withdraw);
+        assert!(
+            transit.duration_s() < 0.75 * withdraw.duration_s(),
+            "transit {} s, withdraw {} s",
+            transit.duration_s(),
+            withdraw.duration_s()
+        );
+        // Each within its own scaled limits, and the slower one within the lower ones.
+        let fast = limits.scaled(LimitScaling::uniform(0.8)).unwrap();
+        let slow = limits.scaled(LimitScaling::uniform(0.4)).unwrap();
+        assert!(check_trajectory(&transit, &fast, &CheckOptions::default()).is_ok());
+        assert!(check_trajectory(&withdraw, &slow, &CheckOptions::default()).is_ok());
+        assert!(!check_trajectory(&transit, &slow, &CheckOptions::default()).is_ok());
+    }
+    // A transit and the segment after it join into one trajectory (checked against the looser limits).
+    let both = time_segments(
+        &mut timer,
+        &[
+            segment(SegmentKind::Transit, path.clone()),
+            segment(SegmentKind::Approach, vec![away, home]),
+        ],
+        &limits,
+        &options,
+    )
+    .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail));
+    assert!(both.duration_s() > 0.0);
+}

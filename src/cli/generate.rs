@@ -16,7 +16,6 @@ use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
 use crate::dataset::DatasetWriter;
 use crate::generate::{generate, GenerateSettings, GenerateSummary, Progress, TaskContext};
-use crate::plan::task::TaskPlanOptions;
 use crate::resolve::CandidateConfig;
 use crate::validate::{ContactModel, SimulationOptions};
 
@@ -54,9 +53,8 @@ pub struct Args {
     /// The dataset rate (frames per second).
     #[arg(long, default_value_t = 10.0)]
     pub rate: f64,
-    /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
-    #[arg(long, default_value_t = 0.5)]
-    pub speed: f64,
+    #[command(flatten)]
+    pub speed: crate::cli::SpeedArgs,
     /// Drake's contact model in simulation (point: about twice as fast as hydroelastic).
     #[arg(long, value_enum, default_value_t = ContactModel::Point)]
     pub contact_model: ContactModel,
@@ -78,12 +76,7 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
     if args.budget == 0 {
         return Err(input("--budget must be at least 1".into()));
     }
-    if !(args.speed > 0.0 && args.speed <= 1.0) {
-        return Err(input(format!(
-            "--speed must be in (0, 1], got {}",
-            args.speed
-        )));
-    }
+    args.speed.options().map_err(anyhow::Error::new)?;
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100.0) {
         return Err(input(format!(
             "--rate must be in (0, 100] Hz, got {}",
@@ -242,10 +235,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut dataset = DatasetWriter::open(&args.out)
         .with_context(|| format!("opening the dataset {}", args.out.display()))?;
     let settings = GenerateSettings {
-        plan: TaskPlanOptions {
-            speed: args.speed,
-            ..TaskPlanOptions::default()
-        },
+        plan: args.speed.options().map_err(anyhow::Error::new)?,
         sim: SimulationOptions {
             contact_model: args.contact_model,
             time_step_s: args.time_step,

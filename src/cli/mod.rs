@@ -24,6 +24,39 @@ mod study_modes;
 #[error("{0}")]
 pub struct InputError(pub String);
 
+/// How fast trajectories are timed: `--speed` and `--transit-speed`, shared by `plan`, `generate` and
+/// `study grasp`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SpeedArgs {
+    /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at (transits:
+    /// --transit-speed).
+    #[arg(long, default_value_t = crate::plan::task::TaskPlanOptions::default().speed)]
+    pub speed: f64,
+    /// The same fraction for transits, the empty hand moving through free space between interactions
+    /// (nothing carried or touched).
+    #[arg(long, default_value_t = crate::plan::task::TaskPlanOptions::default().transit_speed)]
+    pub transit_speed: f64,
+}
+
+impl SpeedArgs {
+    /// The default planning options with these speeds; an input error names the flag out of (0, 1].
+    pub fn options(&self) -> Result<crate::plan::task::TaskPlanOptions, InputError> {
+        for (flag, v) in [
+            ("--speed", self.speed),
+            ("--transit-speed", self.transit_speed),
+        ] {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(InputError(format!("{flag} must be in (0, 1], got {v}")));
+            }
+        }
+        Ok(crate::plan::task::TaskPlanOptions {
+            speed: self.speed,
+            transit_speed: self.transit_speed,
+            ..crate::plan::task::TaskPlanOptions::default()
+        })
+    }
+}
+
 /// Shows one progress line on stderr: rewritten in place on a terminal, one line each otherwise (so a
 /// log or a pipe gets readable lines, not one long run of carriage returns).
 pub(crate) fn progress_line(line: &str) {

@@ -12,7 +12,6 @@ use anyhow::Context;
 use crate::backend::planning::DrakeTaskBackend;
 use crate::plan::limits::JointLimits;
 use crate::plan::run::{plan_run, run_items, PlanSummary};
-use crate::plan::task::TaskPlanOptions;
 use crate::resolve::CandidateConfig;
 
 /// Arguments of `knowdemo plan`.
@@ -35,9 +34,8 @@ pub struct Args {
     /// Where to write the trajectories and summary.json.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
-    #[arg(long, default_value_t = 0.5)]
-    pub speed: f64,
+    #[command(flatten)]
+    pub speed: crate::cli::SpeedArgs,
     /// Plan only these candidates (indices among the N sampled, comma-separated), e.g. to replan the
     /// failures of an earlier run: the same seed samples the same candidates.
     #[arg(long, value_delimiter = ',')]
@@ -83,12 +81,7 @@ pub(crate) fn print_bridge_stats(bridge: &knowdemo_ffi::Bridge) {
 
 /// Samples and plans the candidates.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    if !(args.speed > 0.0 && args.speed <= 1.0) {
-        return Err(anyhow::Error::new(crate::cli::InputError(format!(
-            "--speed must be in (0, 1], got {}",
-            args.speed
-        ))));
-    }
+    let options = args.speed.options().map_err(anyhow::Error::new)?;
     let t = Instant::now();
     let config = CandidateConfig {
         budget: args.candidates,
@@ -114,10 +107,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let limits = JointLimits::panda();
-    let options = TaskPlanOptions {
-        speed: args.speed,
-        ..TaskPlanOptions::default()
-    };
     let (mut summary, _) = plan_run(
         &mut backend,
         &run.task,

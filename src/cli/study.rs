@@ -16,7 +16,6 @@ use anyhow::Context;
 use crate::backend::planning::DrakeTaskBackend;
 use crate::plan::limits::JointLimits;
 use crate::plan::run::RunSettings;
-use crate::plan::task::TaskPlanOptions;
 use crate::resolve::CandidateConfig;
 use crate::study::grasp::{self, GraspConfig, GraspStudy};
 
@@ -52,9 +51,8 @@ pub struct GraspArgs {
     /// The folder holding the bundled task folders.
     #[arg(long, default_value = "models/tasks")]
     pub tasks: PathBuf,
-    /// Fraction of the Panda's velocity/acceleration/jerk limits to time trajectories at.
-    #[arg(long, default_value_t = 0.5)]
-    pub speed: f64,
+    #[command(flatten)]
+    pub speed: crate::cli::SpeedArgs,
 }
 
 /// Runs the chosen study.
@@ -73,12 +71,7 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
     if args.candidates == 0 {
         return Err(input_error("--candidates must be at least 1".into()));
     }
-    if !(args.speed > 0.0 && args.speed <= 1.0) {
-        return Err(input_error(format!(
-            "--speed must be in (0, 1], got {}",
-            args.speed
-        )));
-    }
+    let options = args.speed.options().map_err(anyhow::Error::new)?;
     let t = Instant::now();
     // Sample every run first (bad input fails before the bridge starts) and check the pairing.
     let mut runs = Vec::new();
@@ -102,10 +95,6 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
     }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let limits = JointLimits::panda();
-    let options = TaskPlanOptions {
-        speed: args.speed,
-        ..TaskPlanOptions::default()
-    };
     let settings = RunSettings {
         limits: &limits,
         options: &options,

@@ -178,6 +178,10 @@ pub struct TaskPlanOptions {
     pub gripper_s: f64,
     /// Velocity/acceleration/jerk scaling of the Panda's limits.
     pub speed: f64,
+    /// The same scaling for transits (the empty hand in free space, nothing carried or touched; not
+    /// capped by `speed`): they are ~40% of a demonstration's motion, and where nothing is held or
+    /// pushed a faster move changes no outcome, only the simulation's length.
+    pub transit_speed: f64,
     /// Acceleration and jerk scaling while an object is carried (capped by `speed`): gentler carrying
     /// for a two-finger pinch. (On one body-grasped cup the swing relative to the gripper stayed about
     /// 0.42-0.44 rad with or without it: that swing comes from the pinch, not from the hand's acceleration.)
@@ -204,6 +208,7 @@ impl Default for TaskPlanOptions {
             place_clearance_m: 0.001,
             gripper_s: 0.6,
             speed: 0.5,
+            transit_speed: 0.8,
             carry_acceleration: 0.25,
             dt: 0.01,
             env_padding_m: 0.003,
@@ -2060,10 +2065,20 @@ pub fn time_segments(
             reason: "limits".into(),
             detail: Some(e.to_string()),
         })?;
+    let transit = limits
+        .scaled(super::limits::LimitScaling::uniform(options.transit_speed))
+        .map_err(|e| PlanFailure {
+            subtask: String::new(),
+            segment: "timing",
+            reason: "limits".into(),
+            detail: Some(e.to_string()),
+        })?;
     let mut parts = Vec::new();
     for seg in segments {
         let scaled = if seg.attached.is_some() {
             &carried
+        } else if seg.kind == SegmentKind::Transit {
+            &transit
         } else {
             &scaled
         };
@@ -2149,9 +2164,15 @@ pub fn time_segments(
         };
         parts.push(part);
     }
+    // The joined trajectory is checked against the loosest limits any part was timed at.
+    let joined = if options.transit_speed > options.speed {
+        &transit
+    } else {
+        &scaled
+    };
     timing::join_segments(
         &parts,
-        &scaled,
+        joined,
         &RuckigOptions {
             dt: options.dt,
             ..RuckigOptions::default()
