@@ -27,8 +27,15 @@ pub struct MonitorOptions {
     pub grasp_slip_rad: f64,
     /// Time after the close command before the grasp reference is taken (fingers closing).
     pub grasp_settle_s: f64,
-    /// Time after the release command before gripper contact counts against the release.
+    /// Time after the release command before gripper contact counts against the release: the gripper's
+    /// opening (`TaskPlanOptions::gripper_s`, 0.6 s) and the first 0.2 s of the withdrawal. While the
+    /// fingers open, an object that tilted a few degrees in the pinch turns back upright against them
+    /// or leans on the palm (1-2 N, measured on Cup-in-Drawer and Cup-to-Cabinet rollouts, the object
+    /// left upright at its goal); touching it once the hand withdraws is a failed release.
     pub release_settle_s: f64,
+    /// Time after the release command before a placement whose support moves later (a drawer closed
+    /// after the object was put in) is measured, with `rest_duration_s`.
+    pub place_settle_s: f64,
     /// At rest: speed below this for at least `rest_duration_s` at the end.
     pub rest_speed_m_s: f64,
     pub rest_duration_s: f64,
@@ -48,7 +55,8 @@ impl Default for MonitorOptions {
             grasp_slip_m: 0.015,
             grasp_slip_rad: 0.25,
             grasp_settle_s: 0.5,
-            release_settle_s: 0.3,
+            release_settle_s: 0.8,
+            place_settle_s: 0.3,
             rest_speed_m_s: 0.01,
             rest_duration_s: 0.5,
             placement_tolerance_m: 0.04,
@@ -547,7 +555,7 @@ fn check(
             // release when the support moves later
             let settled = support_moves_later.and_then(|grasp| {
                 let &(_, end) = windows.get(grasp)?;
-                let t = frames.get(end)?.time_s + o.release_settle_s + o.rest_duration_s;
+                let t = frames.get(end)?.time_s + o.place_settle_s + o.rest_duration_s;
                 frames
                     .iter()
                     .skip(end)

@@ -39,6 +39,11 @@ fn contact(model: &str, link: &str, geometry: &str) -> Contact {
 /// 30 frames at 10 Hz: grasp on for frames 5..15, the cup carried with the TCP (plus `slip` m per frame
 /// along x while held), then left where it was released.
 fn rollout(index: &SceneIndex, slip: f64, touch_after_release: bool) -> Rollout {
+    rollout_touching(index, slip, touch_after_release.then_some(25))
+}
+
+/// As [`rollout`], the robot touching the cup again at frame `touch` (the release is at frame 15).
+fn rollout_touching(index: &SceneIndex, slip: f64, touch: Option<usize>) -> Rollout {
     let layout = index.nominal_layout();
     let cup0 = layout.world_from_entity["cup"];
     let mut frames = Vec::new();
@@ -57,7 +62,7 @@ fn rollout(index: &SceneIndex, slip: f64, touch_after_release: bool) -> Rollout 
             cup = tcp * at(0.0, 0.0, -0.08) * at(slip * (k - 5) as f64, 0.0, 0.0);
         }
         let mut contacts = Vec::new();
-        if grasping || (touch_after_release && k == 25) {
+        if grasping || touch == Some(k) {
             contacts.push(contact("cup", "cup", "cup_wall_1"));
         }
         let mut world_from_entity = layout.world_from_entity.clone();
@@ -151,6 +156,17 @@ fn slip_and_late_contact_fail_their_predicates() {
         vec![("move".to_string(), "grasp_held".to_string())]
     );
     let r = rollout(&index, 0.0, true);
+    assert_eq!(
+        predicates(&index, &r, &transport_conditions()),
+        vec![("move".to_string(), "released".to_string())]
+    );
+    // A touch while the gripper opens (0.5 s after the release) is part of the release; from 0.8 s on,
+    // the hand withdrawing, it is not.
+    let settle = MonitorOptions::default().release_settle_s;
+    assert!((settle - 0.8).abs() < 1e-12);
+    let r = rollout_touching(&index, 0.0, Some(20));
+    assert!(predicates(&index, &r, &transport_conditions()).is_empty());
+    let r = rollout_touching(&index, 0.0, Some(23));
     assert_eq!(
         predicates(&index, &r, &transport_conditions()),
         vec![("move".to_string(), "released".to_string())]
