@@ -65,6 +65,9 @@ fn study_grasp_writes_consistent_tables() {
         assert_eq!(v.len(), 8, "{l}");
         let duration: f64 = v[5].parse().unwrap();
         assert!(duration > 1.0, "{l}");
+        // Measured on the exact geometry: a complete plan's free-space paths touch nothing.
+        let clearance: f64 = v[6].parse().unwrap();
+        assert!(clearance >= 0.0, "{l}");
     }
     assert!(
         stdout.contains("| Task | Without task guidance |"),

@@ -124,9 +124,12 @@ pub fn plan_metrics<B: TaskBackend>(
         let Some(segment) = plan.segments.get(k) else {
             continue;
         };
-        backend
-            .set_state(&segment.state)
-            .map_err(err("segment state"))?;
+        // The exact geometry: the segment was planned with a margin from the environment.
+        let exact = crate::plan::task::WorldState {
+            padding_m: 0.0,
+            ..segment.state.clone()
+        };
+        backend.set_state(&exact).map_err(err("segment state"))?;
         if let Some(c) = backend
             .min_clearance(&samples, CLEARANCE_INFLUENCE_M)
             .map_err(err("clearance"))?
