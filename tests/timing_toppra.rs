@@ -254,7 +254,7 @@ impl knowdemo::plan::task::SegmentTimer for Unobstructed<'_> {
 }
 
 #[test]
-fn transits_are_timed_at_the_transit_speed_and_everything_else_at_the_speed() {
+fn transits_are_timed_at_the_transit_speed_pushes_like_carrying_and_the_rest_at_the_speed() {
     use knowdemo::plan::task::{time_segments, PlannedSegment, TaskPlanOptions, WorldState};
     let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
     let limits = JointLimits::panda();
@@ -289,6 +289,14 @@ fn transits_are_timed_at_the_transit_speed_and_everything_else_at_the_speed() {
         };
         let transit = timed(SegmentKind::Transit);
         let withdraw = timed(SegmentKind::Withdraw);
+        // A push moves a part that runs on after the hand slows: gentler, like carrying.
+        let push = timed(SegmentKind::Push);
+        assert!(
+            push.duration_s() > withdraw.duration_s() * 1.03,
+            "push {} s, withdraw {} s",
+            push.duration_s(),
+            withdraw.duration_s()
+        );
         assert!(
             transit.duration_s() < 0.75 * withdraw.duration_s(),
             "transit {} s, withdraw {} s",

@@ -182,8 +182,9 @@ pub struct TaskPlanOptions {
     /// capped by `speed`): they are ~40% of a demonstration's motion, and where nothing is held or
     /// pushed a faster move changes no outcome, only the simulation's length.
     pub transit_speed: f64,
-    /// Acceleration and jerk scaling while an object is carried (capped by `speed`): gentler carrying
-    /// for a two-finger pinch. (On one body-grasped cup the swing relative to the gripper stayed about
+    /// Acceleration and jerk scaling while an object is carried or a part pushed (capped by `speed`):
+    /// gentler carrying for a two-finger pinch, and a pushed drawer that runs on when the hand slows
+    /// no longer hits its stop hard enough to spring back open (one closed at 0.5 ended 5.5 mm open). (On one body-grasped cup the swing relative to the gripper stayed about
     /// 0.42-0.44 rad with or without it: that swing comes from the pinch, not from the hand's acceleration.)
     pub carry_acceleration: f64,
     /// Sampling period of the timed trajectory (s).
@@ -2075,7 +2076,7 @@ pub fn time_segments(
         })?;
     let mut parts = Vec::new();
     for seg in segments {
-        let scaled = if seg.attached.is_some() {
+        let scaled = if seg.attached.is_some() || seg.kind == SegmentKind::Push {
             &carried
         } else if seg.kind == SegmentKind::Transit {
             &transit
