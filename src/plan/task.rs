@@ -2046,34 +2046,22 @@ pub fn time_segments(
     limits: &JointLimits,
     options: &TaskPlanOptions,
 ) -> Result<JointTrajectory, PlanFailure> {
-    let scaled = limits
-        .scaled(super::limits::LimitScaling::uniform(options.speed))
-        .map_err(|e| PlanFailure {
+    use super::limits::LimitScaling;
+    let scale = |scaling: LimitScaling| {
+        limits.scaled(scaling).map_err(|e| PlanFailure {
             subtask: String::new(),
             segment: "timing",
             reason: "limits".into(),
             detail: Some(e.to_string()),
-        })?;
-    let carried = limits
-        .scaled(super::limits::LimitScaling {
-            velocity: options.speed,
-            acceleration: options.carry_acceleration.min(options.speed),
-            jerk: options.carry_acceleration.min(options.speed),
         })
-        .map_err(|e| PlanFailure {
-            subtask: String::new(),
-            segment: "timing",
-            reason: "limits".into(),
-            detail: Some(e.to_string()),
-        })?;
-    let transit = limits
-        .scaled(super::limits::LimitScaling::uniform(options.transit_speed))
-        .map_err(|e| PlanFailure {
-            subtask: String::new(),
-            segment: "timing",
-            reason: "limits".into(),
-            detail: Some(e.to_string()),
-        })?;
+    };
+    let scaled = scale(LimitScaling::uniform(options.speed))?;
+    let carried = scale(LimitScaling {
+        velocity: options.speed,
+        acceleration: options.carry_acceleration.min(options.speed),
+        jerk: options.carry_acceleration.min(options.speed),
+    })?;
+    let transit = scale(LimitScaling::uniform(options.transit_speed))?;
     let mut parts = Vec::new();
     for seg in segments {
         let scaled = if seg.attached.is_some() || seg.kind == SegmentKind::Push {
