@@ -184,8 +184,9 @@ pub struct TaskPlanOptions {
     pub transit_speed: f64,
     /// Acceleration and jerk scaling while an object is carried or a part pushed (capped by `speed`):
     /// gentler carrying for a two-finger pinch, and a pushed drawer that runs on when the hand slows
-    /// no longer hits its stop hard enough to spring back open (one closed at 0.5 ended 5.5 mm open). (On one body-grasped cup the swing relative to the gripper stayed about
-    /// 0.42-0.44 rad with or without it: that swing comes from the pinch, not from the hand's acceleration.)
+    /// no longer hits its stop hard enough to spring back open (one closed at 0.5 ended 5.5 mm open).
+    /// (On one body-grasped cup the swing relative to the gripper stayed about 0.42-0.44 rad with or
+    /// without it: that swing comes from the pinch, not from the hand's acceleration.)
     pub carry_acceleration: f64,
     /// Sampling period of the timed trajectory (s).
     pub dt: f64,
@@ -656,23 +657,41 @@ impl<B: TaskBackend> Planner<'_, B> {
         segment: &'static str,
         target: &Isometry3<f64>,
     ) -> Result<bool, PlanFailure> {
-        let mid: ArmQ =
-            std::array::from_fn(|i| 0.5 * (self.bounds.lower[i] + self.bounds.upper[i]));
         for batch in [
-            vec![self.q, crate::plan::task::HOME, mid],
+            vec![self.q, crate::plan::task::HOME, self.mid_q()],
             spread_seeds(&self.bounds, SPREAD_IK_SEEDS),
         ] {
-            let t = Instant::now();
-            let sols = self
-                .backend
-                .ik_seeds(target, &batch)
-                .map_err(|e| self.fault(subtask, segment, e))?;
-            self.add_time("ik", t);
-            if sols.iter().any(|s| s.1) {
+            if self
+                .ik_solve(subtask, segment, target, &batch)?
+                .iter()
+                .any(|s| s.1)
+            {
                 return Ok(true);
             }
         }
         Ok(false)
+    }
+
+    /// The middle of the sampling box (an IK seed).
+    fn mid_q(&self) -> ArmQ {
+        std::array::from_fn(|i| 0.5 * (self.bounds.lower[i] + self.bounds.upper[i]))
+    }
+
+    /// IK of `target` from each of `seeds`, timed under `ik`.
+    fn ik_solve(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        target: &Isometry3<f64>,
+        seeds: &[ArmQ],
+    ) -> Result<Vec<(ArmQ, bool)>, PlanFailure> {
+        let t = Instant::now();
+        let sols = self
+            .backend
+            .ik_seeds(target, seeds)
+            .map_err(|e| self.fault(subtask, segment, e))?;
+        self.add_time("ik", t);
+        Ok(sols)
     }
 
     /// The collision-free IK solutions of a free-space goal from several seeds, closest to `self.q`
@@ -683,10 +702,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         segment: &'static str,
         target: &Isometry3<f64>,
     ) -> Result<Vec<ArmQ>, PlanFailure> {
-        let mut seeds = vec![self.q, crate::plan::task::HOME];
-        let mid: ArmQ =
-            std::array::from_fn(|i| 0.5 * (self.bounds.lower[i] + self.bounds.upper[i]));
-        seeds.push(mid);
+        let mut seeds = vec![self.q, crate::plan::task::HOME, self.mid_q()];
         for k in 0..4 {
             let s = (k as f64 + 1.0) * 0.35;
             seeds.push(std::array::from_fn(|i| {
@@ -699,12 +715,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         // joint range (near the edge of the workspace, or where the nearby solution collides, the
         // solution is often in another branch: a roll of the wrist, the elbow the other way).
         for batch in [seeds, spread_seeds(&self.bounds, SPREAD_IK_SEEDS)] {
-            let t = Instant::now();
-            let sols = self
-                .backend
-                .ik_seeds(target, &batch)
-                .map_err(|e| self.fault(subtask, segment, e))?;
-            self.add_time("ik", t);
+            let sols = self.ik_solve(subtask, segment, target, &batch)?;
             let mut solved: Vec<ArmQ> = sols.into_iter().filter(|s| s.1).map(|s| s.0).collect();
             if solved.is_empty() {
                 continue;
