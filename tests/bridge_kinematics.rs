@@ -136,3 +136,91 @@ fn collision_with_world_boxes_and_self() {
     b.set_world(&[table]).unwrap();
     assert_eq!(b.in_collision(&[HOME]).unwrap(), vec![false]);
 }
+
+/// The planner's Rust kinematics (`knowdemo::plan::kinematics`) on the chain the bridge reports.
+fn rust_arm() -> knowdemo::plan::kinematics::ArmKinematics {
+    knowdemo::backend::planning::DrakeTaskBackend::start()
+        .expect("bridge")
+        .arm()
+        .clone()
+}
+
+#[test]
+fn rust_forward_kinematics_and_jacobians_match_pinocchio() {
+    let b = backend();
+    let arm = rust_arm();
+    assert_eq!(arm.frame, "panda_hand_tcp");
+    let (lower, upper) = arm.limits(0.0);
+    assert_eq!(lower, LOWER);
+    assert_eq!(upper, UPPER);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let qs: Vec<[f64; 7]> = (0..200).map(|_| random_q(&mut rng)).collect();
+    let poses = b.fk(&["panda_hand_tcp"], &qs).unwrap();
+    let flat: Vec<f64> = qs.iter().flatten().copied().collect();
+    let jacobians =
+        knowdemo_ffi::kinematics::jacobian(b.bridge(), "panda_hand_tcp", &flat, 7).unwrap();
+    for (n, q) in qs.iter().enumerate() {
+        let (pose, jac) = arm.fk_jacobian(q);
+        let diff = (pose.to_homogeneous() - poses[n][0].to_homogeneous())
+            .abs()
+            .max();
+        assert!(diff < 1e-12, "configuration {n}: pose differs by {diff}");
+        // Pinocchio's LOCAL_WORLD_ALIGNED Jacobian, 6 x 9 row-major (the fingers' columns are zero)
+        let pin = &jacobians[n * 54..(n + 1) * 54];
+        for r in 0..6 {
+            for c in 0..7 {
+                let d = (jac[(r, c)] - pin[r * 9 + c]).abs();
+                assert!(d < 1e-12, "configuration {n}: J[{r},{c}] differs by {d}");
+            }
+        }
+    }
+}
+
+#[test]
+fn rust_ik_solves_what_pinocchio_solves() {
+    use knowdemo::plan::kinematics::{log6, IkOptions};
+    let b = backend();
+    let arm = rust_arm();
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let goals: Vec<[f64; 7]> = (0..100).map(|_| random_q(&mut rng)).collect();
+    let seeds: Vec<[f64; 7]> = goals
+        .iter()
+        .map(|g| std::array::from_fn(|i| g[i] + rng.random_range(-0.3..0.3)))
+        .collect();
+    let targets: Vec<Isometry3<f64>> = b
+        .fk(&["panda_hand_tcp"], &goals)
+        .unwrap()
+        .into_iter()
+        .map(|p| p[0])
+        .collect();
+    let pin = b.ik("panda_hand_tcp", &targets, &seeds).unwrap();
+    let (mut rust_solved, mut pin_solved, mut same) = (0, 0, 0);
+    for ((target, seed), (pin_q, pin_ok)) in targets.iter().zip(&seeds).zip(&pin) {
+        let sol = arm.ik(target, seed, &IkOptions::default());
+        pin_solved += usize::from(*pin_ok);
+        if sol.solved {
+            rust_solved += 1;
+            // Pinocchio's FK of the Rust solution reaches the target.
+            let reached = b.fk(&["panda_hand_tcp"], &[sol.q]).unwrap()[0][0];
+            let err = log6(&(reached.inverse() * target)).norm();
+            assert!(err < 1e-4, "solution error {err}");
+        }
+        // The same iteration as the bridge's solver: the same solution, to rounding.
+        let d = sol
+            .q
+            .iter()
+            .zip(pin_q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        same += usize::from(sol.solved == *pin_ok && d < 1e-9);
+    }
+    assert!(
+        same >= 98,
+        "{same}/100 solves match Pinocchio's to 1e-9 rad"
+    );
+    assert!(pin_solved >= 90, "Pinocchio solved {pin_solved}/100");
+    assert!(
+        rust_solved + 2 >= pin_solved,
+        "Rust solved {rust_solved}/100, Pinocchio {pin_solved}/100"
+    );
+}

@@ -98,30 +98,6 @@ pub fn ik(
     seeds: &[f64],
     seed_dof: usize,
 ) -> Result<IkSolutions, BridgeError> {
-    ik_with(bridge, frame, targets, seeds, seed_dof, false)
-}
-
-/// As [`ik`], but a solve whose error stalls (a target held off by a joint limit) stops early, unsolved
-/// (`knowdemo_bridge.kinematics.ik(..., stall=True)`): for projections, where a failed solve only rejects
-/// a step and failing solves would otherwise run the full iteration budget.
-pub fn ik_stop_stalled(
-    bridge: &Bridge,
-    frame: &str,
-    targets: &[Mat4],
-    seeds: &[f64],
-    seed_dof: usize,
-) -> Result<IkSolutions, BridgeError> {
-    ik_with(bridge, frame, targets, seeds, seed_dof, true)
-}
-
-fn ik_with(
-    bridge: &Bridge,
-    frame: &str,
-    targets: &[Mat4],
-    seeds: &[f64],
-    seed_dof: usize,
-    stall: bool,
-) -> Result<IkSolutions, BridgeError> {
     let n = check_dof("kinematics.ik", seeds, seed_dof)?;
     if n != targets.len() {
         return Err(BridgeError::Argument {
@@ -135,32 +111,8 @@ fn ik_with(
         let m = crate::import_bridge_module(py, "kinematics")?;
         let t = numpy::PyArray1::from_slice(py, &flat).reshape([n, 4, 4])?;
         let s = array2(py, "kinematics.ik", seeds, seed_dof)?;
-        let kwargs = pyo3::types::PyDict::new(py);
-        kwargs.set_item("stall", stall)?;
-        let out = m.getattr("ik")?.call((frame, t, s), Some(&kwargs))?;
+        let out = m.getattr("ik")?.call1((frame, t, s))?;
         ik_result("kinematics.ik", &out, n)
-    })
-}
-
-/// Sequential IK along a path of poses, each solve seeded by the previous solution (the first by `seed`,
-/// 7 or 9 values).
-pub fn ik_sequence(
-    bridge: &Bridge,
-    frame: &str,
-    targets: &[Mat4],
-    seed: &[f64],
-) -> Result<IkSolutions, BridgeError> {
-    const CALL: &str = "kinematics.ik_sequence";
-    check_dof(CALL, seed, seed.len())?;
-    let n = targets.len();
-    let flat: Vec<f64> = targets.iter().flatten().copied().collect();
-    bridge.call(CALL, |py| {
-        use numpy::PyArrayMethods;
-        let m = crate::import_bridge_module(py, "kinematics")?;
-        let t = numpy::PyArray1::from_slice(py, &flat).reshape([n, 4, 4])?;
-        let s = numpy::PyArray1::from_slice(py, seed);
-        let out = m.getattr("ik_sequence")?.call1((frame, t, s))?;
-        ik_result(CALL, &out, n)
     })
 }
 

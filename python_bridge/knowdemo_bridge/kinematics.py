@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .robot import panda
+from .robot import ARM_JOINTS, panda
 
 
 def fk(frames: list[str], q: np.ndarray) -> np.ndarray:
@@ -47,10 +47,11 @@ LIMIT_MARGIN_RAD = 0.01
 
 #: With ``stall=True`` a solve stops as unsolved once, after ``STALL_AFTER`` iterations, its error is above
 #: ``STALL_RATIO`` times the error ``STALL_WINDOW`` iterations earlier. A target held off by a joint limit
-#: plateaus while the full budget runs (200 iterations): the planner's projections onto the upright
-#: manifold, where a failed solve only rejects one RRT step, spent most of the IK time in Cup-to-Cabinet
-#: planning that way (42% fewer iterations over all solves of a run, 6 of 3944 converging solves lost,
-#: all after a plateau).
+#: plateaus while the full budget runs (200 iterations); the planner's projections onto the upright
+#: manifold, where a failed solve only rejects one RRT step, stop such solves by this rule (42% fewer
+#: iterations over all solves of a Cup-to-Cabinet run, 6 of 3944 converging solves lost, all after a
+#: plateau). The planner now runs this solver in Rust (``knowdemo::plan::kinematics``, the same
+#: iteration: tests/bridge_kinematics.rs compares the two).
 STALL_AFTER = 10
 STALL_WINDOW = 5
 STALL_RATIO = 0.95
@@ -165,3 +166,49 @@ def ik_sequence(
         qs[n], solved[n], errors[n] = q[0], ok[0], err[0]
         current = q
     return qs, solved, errors
+
+
+def chain(request: dict) -> dict:
+    """The arm's kinematic chain as Pinocchio built it from the prepared URDF, for the planner's own
+    forward kinematics and IK in Rust (``knowdemo::plan::kinematics``): the placement of each arm joint in
+    its parent joint's frame at zero angle, its unit axis in its own frame and its position limits, then
+    the placement of ``request["frame"]`` (default the TCP) in the last arm joint's frame. Placements are
+    row-major 4x4 lists. Raises ValueError when the arm is not a serial chain of revolute joints ending in
+    that frame."""
+    robot = panda()
+    model = robot.model
+    frame = str(request.get("frame", "panda_hand_tcp"))
+    fid = robot.frame_id(frame)
+    joints = []
+    for k, name in enumerate(ARM_JOINTS, start=1):
+        jid = model.getJointId(name)
+        if jid != k or model.parents[jid] != k - 1:
+            raise ValueError(f"joint {name!r} is not link {k} of a serial chain from the base")
+        jm = model.joints[jid]
+        short = jm.shortname()
+        axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+        if short in axes:
+            axis = axes[short]
+        elif short == "JointModelRevoluteUnaligned":
+            axis = tuple(float(a) for a in np.asarray(jm.axis).reshape(3))
+        else:
+            raise ValueError(f"joint {name!r} is a {short}, not a revolute joint")
+        iq = model.idx_qs[jid]
+        joints.append(
+            {
+                "name": name,
+                "parent_from_joint": [float(x) for x in model.jointPlacements[jid].homogeneous.reshape(-1)],
+                "axis": list(axis),
+                "lower": float(model.lowerPositionLimit[iq]),
+                "upper": float(model.upperPositionLimit[iq]),
+            }
+        )
+    f = model.frames[fid]
+    parent = f.parentJoint if hasattr(f, "parentJoint") else f.parent
+    if parent != len(ARM_JOINTS):
+        raise ValueError(f"frame {frame!r} is not attached to the last arm joint")
+    return {
+        "frame": frame,
+        "joints": joints,
+        "joint_from_frame": [float(x) for x in f.placement.homogeneous.reshape(-1)],
+    }

@@ -5,6 +5,7 @@ use nalgebra::Isometry3;
 
 use super::{pose7, Backend, BackendError, TimingBackend};
 use crate::plan::freespace::ArmQ;
+use crate::plan::kinematics::{ArmKinematics, IkOptions};
 use crate::plan::request::PlanRequest;
 use crate::plan::task::{TaskBackend, WorldState};
 use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSolver};
@@ -12,12 +13,17 @@ use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSo
 const TCP: &str = "panda_hand_tcp";
 
 /// [`TaskBackend`] on the real stack. One planning world per scene file is kept open in Python and reused
-/// for every candidate (a new layout only moves bodies).
+/// for every candidate (a new layout only moves bodies). The TCP's forward kinematics and IK run in Rust
+/// ([`ArmKinematics`]) on the chain Pinocchio builds from the prepared URDF, read once at start.
 pub struct DrakeTaskBackend {
     backend: Backend,
     timing: TimingBackend,
+    arm: ArmKinematics,
     world: Option<u64>,
 }
+
+/// The iteration budget of each solve of [`TaskBackend::ik_sequence`] (the bridge's `ik_sequence`).
+const SEQUENCE_MAX_ITERS: usize = 100;
 
 impl DrakeTaskBackend {
     /// Starts the bridge.
@@ -29,11 +35,29 @@ impl DrakeTaskBackend {
                 message: f.message,
             },
         })?;
+        let chain = backend.call_json(
+            "kinematics.chain",
+            "kinematics",
+            "chain",
+            &serde_json::json!({ "frame": TCP }),
+        )?;
+        let arm = ArmKinematics::from_json(&chain).map_err(|e| BackendError {
+            source: knowdemo_ffi::BridgeError::Argument {
+                call: "kinematics.chain".into(),
+                message: e.to_string(),
+            },
+        })?;
         Ok(DrakeTaskBackend {
             backend,
             timing,
+            arm,
             world: None,
         })
+    }
+
+    /// The arm's kinematics the planner uses.
+    pub fn arm(&self) -> &ArmKinematics {
+        &self.arm
     }
 
     /// The general backend.
@@ -129,27 +153,32 @@ impl TaskBackend for DrakeTaskBackend {
     }
 
     fn tcp(&mut self, qs: &[ArmQ]) -> Result<Vec<Isometry3<f64>>, BackendError> {
-        Ok(self
-            .backend
-            .fk(&[TCP], qs)?
-            .into_iter()
-            .filter_map(|p| p.first().copied())
-            .collect())
+        Ok(qs.iter().map(|q| self.arm.fk(q)).collect())
     }
 
+    /// Each solve from the previous solution; the first unsolved target ends the sequence (the rest are
+    /// reported unsolved at its last iterate), as the bridge's `ik_sequence` does.
     fn ik_sequence(
         &mut self,
         targets: &[Isometry3<f64>],
         seed: &ArmQ,
     ) -> Result<Vec<(ArmQ, bool)>, BackendError> {
-        let t: Vec<[f64; 16]> = targets.iter().map(super::row_major_from_isometry).collect();
-        let sol = knowdemo_ffi::kinematics::ik_sequence(self.backend.bridge(), TCP, &t, seed)?;
-        Ok(sol
-            .q
-            .iter()
-            .zip(sol.solved)
-            .map(|(q, ok)| (std::array::from_fn(|i| q[i]), ok))
-            .collect())
+        let options = IkOptions {
+            max_iters: SEQUENCE_MAX_ITERS,
+            ..IkOptions::default()
+        };
+        let mut out = Vec::with_capacity(targets.len());
+        let mut current = *seed;
+        for target in targets {
+            if out.last().is_some_and(|(_, ok): &(ArmQ, bool)| !*ok) {
+                out.push((current, false));
+                continue;
+            }
+            let sol = self.arm.ik(target, &current, &options);
+            current = sol.q;
+            out.push((sol.q, sol.solved));
+        }
+        Ok(out)
     }
 
     fn path_clear(
@@ -215,23 +244,27 @@ impl TaskBackend for DrakeTaskBackend {
         target: &Isometry3<f64>,
         seeds: &[ArmQ],
     ) -> Result<Vec<(ArmQ, bool)>, BackendError> {
-        let targets = vec![*target; seeds.len()];
-        self.backend.ik(TCP, &targets, seeds)
+        let options = IkOptions::default();
+        Ok(seeds
+            .iter()
+            .map(|seed| {
+                let sol = self.arm.ik(target, seed, &options);
+                (sol.q, sol.solved)
+            })
+            .collect())
     }
 
-    /// Stops a stalled solve early (`knowdemo_ffi::kinematics::ik_stop_stalled`).
+    /// Stops a stalled solve early ([`IkOptions::stall`]).
     fn project_ik(
         &mut self,
         target: &Isometry3<f64>,
         seed: &ArmQ,
     ) -> Result<Option<ArmQ>, BackendError> {
-        let t = [super::row_major_from_isometry(target)];
-        let sol =
-            knowdemo_ffi::kinematics::ik_stop_stalled(self.backend.bridge(), TCP, &t, seed, 7)?;
-        Ok(sol
-            .q
-            .first()
-            .zip(sol.solved.first())
-            .and_then(|(q, ok)| ok.then(|| std::array::from_fn(|i| q[i]))))
+        let options = IkOptions {
+            stall: true,
+            ..IkOptions::default()
+        };
+        let sol = self.arm.ik(target, seed, &options);
+        Ok(sol.solved.then_some(sol.q))
     }
 }

@@ -12,6 +12,7 @@
 
 pub mod check;
 pub mod freespace;
+pub mod kinematics;
 pub mod limits;
 pub mod reference;
 pub mod request;
