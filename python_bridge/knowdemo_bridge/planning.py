@@ -562,15 +562,19 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
     grown by what the later joints can change them along the step, never more than the global bound
     ``sum(radii * |dq|)`` (``radii``: any robot point's largest distance from each axis).
 
-    The waypoints are evaluated first (the last one first: a blocked path usually ends in the obstacle),
-    then each leg's gaps: a gap between two evaluated configurations is closed when their clearance balls
-    cover it or when one of them bounds the motion across it by ``max_step_m`` (a dense step); otherwise it
-    is split at the middle of the part the balls leave uncovered, or, next to a configuration closer than
-    ``max_step_m`` to an obstacle, one dense step from it. So no robot point moves more than ``max_step_m``
-    between evaluated configurations unless the clearance proves the motion free, as with dense checking,
-    but free space is crossed in far fewer evaluations, and a collision at an end or in the middle of a leg
-    (where a shortcut cuts a corner) is found first. Clearances are cached per world state (an RRT tree
-    node is the end of many edges).
+    The path's ends are evaluated first (the last one first: a blocked path usually ends in the obstacle).
+    Then, along the path, legs that stay inside the clearance ball of the last evaluated configuration
+    (their global motion bounds summed since it) need no query: a densely sampled path, such as a timed
+    trajectory or a Cartesian line, costs about one query per ball rather than one per waypoint. Where the
+    ball ends inside a leg, the leg's end is evaluated; if the two balls do not meet, the leg's start is
+    evaluated too and the leg's gaps are closed: a gap between two evaluated configurations is closed when
+    their clearance balls cover it or when one of them bounds the motion across it by ``max_step_m`` (a
+    dense step); otherwise it is split at the middle of the part the balls leave uncovered, or, next to a
+    configuration closer than ``max_step_m`` to an obstacle, one dense step from it. So no robot point
+    moves more than ``max_step_m`` between evaluated configurations unless the clearance proves the motion
+    free, as with dense checking, but free space is crossed in far fewer evaluations, and a collision at an
+    end or in the middle of a leg (where a shortcut cuts a corner) is found first. Clearances are cached
+    per world state (an RRT tree node is the end of many edges).
 
     Returns ``(free, evaluations, index of the colliding edge or -1, the colliding configuration or None)``
     where evaluations counts the clearance queries made (cached ones are free)."""
@@ -605,24 +609,51 @@ def path_clear(wid: int, waypoints: np.ndarray, max_step_m: float, radii: np.nda
         return d
 
     m = pts.shape[0] - 1
-    ends = [0.0] * (m + 1)
-    for k in [m, *range(m)] if m > 0 else [0]:
-        ends[k] = clearance(pts[k])
-        if ends[k] <= 0.0:
+    # The ends first (the last one first: a blocked path usually ends in the obstacle).
+    known = {}
+    for k in [m, 0] if m > 0 else [0]:
+        known[k] = clearance(pts[k])
+        if known[k] <= 0.0:
             return False, evaluations, max(k - 1, 0), pts[k].tolist()
-    # Axis radii at the waypoints (one batch; cached per state with the clearances); along a leg, bounded
-    # from its nearer end.
-    keys = [("radii", p.tobytes()) for p in pts]
-    missing = [k for k, key in enumerate(keys) if key not in cache]
-    if missing:
-        for k, r in zip(missing, world.sweep.axis_radii(pts[missing], fingers, world.attached_spheres)):
-            cache[keys[k]] = r
+    # Then along the path: legs inside the last evaluated configuration's clearance ball (by the global
+    # bound on any robot point's motion, summed over the legs since it) are free without a query, so a
+    # densely sampled path (a timed trajectory, a Cartesian line) costs one query per ball, not one per
+    # waypoint. Where the ball ends inside a leg, the leg's end is evaluated; when the two balls do not
+    # meet, the leg's start is evaluated too and the leg is advanced conservatively between them.
+    legs = np.abs(np.diff(pts, axis=0)) @ radii
+    covered = known[0]
     for k in range(m):
+        g = float(legs[k])
+        if g <= covered:
+            covered -= g
+            continue
+        if k + 1 not in known:
+            known[k + 1] = clearance(pts[k + 1])
+            if known[k + 1] <= 0.0:
+                return False, evaluations, k, pts[k + 1].tolist()
+        d1 = known[k + 1]
+        if covered + d1 >= g:
+            covered = d1
+            continue
+        if k not in known:
+            known[k] = clearance(pts[k])
+            if known[k] <= 0.0:
+                return False, evaluations, max(k - 1, 0), pts[k].tolist()
+        d0 = known[k]
+        covered = d1
+        # Axis radii at the leg's ends (cached per state with the clearances); inside the leg bounded
+        # from its nearer end.
+        keys = [("radii", pts[j].tobytes()) for j in (k, k + 1)]
+        missing = [j for j, key in enumerate(keys) if key not in cache]
+        if missing:
+            ends = pts[[k + j for j in missing]]
+            for j, r in zip(missing, world.sweep.axis_radii(ends, fingers, world.attached_spheres)):
+                cache[keys[j]] = r
         a, b = pts[k], pts[k + 1]
-        bound = SweepBound(np.abs(b - a), radii, cache[keys[k]], cache[keys[k + 1]])
+        bound = SweepBound(np.abs(b - a), radii, cache[keys[0]], cache[keys[1]])
         if bound.total <= 0.0:
             continue
-        gaps = [(0.0, ends[k], bound.linear(0.0), 1.0, ends[k + 1], bound.linear(1.0))]
+        gaps = [(0.0, d0, bound.linear(0.0), 1.0, d1, bound.linear(1.0))]
         while gaps:
             t0, d0, a0, t1, d1, a1 = gaps.pop()
             h = t1 - t0

@@ -308,6 +308,38 @@ def test_multi_waypoint_paths_report_the_blocked_waypoint(world):
     assert not free and edge == 3 and np.allclose(q, down)
 
 
+def test_densely_sampled_paths_cost_one_query_per_clearance_ball(world):
+    """Curved paths sampled every few millimetres, as timed trajectories and Cartesian lines are: a free
+    one is checked with far fewer queries than it has waypoints, and where a check of every leg every 2 mm
+    finds a collision, the path check reports one too, at a configuration that really collides."""
+    reset(world)
+    rng = np.random.default_rng(6)
+    a, b = random_edges(rng, 40, near=NEAR_DRAWER, spread=0.6)
+    bend = rng.uniform(-0.3, 0.3, size=a.shape)
+    t = np.linspace(0.0, 1.0, 150)[:, None]
+    free_paths, blocked, waypoints, queries = 0, 0, 0, 0
+    for qa, qb, c in zip(a, b, bend):
+        path = np.clip(qa + (qb - qa) * t + c * np.sin(np.pi * t), LOWER, UPPER)
+        planning._world(world).clearances = {}
+        free, evaluations, edge, q = planning.path_clear(world, path, STEP, RADII)
+        hit = next(
+            (k for k in range(len(path) - 1) if dense_first_collision(world, path[k], path[k + 1], 0.002) is not None),
+            None,
+        )
+        if hit is not None:
+            blocked += 1
+            assert not free, f"a collision on leg {hit} was missed"
+        if free:
+            free_paths += 1
+            waypoints += len(path)
+            queries += evaluations
+        else:
+            assert 0 <= edge < len(path) - 1
+            assert not planning.check(world, np.asarray([q]))[0]
+    assert free_paths >= 5 and blocked >= 5, (free_paths, blocked)
+    assert queries < 0.5 * waypoints, f"{queries} queries for {waypoints} waypoints"
+
+
 def test_clearances_are_cached_per_state_only(world):
     """A configuration that collides with the open drawer is free once the drawer is closed: a state
     change must not reuse clearances of the previous state."""
