@@ -209,6 +209,14 @@ class _Sim:
             if body is not None:
                 name = inspector.GetName(gid).split("::")[-1]
                 self.geometry_label[gid] = f"{self.body_label[int(body.index())]}/{name}"
+        #: ``GeometryId.get_value()`` -> label, and (id A value, id B value) -> the pair's key (None when
+        #: either is unlabelled), filled as contacts appear (:func:`_contacts`).
+        self.label_of_value = {int(gid.get_value()): label for gid, label in self.geometry_label.items()}
+        self.pair_key = {}
+
+    def ordered_pair(self, id_a: int, id_b: int):
+        a, b = self.label_of_value.get(id_a), self.label_of_value.get(id_b)
+        return None if a is None or b is None else _ordered(a, b)
 
 
 def _body_index(i: int):
@@ -236,18 +244,62 @@ def _interp(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:
     return (1 - a) * values[k] + a * values[k + 1]
 
 
+def _control_times(end: float, control_dt: float) -> list:
+    """The rollout's control instants: 0, then ``control_dt`` on (accumulated, as the loop steps) up to
+    ``end``."""
+    ts = [0.0]
+    t = 0.0
+    while t < end - 1e-9:
+        t = min(t + control_dt, end)
+        ts.append(t)
+    return ts
+
+
+def _desired_arm(times: np.ndarray, qs: np.ndarray, qds: np.ndarray, control_ts: list):
+    """Per control instant: the arm's desired q (:func:`_interp` of the samples at the instant, held after
+    the last), qd (zero after the last sample) and the index of the trajectory sample in force (for the
+    gripper command). Vectorised with the same per-element arithmetic as :func:`_interp`."""
+    t = np.asarray(control_ts, float)
+    tt = np.minimum(t, times[-1])
+    n = len(times)
+    if n == 1:
+        q = np.repeat(qs[:1], len(t), axis=0)
+        qd = np.repeat(qds[:1], len(t), axis=0)
+    else:
+        k = np.clip(np.searchsorted(times, tt, side="right") - 1, 0, n - 2)
+        a = ((tt - times[k]) / np.maximum(times[k + 1] - times[k], 1e-12))[:, None]
+        q = (1 - a) * qs[k] + a * qs[k + 1]
+        qd = (1 - a) * qds[k] + a * qds[k + 1]
+        for values, out in ((qs, q), (qds, qd)):
+            out[tt >= times[-1]] = values[-1]
+            out[tt <= times[0]] = values[0]
+    qd[t >= times[-1]] = 0.0
+    sample = np.clip(np.searchsorted(times, tt, side="right") - 1, 0, n - 1)
+    return q, qd, [int(k) for k in sample]
+
+
 def _contacts(sim: _Sim, results, acc: dict) -> float:
-    """Adds this step's contacts to ``acc`` ((a, b) -> max normal force); returns the deepest point penetration."""
+    """Adds this step's contacts to ``acc`` ((a, b) -> max normal force); returns the deepest point penetration.
+
+    Called after every control step, so it is kept lean: each pair's ordered key is made once per rollout
+    (``sim.pair_key``, keyed by the ids' integer values: a dict keyed by ``GeometryId`` compares ids through
+    pybind, ~4 us a lookup). What remains, ~18 us a contact, is the pybind accessors."""
     deepest = 0.0
-    labels = sim.geometry_label
+    pair_key = sim.pair_key
     for i in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(i)
         pp = info.point_pair()
         f = float(abs(np.dot(info.contact_force(), pp.nhat_BA_W)))
-        deepest = max(deepest, float(pp.depth))
-        a, b = labels.get(pp.id_A), labels.get(pp.id_B)
-        if a is not None and b is not None:
-            _add(acc, a, b, f)
+        depth = float(pp.depth)
+        if depth > deepest:
+            deepest = depth
+        ids = (pp.id_A.get_value(), pp.id_B.get_value())
+        key = pair_key.get(ids, False)
+        if key is False:
+            key = pair_key[ids] = sim.ordered_pair(*ids)
+        if key is not None:
+            acc[key] = max(acc.get(key, 0.0), f)
+    labels = sim.geometry_label
     for i in range(results.num_hydroelastic_contacts()):
         info = results.hydroelastic_contact_info(i)
         surface = info.contact_surface()
@@ -263,10 +315,15 @@ def _contacts(sim: _Sim, results, acc: dict) -> float:
     return deepest
 
 
-def _add(acc: dict, a: str, b: str, f: float) -> None:
+def _ordered(a: str, b: str) -> tuple:
+    """The contact pair's key: the robot's geometry first, else the two labels in order."""
     if a.split("/")[0] != "robot" and (b.split("/")[0] == "robot" or b < a):
         a, b = b, a
-    key = (a, b)
+    return (a, b)
+
+
+def _add(acc: dict, a: str, b: str, f: float) -> None:
+    key = _ordered(a, b)
     acc[key] = max(acc.get(key, 0.0), f)
 
 
@@ -349,16 +406,26 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
 
     grip = {"grasping": False}
     finger_cmd = [w0 / 2, w0 / 2]
+    finger_q = [int(j.position_start()) for j in sim.fingers]
+    nq = plant.num_positions()
+    end = float(times[-1] - times[0]) + settle
+    t0 = float(times[0])
+    times = times - t0
+    # The arm's desired q, qd and the trajectory sample of every control step, computed at once: the same
+    # arithmetic per element as interpolating step by step (the results are bit for bit the same).
+    control_ts = _control_times(end, control_dt)
+    arm_q, arm_qd, sample = _desired_arm(times, qs, qds, control_ts)
+    force_offset = force / FINGER_KP
+    max_step = FINGER_SPEED_M_S * control_dt
+    arm_vslot = [n_act + s for s in arm_slot]
 
-    def set_desired(t: float) -> None:
-        tt = min(t, times[-1])
-        q = _interp(times, qs, tt)
-        qd = _interp(times, qds, tt) if t < times[-1] else np.zeros(7)
-        k = min(int(np.searchsorted(times, tt, side="right")) - 1, len(times) - 1)
-        k = max(k, 0)
-        for i, s in enumerate(arm_slot):
-            xd[s], xd[n_act + s] = q[i], qd[i]
-        measured = sum(float(j.get_translation(ctx)) for j in sim.fingers)
+    def set_desired(i: int, qpos) -> None:
+        """The desired state at control step ``i`` (time ``control_ts[i]``), the fingers from ``qpos``."""
+        xd[arm_slot] = arm_q[i]
+        xd[arm_vslot] = arm_qd[i]
+        k = sample[i]
+        now = [float(qpos[p]) for p in finger_q]
+        measured = now[0] + now[1]
         target = min(max(widths[k], 0.0), 0.08)
         # A Franka-style grasp: `close` starts a force grasp; it lasts through width commands narrower than
         # the fingers' opening (the object is in the way) and ends with a wider command (open, release).
@@ -366,24 +433,22 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
             grip["grasping"] = True
         elif grip["grasping"] and target > measured + GRASP_RELEASE_MARGIN_M:
             grip["grasping"] = False
-        for i, (j, s) in enumerate(zip(sim.fingers, finger_slot)):
-            now = float(j.get_translation(ctx))
+        for f, s in enumerate(finger_slot):
             if grip["grasping"]:
-                xd[s], xd[n_act + s] = now - force / FINGER_KP, 0.0
-                finger_cmd[i] = now
+                xd[s], xd[n_act + s] = now[f] - force_offset, 0.0
+                finger_cmd[f] = now[f]
             else:
                 # position moves at the gripper's speed (a Franka opens at up to 0.1 m/s in width)
-                step = float(np.clip(target / 2 - finger_cmd[i], -FINGER_SPEED_M_S * control_dt, FINGER_SPEED_M_S * control_dt))
-                finger_cmd[i] += step
-                xd[s], xd[n_act + s] = finger_cmd[i], step / control_dt
+                step = float(min(max(target / 2 - finger_cmd[f], -max_step), max_step))
+                finger_cmd[f] += step
+                xd[s], xd[n_act + s] = finger_cmd[f], step / control_dt
         port.FixValue(ctx, xd)
 
     simulator = Simulator(b.diagram, b.context)
-    set_desired(0.0)
+    set_desired(0, plant.GetPositions(ctx))
     simulator.Initialize()
-    end = float(times[-1] - times[0]) + settle
-    t0 = float(times[0])
-    times = times - t0
+    x = plant.GetPositionsAndVelocities(ctx)
+    contact_port = plant.get_contact_results_output_port()
     frame_dt = 1.0 / rate
     next_frame = 0.0
     acc: dict = {}
@@ -399,20 +464,19 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
                 next_frame += frame_dt
             if t >= end - 1e-9:
                 break
-            set_desired(t)
-            t = min(t + control_dt, end)
+            set_desired(steps, x)
+            t = control_ts[steps + 1]
             simulator.AdvanceTo(t)
             steps += 1
-            v = plant.GetVelocities(ctx)
-            qpos = plant.GetPositions(ctx)
-            if not (np.all(np.isfinite(v)) and np.all(np.isfinite(qpos))):
+            x = plant.GetPositionsAndVelocities(ctx)
+            if not np.isfinite(x).all():
                 status, reason = "diverged", f"non-finite state at t = {t:.3f} s"
                 break
-            vmax = float(np.max(np.abs(v))) if len(v) else 0.0
+            vmax = float(np.abs(x[nq:]).max()) if len(x) > nq else 0.0
             if vmax > MAX_SPEED:
                 status, reason = "diverged", f"speed {vmax:.1f} exceeds {MAX_SPEED} at t = {t:.3f} s"
                 break
-            deepest = _contacts(sim, plant.get_contact_results_output_port().Eval(ctx), acc)
+            deepest = _contacts(sim, contact_port.Eval(ctx), acc)
             if deepest > MAX_PENETRATION_M:
                 status, reason = "diverged", f"penetration {deepest * 1000:.1f} mm at t = {t:.3f} s"
                 break

@@ -117,3 +117,64 @@ def test_a_rollout_does_not_depend_on_the_rollouts_before_it():
     assert np.array_equal(np.array(after["q"]), np.array(alone["q"]))
     assert after["joints"]["microwave/door_joint"] == alone["joints"]["microwave/door_joint"]
     assert after["joints"]["microwave/door_joint"][-1] < 0.02  # the push closed the door
+
+
+def _reference_contacts(sim, results, acc):
+    # The plain per-contact aggregation (labels by GeometryId, key ordered per contact), kept here as the
+    # reference for the lean `simulate._contacts`.
+    deepest = 0.0
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        pp = info.point_pair()
+        f = float(abs(np.dot(info.contact_force(), pp.nhat_BA_W)))
+        deepest = max(deepest, float(pp.depth))
+        a, b = sim.geometry_label.get(pp.id_A), sim.geometry_label.get(pp.id_B)
+        if a is not None and b is not None:
+            simulate._add(acc, a, b, f)
+    return deepest
+
+
+def test_every_control_steps_contacts_are_aggregated_per_frame_as_the_plain_loop_would(monkeypatch):
+    # A Close-Microwave push: the hand presses the door. Each control step's contacts go through both the
+    # rollout's aggregation and the reference; the frames' contacts must be exactly the reference's.
+    request = _push_request("microwave_push_a.json.gz")
+    lean = simulate._contacts
+    frames, current = [], {}
+    record = simulate._record
+
+    def both(sim, results, acc):
+        deepest = _reference_contacts(sim, results, current)
+        assert lean(sim, results, acc) == deepest
+        return deepest
+
+    def record_frame(sim, out, t, acc, camera):
+        frames.append(sorted(current.items()))
+        current.clear()
+        record(sim, out, t, acc, camera)
+
+    monkeypatch.setattr(simulate, "_contacts", both)
+    monkeypatch.setattr(simulate, "_record", record_frame)
+    out = simulate.simulate(request)
+    assert out["status"] == "ok", out["reason"]
+    got = [[((c["a"], c["b"]), c["max_normal_force_n"]) for c in frame] for frame in out["contacts"]]
+    assert got == frames
+    robot_door = {k for frame in frames for k, _ in frame if k[0].startswith("robot/") and k[1].startswith("microwave/")}
+    assert robot_door  # the push touched the door: the check saw contacts
+
+
+def test_the_desired_arm_state_is_the_step_by_step_interpolation_bit_for_bit():
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.005, 0.02, 200)) - 0.005
+    qs, qds = rng.normal(size=(200, 7)), rng.normal(size=(200, 7))
+    ts = simulate._control_times(float(times[-1]) + 0.3, 0.004)
+    q, qd, sample = simulate._desired_arm(times, qs, qds, ts)
+    for i, t in enumerate(ts):
+        tt = min(t, times[-1])
+        assert np.array_equal(q[i], simulate._interp(times, qs, tt))
+        expect_qd = simulate._interp(times, qds, tt) if t < times[-1] else np.zeros(7)
+        assert np.array_equal(qd[i], expect_qd)
+        k = max(min(int(np.searchsorted(times, tt, side="right")) - 1, len(times) - 1), 0)
+        assert sample[i] == k
+    # a single sample (at t = 0) holds it at rest
+    q1, qd1, s1 = simulate._desired_arm(np.zeros(1), qs[:1], qds[:1], [0.0, 0.004])
+    assert np.array_equal(q1, np.repeat(qs[:1], 2, axis=0)) and not qd1.any() and s1 == [0, 0]
