@@ -5,9 +5,10 @@ for a URDF without ``<transmission>``. So this writes, into ``models/prepared/pa
 
 - ``meshes/collision/*.obj``: the STL collision meshes as OBJ;
 - ``meshes/visual/*.gltf``: the DAE visuals as embedded glTF, rotated -90 deg about x (Drake reads glTF
-  as y-up), each part decimated to about 1/8 of its triangles (quadric decimation, keeping its colour):
-  Drake's VTK renderer runs on Mesa's software rasteriser here, and the Panda's 134k visual triangles
-  made a 224x224 frame cost ~60 ms; collision geometry is untouched;
+  as y-up), each part decimated to about 1/16 of its triangles (quadric decimation of the part with its
+  coincident vertices merged, keeping its material and smooth normals) and the parts of one material
+  merged into one mesh: Drake's VTK renderer runs on Mesa's software rasteriser here, and the Panda's
+  134k visual triangles in 59 parts made a 224x224 frame cost ~60 ms; collision geometry is untouched;
 - ``panda.urdf``: the URDF with absolute paths to those meshes and a ``SimpleTransmission`` per joint;
 - ``disabled_pairs.json``: the SRDF's disabled collision pairs (link names);
 - ``manifest.json``: the inputs' digest and this preparer's version, so a second run changes nothing.
@@ -29,12 +30,13 @@ from pathlib import Path
 from . import paths
 
 #: Bump when the outputs change for the same inputs.
-PREPARE_VERSION = 5
+PREPARE_VERSION = 6
 
 #: Visual decimation: keep this fraction of each visual part's triangles, but at least the floor (parts
-#: below the floor are kept whole).
-VISUAL_KEEP_FRACTION = 0.125
-VISUAL_MIN_FACES = 200
+#: below the floor are kept whole). At 224x224 a 1/16 Panda looks like the 1/8 one and renders ~15%
+#: faster (1/32 began to blur the hand).
+VISUAL_KEEP_FRACTION = 0.0625
+VISUAL_MIN_FACES = 150
 
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
@@ -89,24 +91,60 @@ def _convert_visual(dae: Path, gltf: Path) -> None:
     # Drake reads glTF as y-up and rotates it to z-up: pre-rotate by -90 deg about x to cancel.
     rot = trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0])
     scene.apply_transform(rot)
-    data = trimesh.exchange.gltf.export_gltf(scene, embed_buffers=True)
+    data = trimesh.exchange.gltf.export_gltf(_merged_by_material(scene), embed_buffers=True, include_normals=True)
     gltf.write_bytes(data["model.gltf"])
 
 
 def _decimated(mesh):
-    """The mesh with about ``VISUAL_KEEP_FRACTION`` of its faces, coloured like the original."""
+    """The mesh with about ``VISUAL_KEEP_FRACTION`` of its faces and its material.
+
+    The DAE parts are triangle soups (every face has its own vertices); decimated as they are, the quadric
+    decimation kept ~10% of a part's surface and the Panda rendered as scattered fragments. Merging the
+    coincident vertices first keeps the surface (area within a per cent)."""
     import trimesh
 
+    mesh = mesh.copy()
+    material = getattr(mesh.visual, "material", None)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
     target = max(int(len(mesh.faces) * VISUAL_KEEP_FRACTION), VISUAL_MIN_FACES)
     if len(mesh.faces) <= target:
         return mesh
-    material = getattr(mesh.visual, "material", None)
-    color = None
-    if material is not None:
-        color = getattr(material, "main_color", None)
     out = mesh.simplify_quadric_decimation(face_count=target)
-    if color is not None:
-        out.visual = trimesh.visual.ColorVisuals(out, face_colors=color)
+    if material is not None:
+        out.visual = trimesh.visual.TextureVisuals(material=material)
+    return out
+
+
+def _material_key(mesh) -> tuple:
+    m = getattr(mesh.visual, "material", None)
+    if m is None:
+        return ("none",)
+    color = getattr(m, "main_color", None)
+    return (
+        type(m).__name__,
+        None if color is None else tuple(int(c) for c in color),
+        *(getattr(m, k, None) for k in ("metallicFactor", "roughnessFactor", "doubleSided", "alphaMode")),
+    )
+
+
+def _merged_by_material(scene):
+    """The scene's parts (each posed by its node) concatenated into one mesh per material: the renderer
+    pays per part (VTK actor), and a link's parts that share a material render the same pixels merged."""
+    import trimesh
+
+    groups: dict = {}
+    for node in scene.graph.nodes_geometry:
+        transform, name = scene.graph[node]
+        part = scene.geometry[name].copy()
+        part.apply_transform(transform)
+        groups.setdefault(_material_key(part), []).append(part)
+    out = trimesh.Scene()
+    for parts in groups.values():
+        merged = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
+        material = getattr(parts[0].visual, "material", None)
+        if material is not None:
+            merged.visual = trimesh.visual.TextureVisuals(material=material)
+        out.add_geometry(merged)
     return out
 
 

@@ -127,3 +127,22 @@ def test_stalled_solves_stop_early_only_when_asked(monkeypatch):
     b = kinematics.ik("panda_hand_tcp", targets, seeds, stall=True)
     assert a[1].sum() >= 15
     assert np.array_equal(a[1], b[1]) and np.array_equal(a[0][a[1]], b[0][b[1]])
+
+
+def test_decimated_visuals_keep_their_surface_and_one_part_per_material():
+    # Decimated as triangle soups, the parts kept ~11% of their surface and the Panda rendered as scattered
+    # fragments in every image.
+    import trimesh
+
+    src = paths.erd_panda_dir() / "meshes" / "visual"
+    for gltf in sorted((paths.panda_dir() / "meshes" / "visual").glob("*.gltf")):
+        dae = trimesh.load(src / f"{gltf.stem}.dae", force="scene")
+        prepared = trimesh.load(gltf, force="scene")
+        assert abs(prepared.area - dae.area) < 0.1 * dae.area, gltf.name  # 0.95-1.08 here
+        doc = json.loads(gltf.read_text())
+        primitives = [p for m in doc["meshes"] for p in m["primitives"]]
+        assert all("NORMAL" in p["attributes"] for p in primitives), gltf.name
+        materials = [p.get("material") for p in primitives]
+        assert len(materials) == len(set(materials)), gltf.name
+    faces = sum(len(m.faces) for m in [trimesh.load(g, force="mesh") for g in (paths.panda_dir() / "meshes" / "visual").glob("*.gltf")])
+    assert faces < 134_000 / 8
