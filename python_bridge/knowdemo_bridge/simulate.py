@@ -26,13 +26,18 @@ Request keys besides the trajectory: ``scene``, ``layout``, ``rate_hz``, ``rende
 (0), ``joint_damping``, ``finger_pads`` (true: the compliant fingertip pads, :func:`add_finger_pads`), ``contact_model`` (the scene builder's ``hydroelastic_with_fallback`` unless given,
 e.g. ``point``).
 
-JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``).
+JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``). With the environment variable
+``KNOWDEMO_DUMP_ROLLOUTS=DIR`` every request is also written to ``DIR/rollout_<pid>_<n>.json`` (to replay it:
+``scripts/bench-rollout``).
 """
 
 from __future__ import annotations
 
 import base64
+import itertools
+import json
 import math
+import os
 import time
 
 import numpy as np
@@ -354,6 +359,9 @@ def simulate(request: dict) -> dict:
     from the layout; see the module docstring for the reply."""
     wall0 = time.perf_counter()
     _check_trajectory(request["trajectory"])
+    dump_dir = os.environ.get("KNOWDEMO_DUMP_ROLLOUTS")
+    if dump_dir:
+        _dump(request, dump_dir)
     sim = _sim_for(request)
     try:
         return _rollout(request, sim, wall0)
@@ -362,6 +370,17 @@ def simulate(request: dict) -> dict:
         built = sim.built
         sim.__dict__.clear()
         scene_mod.release(built)
+
+
+_DUMPED = itertools.count()
+
+
+def _dump(request: dict, directory: str) -> None:
+    path = os.path.join(directory, f"rollout_{os.getpid()}_{next(_DUMPED)}.json")
+    os.makedirs(directory, exist_ok=True)
+    with open(path + ".tmp", "w") as f:
+        json.dump(request, f, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x))  # numpy values
+    os.replace(path + ".tmp", path)
 
 
 def _check_trajectory(traj: dict) -> None:

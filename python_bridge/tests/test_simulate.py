@@ -178,3 +178,13 @@ def test_the_desired_arm_state_is_the_step_by_step_interpolation_bit_for_bit():
     # a single sample (at t = 0) holds it at rest
     q1, qd1, s1 = simulate._desired_arm(np.zeros(1), qs[:1], qds[:1], [0.0, 0.004])
     assert np.array_equal(q1, np.repeat(qs[:1], 2, axis=0)) and not qd1.any() and s1 == [0, 0]
+
+
+def test_dumped_requests_replay_to_the_same_rollout(tmp_path, monkeypatch):
+    monkeypatch.setenv("KNOWDEMO_DUMP_ROLLOUTS", str(tmp_path))
+    request = {"scene": SCENE, "trajectory": hold(0.2, close_from=0.1), "settle_s": 0.1}
+    first = simulate.simulate(request)
+    (dump,) = tmp_path.glob("rollout_*.json")
+    monkeypatch.delenv("KNOWDEMO_DUMP_ROLLOUTS")
+    again = simulate.simulate(json.loads(dump.read_text()))
+    assert first["q"] == again["q"] and first["contacts"] == again["contacts"]
