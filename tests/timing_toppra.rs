@@ -202,6 +202,7 @@ fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them()
         attached: None,
         moving_joint: None,
         state: WorldState::default(),
+        upright: None,
     };
     let mut timer = OnTheEdges {
         backend: &backend,
@@ -227,6 +228,103 @@ fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them()
     timer.checks = 0;
     time_segments(&mut timer, &[interaction], &limits, &options).unwrap();
     assert_eq!(timer.checks, 0);
+}
+
+/// A timer whose timed motions are all free but whose carried object tilts off the checked edges (or,
+/// with `always`, everywhere).
+struct Tilting<'a> {
+    edges: OnTheEdges<'a>,
+    always: bool,
+    upright_checks: usize,
+}
+
+impl knowdemo::plan::timing::ToppraSolver for Tilting<'_> {
+    fn toppra(
+        &self,
+        request: &knowdemo::plan::timing::ToppraRequest,
+    ) -> Result<knowdemo::plan::timing::ToppraResponse, knowdemo::plan::timing::SolverFailure> {
+        self.edges.backend.toppra(request)
+    }
+}
+
+impl knowdemo::plan::task::SegmentTimer for Tilting<'_> {
+    fn timed_free(
+        &mut self,
+        _seg: &knowdemo::plan::task::PlannedSegment,
+        _qs: &[JointVector],
+    ) -> Result<bool, knowdemo::plan::task::PlanFailure> {
+        Ok(true)
+    }
+
+    fn timed_upright(
+        &mut self,
+        seg: &knowdemo::plan::task::PlannedSegment,
+        qs: &[JointVector],
+    ) -> Result<bool, knowdemo::plan::task::PlanFailure> {
+        assert!(
+            seg.upright.is_some(),
+            "only a segment with a condition is asked"
+        );
+        self.upright_checks += 1;
+        Ok(!self.always && qs.iter().all(|q| self.edges.on_edges(q)))
+    }
+}
+
+#[test]
+fn a_timed_transfer_that_tilts_its_object_off_the_checked_edges_is_retimed_along_them() {
+    use knowdemo::plan::task::{time_segments, PlannedSegment, TaskPlanOptions, WorldState};
+    use nalgebra::Isometry3;
+    let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
+    let limits = JointLimits::panda();
+    let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    // The corners of the transit test (its edge-by-edge timing stays on the edges).
+    let mut path = vec![home];
+    for (k, dq) in [
+        [0.6, 0.3, -0.4, 0.4, 0.5, -0.3, 0.6],
+        [-0.5, 0.2, 0.5, 0.3, -0.6, 0.4, -0.5],
+    ]
+    .iter()
+    .cycle()
+    .take(4)
+    .enumerate()
+    {
+        let last = path[k];
+        path.push(std::array::from_fn(|i| last[i] + dq[i]));
+    }
+    let segment = PlannedSegment {
+        subtask: "carry".into(),
+        kind: SegmentKind::Transfer,
+        path: path.clone(),
+        gripper: GripperCommand::Close,
+        attached: Some("cup".into()),
+        moving_joint: None,
+        state: WorldState::default(),
+        upright: Some((Isometry3::identity(), 0.26)),
+    };
+    let options = TaskPlanOptions::default();
+    let mut timer = Tilting {
+        edges: OnTheEdges {
+            backend: &backend,
+            path: path.clone(),
+            checks: 0,
+        },
+        always: false,
+        upright_checks: 0,
+    };
+    let traj = time_segments(
+        &mut timer,
+        std::slice::from_ref(&segment),
+        &limits,
+        &options,
+    )
+    .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail));
+    // The smooth timing tilted and was rejected; the edge-by-edge one kept the condition.
+    assert_eq!(timer.upright_checks, 2);
+    assert!(traj.samples.iter().all(|s| timer.edges.on_edges(&s.q)));
+    // When even the checked edges tilt, the failure says so.
+    timer.always = true;
+    let err = time_segments(&mut timer, &[segment], &limits, &options).unwrap_err();
+    assert_eq!(err.key(), "timing:orientation");
 }
 
 /// A timer for which every timed motion is free (free space without obstacles).
@@ -274,6 +372,7 @@ fn transits_are_timed_at_the_transit_speed_pushes_like_carrying_and_the_rest_at_
         attached: None,
         moving_joint: None,
         state: WorldState::default(),
+        upright: None,
     };
     let mut timer = Unobstructed { backend: &backend };
     let options = TaskPlanOptions {

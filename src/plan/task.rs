@@ -232,6 +232,10 @@ pub struct PlannedSegment {
     pub moving_joint: Option<(String, Vec<f64>)>,
     /// The planning world's state the segment was checked under (for metrics such as clearance).
     pub state: WorldState,
+    /// The carried object's orientation condition the segment keeps, `(tcp_from_object,
+    /// tolerance_rad)`: its z axis within the tolerance of the world's (a transfer of an object that
+    /// must stay upright). The timed motion is checked against it too.
+    pub upright: Option<(Isometry3<f64>, f64)>,
 }
 
 /// A complete-task plan: segments and the timed trajectory.
@@ -596,6 +600,7 @@ impl<B: TaskBackend> Planner<'_, B> {
             attached: self.state.attached.as_ref().map(|a| a.0.clone()),
             moving_joint: moving,
             state: self.state.clone(),
+            upright: None,
         });
     }
 
@@ -1410,6 +1415,9 @@ impl<B: TaskBackend> Planner<'_, B> {
             return Err(fail(sub, "transfer", "no_path"));
         };
         self.push(sub, SegmentKind::Transfer, transfer, closed, None);
+        if let Some(seg) = self.segments.last_mut() {
+            seg.upright = tol.map(|t| (tcp_from_object, t));
+        }
         // Place onto the support (the descent was checked under this state).
         self.state.touching = step.support.clone();
         self.set_state(sub, "place")?;
@@ -2018,6 +2026,12 @@ pub trait SegmentTimer: ToppraSolver {
     fn collision_detail(&mut self) -> Option<String> {
         None
     }
+    /// Whether the configurations `qs` of `seg` keep its orientation condition
+    /// ([`PlannedSegment::upright`]); true without one.
+    fn timed_upright(&mut self, seg: &PlannedSegment, qs: &[ArmQ]) -> Result<bool, PlanFailure> {
+        let _ = (seg, qs);
+        Ok(true)
+    }
 }
 
 impl<B: TaskBackend> ToppraSolver for Planner<'_, B> {
@@ -2040,6 +2054,19 @@ impl<B: TaskBackend> SegmentTimer for Planner<'_, B> {
 
     fn collision_detail(&mut self) -> Option<String> {
         self.last_collision.and_then(|q| self.backend.explain(&q))
+    }
+
+    fn timed_upright(&mut self, seg: &PlannedSegment, qs: &[ArmQ]) -> Result<bool, PlanFailure> {
+        let Some((tcp_from_object, tol)) = seg.upright else {
+            return Ok(true);
+        };
+        let t = Instant::now();
+        let poses = self
+            .backend
+            .tcp(qs)
+            .map_err(|e| self.fault(&seg.subtask, "timing", e))?;
+        self.add_time("ik", t);
+        Ok(upright_all(&poses, &tcp_from_object, tol))
     }
 }
 
@@ -2135,12 +2162,25 @@ pub fn time_segments(
                 match toppra {
                     Ok(timed) => {
                         let qs: Vec<ArmQ> = timed.trajectory.samples.iter().map(|s| s.q).collect();
-                        if !free_space || timer.timed_free(seg, &qs)? {
+                        // The smooth timing's departures from the checked edges: collisions, and a
+                        // carried object tilting beyond its condition (long edges bend most).
+                        if !free_space
+                            || (timer.timed_upright(seg, &qs)? && timer.timed_free(seg, &qs)?)
+                        {
                             timed.trajectory
                         } else {
                             let exact =
                                 edge_by_edge(path, scaled, options, seg).map_err(timing_fail)?;
                             let qs: Vec<ArmQ> = exact.samples.iter().map(|s| s.q).collect();
+                            if !timer.timed_upright(seg, &qs)? {
+                                return Err(PlanFailure {
+                                    detail: Some(format!(
+                                        "the {:?} segment timed edge by edge tilts the carried object beyond its tolerance",
+                                        seg.kind
+                                    )),
+                                    ..fail(&seg.subtask, "timing", "orientation")
+                                });
+                            }
                             if !timer.timed_free(seg, &qs)? {
                                 let pairs = timer.collision_detail().unwrap_or_default();
                                 return Err(PlanFailure {

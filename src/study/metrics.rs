@@ -202,6 +202,7 @@ mod tests {
             attached: None,
             moving_joint: None,
             state: WorldState::default(),
+            upright: None,
         };
         let mut b = [0.0; 7];
         b[6] = 0.5; // joint 7 sweeps 0.3 m/rad: 0.15 m at 2 cm -> 8 steps
