@@ -29,7 +29,7 @@ use std::collections::BTreeMap;
 
 use rsruckig::prelude::{
     ControlInterface, DurationDiscretization, InputParameter, Ruckig, RuckigResult,
-    Synchronization, ThrowErrorHandler, Trajectory,
+    ThrowErrorHandler, Trajectory,
 };
 use serde::{Deserialize, Serialize};
 
@@ -613,9 +613,15 @@ pub fn ruckig_segment(
     )
 }
 
-/// [`ruckig_segment`] from rest at `from` to rest at `to`, phase-synchronised: every joint follows the
-/// same normalised profile, so the motion stays on the straight joint-space edge from `from` to `to`
-/// (the edge the collision checker checked), not merely inside its bounding box.
+/// A jerk-limited, time-optimal motion from rest at `from` to rest at `to` exactly along the straight
+/// joint-space edge between them (the edge the collision checker checked), sampled every `options.dt`
+/// and checked: a one-dimensional ruckig profile of the edge's parameter `s` from 0 to 1, under the
+/// tightest of the joints' limits divided by their share of the edge, mapped back as
+/// `q = from + s (to - from)`. (Ruckig's own phase synchronisation over the seven joints is not always
+/// achieved: it falls back to time synchronisation, off the edge by up to 0.02 rad on Cup-to-Cabinet
+/// transfers, where a timed motion then touched a bottle beside its checked edge.)
+///
+/// Errors: as [`ruckig_segment`].
 pub fn ruckig_rest_to_rest(
     from: &JointVector,
     to: &JointVector,
@@ -626,16 +632,78 @@ pub fn ruckig_rest_to_rest(
     check_dt(options.dt)?;
     check_in_limits(limits, 0, from)?;
     check_in_limits(limits, 1, to)?;
-    let (a, b) = (JointState::at_rest(*from), JointState::at_rest(*to));
-    let mut input = ruckig_input(&a, limits);
-    fill(&mut input.target_position, to);
-    input.synchronization = Synchronization::Phase;
-    let trajectory = ruckig_calculate(&input, options.dt)?;
-    checked(
-        sample_ruckig(&trajectory, options.dt, Some(&b), options),
-        limits,
-        &options.check,
-    )
+    let delta: JointVector = std::array::from_fn(|i| to[i] - from[i]);
+    let along = |limit: &JointVector| {
+        delta
+            .iter()
+            .zip(limit)
+            .filter(|(d, _)| d.abs() > 0.0)
+            .map(|(d, l)| l / d.abs())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let sample = |time_s: f64, s: f64, sd: f64, sdd: f64| TrajectorySample {
+        time_s,
+        q: std::array::from_fn(|i| from[i] + s * delta[i]),
+        qd: std::array::from_fn(|i| sd * delta[i]),
+        qdd: std::array::from_fn(|i| sdd * delta[i]),
+        gripper: options.gripper,
+        segment: options.segment,
+    };
+    let end = TrajectorySample {
+        q: *to,
+        ..sample(0.0, 1.0, 0.0, 0.0)
+    };
+    let vmax = along(&limits.velocity);
+    if !vmax.is_finite() {
+        // No motion: one sample at rest.
+        return checked(JointTrajectory::new(vec![end]), limits, &options.check);
+    }
+    let mut input = InputParameter::<1>::new(None);
+    input.current_position[0] = 0.0;
+    input.target_position[0] = 1.0;
+    input.max_velocity[0] = vmax;
+    input.max_acceleration[0] = along(&limits.acceleration);
+    input.max_jerk[0] = along(&limits.jerk);
+    input.duration_discretization = DurationDiscretization::Discrete;
+    let mut otg = Ruckig::<1, ThrowErrorHandler>::new(None, options.dt);
+    let mut trajectory = Trajectory::<1>::new(None);
+    match otg.calculate(&input, &mut trajectory) {
+        Ok(RuckigResult::Working | RuckigResult::Finished) => {}
+        Ok(other) => {
+            return Err(TimingError::Ruckig {
+                message: format!("no trajectory: {other:?}"),
+            })
+        }
+        Err(e) => {
+            return Err(TimingError::Ruckig {
+                message: e.to_string(),
+            })
+        }
+    }
+    let duration = trajectory.get_duration();
+    let n = (duration / options.dt).round().max(0.0) as usize;
+    let mut pos = rsruckig::prelude::DataArrayOrVec::<f64, 1>::new(None, 0.0);
+    let mut vel = rsruckig::prelude::DataArrayOrVec::<f64, 1>::new(None, 0.0);
+    let mut acc = rsruckig::prelude::DataArrayOrVec::<f64, 1>::new(None, 0.0);
+    let mut samples = Vec::with_capacity(n + 1);
+    for i in 0..n {
+        let time_s = i as f64 * options.dt;
+        trajectory.at_time(
+            time_s.min(duration),
+            &mut Some(&mut pos),
+            &mut Some(&mut vel),
+            &mut Some(&mut acc),
+            &mut None,
+            &mut None,
+        );
+        samples.push(sample(time_s, pos[0], vel[0], acc[0]));
+    }
+    // The exact target at rest (ruckig reaches it up to rounding).
+    samples.push(TrajectorySample {
+        time_s: n as f64 * options.dt,
+        ..end
+    });
+    checked(JointTrajectory::new(samples), limits, &options.check)
 }
 
 /// Brings a moving state to rest as fast as the velocity, acceleration and jerk limits allow (ruckig's
@@ -794,6 +862,21 @@ mod tests {
             assert_eq!(traj.last().unwrap().q, b);
             let report = check_trajectory(&traj, &scaled, &CheckOptions::default());
             assert!(report.is_ok(), "segment {k}: {report}");
+            // Exactly on the straight edge: every sample is a + s (b - a) with one s for all joints.
+            let (j, _) = (0..ARM_DOF)
+                .map(|j| (j, (b[j] - a[j]).abs()))
+                .fold((0, 0.0), |m, x| if x.1 > m.1 { x } else { m });
+            for smp in &traj.samples {
+                let s = (smp.q[j] - a[j]) / (b[j] - a[j]);
+                assert!((-1e-12..=1.0 + 1e-12).contains(&s), "segment {k}: s = {s}");
+                for i in 0..ARM_DOF {
+                    let off = (a[i] + s * (b[i] - a[i]) - smp.q[i]).abs();
+                    assert!(
+                        off < 1e-9,
+                        "segment {k}: joint {i} is {off} rad off the edge"
+                    );
+                }
+            }
         }
     }
 
