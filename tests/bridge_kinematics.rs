@@ -15,6 +15,15 @@ fn backend() -> Backend {
     Backend::start().unwrap_or_else(|e| panic!("bridge must start (run scripts/setup): {e}"))
 }
 
+/// Pinocchio's world-from-TCP pose at each configuration.
+fn tcp_poses(b: &Backend, qs: &[[f64; 7]]) -> Vec<Isometry3<f64>> {
+    b.fk(&["panda_hand_tcp"], qs)
+        .unwrap()
+        .into_iter()
+        .map(|p| p[0])
+        .collect()
+}
+
 fn random_q(rng: &mut ChaCha8Rng) -> [f64; 7] {
     std::array::from_fn(|i| rng.random_range(LOWER[i]..UPPER[i]))
 }
@@ -72,12 +81,7 @@ fn ik_reaches_poses_that_fk_produced() {
             })
         })
         .collect();
-    let targets: Vec<Isometry3<f64>> = b
-        .fk(&["panda_hand_tcp"], &goals)
-        .unwrap()
-        .into_iter()
-        .map(|p| p[0])
-        .collect();
+    let targets = tcp_poses(&b, &goals);
     let seeds = vec![HOME; targets.len()];
     let sols = b.ik("panda_hand_tcp", &targets, &seeds).unwrap();
     let solved: Vec<[f64; 7]> = sols.iter().filter(|s| s.1).map(|s| s.0).collect();
@@ -187,12 +191,7 @@ fn rust_ik_solves_what_pinocchio_solves() {
         .iter()
         .map(|g| std::array::from_fn(|i| g[i] + rng.random_range(-0.3..0.3)))
         .collect();
-    let targets: Vec<Isometry3<f64>> = b
-        .fk(&["panda_hand_tcp"], &goals)
-        .unwrap()
-        .into_iter()
-        .map(|p| p[0])
-        .collect();
+    let targets = tcp_poses(&b, &goals);
     let pin = b.ik("panda_hand_tcp", &targets, &seeds).unwrap();
     let (mut rust_solved, mut pin_solved, mut same) = (0, 0, 0);
     for ((target, seed), (pin_q, pin_ok)) in targets.iter().zip(&seeds).zip(&pin) {

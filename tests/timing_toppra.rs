@@ -132,6 +132,26 @@ fn a_single_waypoint_is_a_single_sample_at_rest() {
     assert_eq!(timed.trajectory.samples[0].qd, [0.0; ARM_DOF]);
 }
 
+/// A path from home with four sharp corners, within the joint limits.
+fn corner_path() -> Vec<JointVector> {
+    let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let mut path = vec![home];
+    for (k, dq) in [
+        [0.6, 0.3, -0.4, 0.4, 0.5, -0.3, 0.6],
+        [-0.5, 0.2, 0.5, 0.3, -0.6, 0.4, -0.5],
+    ]
+    .iter()
+    .cycle()
+    .take(4)
+    .enumerate()
+    {
+        let last = path[k];
+        path.push(std::array::from_fn(|i| last[i] + dq[i]));
+    }
+    assert!(path.iter().all(|q| JointLimits::panda().contains(q)));
+    path
+}
+
 /// A timer whose "world" accepts only configurations on the straight edges of `path` (within 1e-6 rad):
 /// what the collision checker checked, and nothing else.
 struct OnTheEdges<'a> {
@@ -179,21 +199,7 @@ fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them()
     let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
     let limits = JointLimits::panda();
     // A transit with sharp corners: the smooth timing cuts them, off the straight edges.
-    let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
-    let mut path = vec![home];
-    for (k, dq) in [
-        [0.6, 0.3, -0.4, 0.4, 0.5, -0.3, 0.6],
-        [-0.5, 0.2, 0.5, 0.3, -0.6, 0.4, -0.5],
-    ]
-    .iter()
-    .cycle()
-    .take(4)
-    .enumerate()
-    {
-        let last = path[k];
-        path.push(std::array::from_fn(|i| last[i] + dq[i]));
-    }
-    assert!(path.iter().all(|q| limits.contains(q)));
+    let path = corner_path();
     let segment = PlannedSegment {
         subtask: "move".into(),
         kind: SegmentKind::Transit,
@@ -276,21 +282,7 @@ fn a_timed_transfer_that_tilts_its_object_off_the_checked_edges_is_retimed_along
     use nalgebra::Isometry3;
     let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
     let limits = JointLimits::panda();
-    let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
-    // The corners of the transit test (its edge-by-edge timing stays on the edges).
-    let mut path = vec![home];
-    for (k, dq) in [
-        [0.6, 0.3, -0.4, 0.4, 0.5, -0.3, 0.6],
-        [-0.5, 0.2, 0.5, 0.3, -0.6, 0.4, -0.5],
-    ]
-    .iter()
-    .cycle()
-    .take(4)
-    .enumerate()
-    {
-        let last = path[k];
-        path.push(std::array::from_fn(|i| last[i] + dq[i]));
-    }
+    let path = corner_path();
     let segment = PlannedSegment {
         subtask: "carry".into(),
         kind: SegmentKind::Transfer,

@@ -519,6 +519,32 @@ fn ruckig_calculate(
     }
 }
 
+/// A ruckig trajectory's positions, velocities and accelerations at `time_s`.
+fn state_at<const N: usize>(
+    trajectory: &Trajectory<N>,
+    time_s: f64,
+) -> ([f64; N], [f64; N], [f64; N]) {
+    let mut pos = rsruckig::prelude::DataArrayOrVec::<f64, N>::new(None, 0.0);
+    let mut vel = rsruckig::prelude::DataArrayOrVec::<f64, N>::new(None, 0.0);
+    let mut acc = rsruckig::prelude::DataArrayOrVec::<f64, N>::new(None, 0.0);
+    trajectory.at_time(
+        time_s,
+        &mut Some(&mut pos),
+        &mut Some(&mut vel),
+        &mut Some(&mut acc),
+        &mut None,
+        &mut None,
+    );
+    let to_array = |d: &rsruckig::prelude::DataArrayOrVec<f64, N>| {
+        let mut out = [0.0; N];
+        for (o, v) in out.iter_mut().zip(d.iter()) {
+            *o = *v;
+        }
+        out
+    };
+    (to_array(&pos), to_array(&vel), to_array(&acc))
+}
+
 /// Samples a ruckig trajectory at `i * dt`, `i = 0..=round(duration / dt)`; the last sample is replaced by
 /// `end` when given (the exact target; ruckig reaches it up to rounding).
 fn sample_ruckig(
@@ -529,32 +555,12 @@ fn sample_ruckig(
 ) -> JointTrajectory {
     let duration = trajectory.get_duration();
     let n = (duration / dt).round().max(0.0) as usize;
-    let mut pos = rsruckig::prelude::DataArrayOrVec::<f64, ARM_DOF>::new(None, 0.0);
-    let mut vel = rsruckig::prelude::DataArrayOrVec::<f64, ARM_DOF>::new(None, 0.0);
-    let mut acc = rsruckig::prelude::DataArrayOrVec::<f64, ARM_DOF>::new(None, 0.0);
-    let to_array = |d: &rsruckig::prelude::DataArrayOrVec<f64, ARM_DOF>| {
-        let mut out = [0.0; ARM_DOF];
-        for (o, v) in out.iter_mut().zip(d.iter()) {
-            *o = *v;
-        }
-        out
-    };
     let samples = (0..=n)
         .map(|i| {
             let time_s = i as f64 * dt;
             let (q, qd, qdd) = match end {
                 Some(end) if i == n => (end.q, end.qd, end.qdd),
-                _ => {
-                    trajectory.at_time(
-                        time_s.min(duration),
-                        &mut Some(&mut pos),
-                        &mut Some(&mut vel),
-                        &mut Some(&mut acc),
-                        &mut None,
-                        &mut None,
-                    );
-                    (to_array(&pos), to_array(&vel), to_array(&acc))
-                }
+                _ => state_at(trajectory, time_s.min(duration)),
             };
             TrajectorySample {
                 time_s,
@@ -682,21 +688,11 @@ pub fn ruckig_rest_to_rest(
     }
     let duration = trajectory.get_duration();
     let n = (duration / options.dt).round().max(0.0) as usize;
-    let mut pos = rsruckig::prelude::DataArrayOrVec::<f64, 1>::new(None, 0.0);
-    let mut vel = rsruckig::prelude::DataArrayOrVec::<f64, 1>::new(None, 0.0);
-    let mut acc = rsruckig::prelude::DataArrayOrVec::<f64, 1>::new(None, 0.0);
     let mut samples = Vec::with_capacity(n + 1);
     for i in 0..n {
         let time_s = i as f64 * options.dt;
-        trajectory.at_time(
-            time_s.min(duration),
-            &mut Some(&mut pos),
-            &mut Some(&mut vel),
-            &mut Some(&mut acc),
-            &mut None,
-            &mut None,
-        );
-        samples.push(sample(time_s, pos[0], vel[0], acc[0]));
+        let ([s], [sd], [sdd]) = state_at(&trajectory, time_s.min(duration));
+        samples.push(sample(time_s, s, sd, sdd));
     }
     // The exact target at rest (ruckig reaches it up to rounding).
     samples.push(TrajectorySample {
