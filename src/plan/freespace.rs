@@ -155,7 +155,7 @@ impl Default for FreeSpaceParams {
             // 0.35 before the path checks crossed free space by clearance balls: with cheap long edges,
             // 0.7 needs fewer RRT nodes (Cup-to-Cabinet, 50 candidates of seed 0: 15% fewer clearance
             // queries, median plan 1.26 -> 0.90-1.05 s, the same 47 plans; 0.85 lost two plans to
-            // timing collisions, 0.5 and 1.0 were slower).
+            // timing collisions, 0.5 and 1.0 had higher medians).
             extend_rad: 0.7,
             // 2000 before the path checks got ~4x cheaper; a pre-grasp near a joint limit (Cup-to-Cabinet
             // candidate 18 of seed 0) needed more for some random streams.

@@ -2,7 +2,7 @@
 //!
 //! The planner projects every RRT extension of an upright transfer onto the upright manifold: one FK and
 //! often one IK solve per extension, tens of thousands per Cup-to-Cabinet run. Through the bridge each cost
-//! a Python call (about 1.4 ms per IK solve in Pinocchio); here they cost microseconds. The chain is the one
+//! a Python call (about 1.4 ms per IK solve in Pinocchio: 61 s of IK in a 50-candidate run, 3.8 s here). The chain is the one
 //! Pinocchio builds from the prepared URDF (`knowdemo_bridge.kinematics.chain`), so both agree to rounding
 //! (tested against Pinocchio in `tests/kinematics_rust.rs`).
 //!
@@ -15,9 +15,7 @@
 use nalgebra::{Isometry3, Matrix6, SMatrix, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
 
 use crate::plan::freespace::ArmQ;
-
-/// The arm's joints.
-pub const ARM_DOF: usize = 7;
+use crate::plan::limits::ARM_DOF;
 
 /// How far (rad) IK solutions stay inside the joint limits (the bridge's `LIMIT_MARGIN_RAD`).
 pub const LIMIT_MARGIN_RAD: f64 = 0.01;

@@ -909,14 +909,27 @@ impl<B: TaskBackend> Planner<'_, B> {
         for w in path.windows(2) {
             qs.extend(freespace::interpolate(&w[0], &w[1], UPRIGHT_STEP_M));
         }
+        self.keeps_upright(subtask, "transfer", &qs, tcp_from_object, tol)
+    }
+
+    /// Whether the object carried at `tcp_from_object` stays within `tol` of upright at every
+    /// configuration of `qs` (true for none); the FK time counts as `ik`.
+    fn keeps_upright(
+        &mut self,
+        subtask: &str,
+        segment: &'static str,
+        qs: &[ArmQ],
+        tcp_from_object: &Isometry3<f64>,
+        tol: f64,
+    ) -> Result<bool, PlanFailure> {
         if qs.is_empty() {
             return Ok(true);
         }
         let t = Instant::now();
         let poses = self
             .backend
-            .tcp(&qs)
-            .map_err(|e| self.fault(subtask, "transfer", e))?;
+            .tcp(qs)
+            .map_err(|e| self.fault(subtask, segment, e))?;
         self.add_time("ik", t);
         Ok(upright_all(&poses, tcp_from_object, tol))
     }
@@ -2060,13 +2073,7 @@ impl<B: TaskBackend> SegmentTimer for Planner<'_, B> {
         let Some((tcp_from_object, tol)) = seg.upright else {
             return Ok(true);
         };
-        let t = Instant::now();
-        let poses = self
-            .backend
-            .tcp(qs)
-            .map_err(|e| self.fault(&seg.subtask, "timing", e))?;
-        self.add_time("ik", t);
-        Ok(upright_all(&poses, &tcp_from_object, tol))
+        self.keeps_upright(&seg.subtask, "timing", qs, &tcp_from_object, tol)
     }
 }
 
