@@ -15,6 +15,12 @@
 //! densely interpolated configurations ([`ConstrainedOracle::constraint_edge_ok`]) before it is checked
 //! for collisions.
 //!
+//! Lazy edges ([`FreeSpaceParams::lazy_edges`], the default): a tree edge joins its tree once its end
+//! configuration is free (and its constraint holds); its collisions are checked only when it lies on a
+//! path joining the two trees, from each root outwards, and a blocked one cuts its subtree off before the
+//! search goes on. Every edge of a returned path is checked as above; most tree edges never lie on one,
+//! and a free edge costs several clearance queries where a blocked end costs one.
+//!
 //! Seeded planning ([`plan_seeded`]): the goal tree starts as a given branch leading away from the goal
 //! (its edges checked as any other), so a goal at the end of a narrow passage (a pre-grasp under an
 //! overhang) is connected to from where the passage opens.
@@ -66,12 +72,27 @@ pub trait ConstrainedOracle: CollisionOracle {
 trait Space {
     type Error;
     fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, Self::Error>;
-    fn edge_free(
+    /// Whether the edge keeps the constraint (cheap: kinematics only); true when unconstrained.
+    fn constraint_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, Self::Error>;
+    /// Whether the edge is collision-free ([`CollisionOracle::edge_free`]).
+    fn collision_free(
         &mut self,
         a: &ArmQ,
         b: &ArmQ,
         max_step_m: f64,
     ) -> Result<(bool, usize), Self::Error>;
+    /// The constraint first, then collisions.
+    fn edge_free(
+        &mut self,
+        a: &ArmQ,
+        b: &ArmQ,
+        max_step_m: f64,
+    ) -> Result<(bool, usize), Self::Error> {
+        if !self.constraint_ok(a, b)? {
+            return Ok((false, 0));
+        }
+        self.collision_free(a, b, max_step_m)
+    }
     fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, Self::Error>;
 }
 
@@ -82,7 +103,10 @@ impl<O: CollisionOracle> Space for Unconstrained<'_, O> {
     fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, O::Error> {
         self.0.free(qs)
     }
-    fn edge_free(
+    fn constraint_ok(&mut self, _a: &ArmQ, _b: &ArmQ) -> Result<bool, O::Error> {
+        Ok(true)
+    }
+    fn collision_free(
         &mut self,
         a: &ArmQ,
         b: &ArmQ,
@@ -102,16 +126,16 @@ impl<O: ConstrainedOracle> Space for Constrained<'_, O> {
     fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, O::Error> {
         self.0.free(qs)
     }
-    /// The constraint first (forward kinematics, cheap), then collisions.
-    fn edge_free(
+    /// Forward kinematics: cheap next to collisions, so checked first.
+    fn constraint_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, O::Error> {
+        self.0.constraint_edge_ok(a, b)
+    }
+    fn collision_free(
         &mut self,
         a: &ArmQ,
         b: &ArmQ,
         max_step_m: f64,
     ) -> Result<(bool, usize), O::Error> {
-        if !self.0.constraint_edge_ok(a, b)? {
-            return Ok((false, 0));
-        }
         self.0.edge_free(a, b, max_step_m)
     }
     fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, O::Error> {
@@ -146,6 +170,11 @@ pub struct FreeSpaceParams {
     pub max_checks: usize,
     /// Shortcut attempts after a path is found.
     pub shortcut_attempts: usize,
+    /// Lazy edge evaluation: a tree edge's collisions are checked only once it lies on a path joining
+    /// the two trees (its end configuration and its constraint are checked when it is added). A
+    /// blocked edge cuts its subtree off and the search goes on. Found paths are checked exactly as
+    /// eagerly built ones; most tree edges never lie on one.
+    pub lazy_edges: bool,
 }
 
 impl Default for FreeSpaceParams {
@@ -162,6 +191,9 @@ impl Default for FreeSpaceParams {
             max_iterations: 4000,
             max_checks: 60_000,
             shortcut_attempts: 60,
+            // Cup-to-Cabinet, 20 candidates of seed 0, eager: a free 0.7 rad tree edge cost 11
+            // clearance queries, a blocked one 2, and tree edges were 70% of all queries.
+            lazy_edges: true,
         }
     }
 }
@@ -241,6 +273,54 @@ impl<O: Space> Search<O> {
         Ok(free)
     }
 
+    /// The collision part of [`Search::edge_free`] (for lazily added edges, whose constraint was
+    /// checked when they were added).
+    fn collision_free(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
+        let (free, evaluations) = self
+            .oracle
+            .collision_free(a, b, self.params.max_step_m)
+            .map_err(FreeSpaceError::Oracle)?;
+        self.checks += evaluations;
+        Ok(free)
+    }
+
+    /// Whether the edge `from -> to` may join a tree: checked whole, or when lazy, its constraint and
+    /// its end configuration only (a one-point edge: one query, kept for the edge's later check).
+    fn tree_edge_ok(&mut self, from: &ArmQ, to: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
+        if !self.params.lazy_edges {
+            return self.edge_free(from, to);
+        }
+        if !self
+            .oracle
+            .constraint_ok(from, to)
+            .map_err(FreeSpaceError::Oracle)?
+        {
+            return Ok(false);
+        }
+        self.collision_free(to, to)
+    }
+
+    /// Checks the unchecked edges on the branch from `tree`'s root to `leaf`, root first (an edge found
+    /// blocked cuts off only what hangs below it); `false` at the first blocked edge, whose subtree is
+    /// cut off.
+    fn validate(&mut self, tree: &mut Tree, leaf: usize) -> Result<bool, FreeSpaceError<O::Error>> {
+        let mut ids = tree.branch_ids(leaf);
+        ids.reverse();
+        for w in ids.windows(2) {
+            let (p, c) = (w[0], w[1]);
+            if tree.checked[c] {
+                continue;
+            }
+            let (a, b) = (tree.nodes[p], tree.nodes[c]);
+            if !self.collision_free(&a, &b)? {
+                tree.cut(c);
+                return Ok(false);
+            }
+            tree.checked[c] = true;
+        }
+        Ok(true)
+    }
+
     fn budget_left(&self) -> bool {
         self.checks < self.params.max_checks
     }
@@ -249,6 +329,10 @@ impl<O: Space> Search<O> {
 struct Tree {
     nodes: Vec<ArmQ>,
     parent: Vec<usize>,
+    /// Whether the edge from the node's parent is known to be collision-free (the root's is).
+    checked: Vec<bool>,
+    /// False below an edge found blocked: such nodes are neither extended nor joined.
+    alive: Vec<bool>,
 }
 
 impl Tree {
@@ -256,6 +340,8 @@ impl Tree {
         Tree {
             nodes: vec![root],
             parent: vec![0],
+            checked: vec![true],
+            alive: vec![true],
         }
     }
 
@@ -263,6 +349,9 @@ impl Tree {
         let mut best = 0;
         let mut best_d = f64::INFINITY;
         for (i, n) in self.nodes.iter().enumerate() {
+            if !self.alive[i] {
+                continue;
+            }
             let d = distance(n, q);
             if d < best_d {
                 best_d = d;
@@ -272,23 +361,43 @@ impl Tree {
         best
     }
 
-    fn add(&mut self, q: ArmQ, parent: usize) -> usize {
+    fn add(&mut self, q: ArmQ, parent: usize, checked: bool) -> usize {
         self.nodes.push(q);
         self.parent.push(parent);
+        self.checked.push(checked);
+        self.alive.push(true);
         self.nodes.len() - 1
     }
 
-    /// Node `i` back to the root.
-    fn branch(&self, mut i: usize) -> Vec<ArmQ> {
+    /// Node `i` and everything below it out of the tree (a child's index is above its parent's).
+    fn cut(&mut self, i: usize) {
+        self.alive[i] = false;
+        for j in i + 1..self.nodes.len() {
+            if !self.alive[self.parent[j]] {
+                self.alive[j] = false;
+            }
+        }
+    }
+
+    /// The ids from node `i` back to the root.
+    fn branch_ids(&self, mut i: usize) -> Vec<usize> {
         let mut out = Vec::new();
-        while let Some(q) = self.nodes.get(i) {
-            out.push(*q);
+        while i < self.nodes.len() {
+            out.push(i);
             if i == 0 {
                 break;
             }
-            i = self.parent.get(i).copied().unwrap_or(0);
+            i = self.parent[i];
         }
         out
+    }
+
+    /// Node `i` back to the root.
+    fn branch(&self, i: usize) -> Vec<ArmQ> {
+        self.branch_ids(i)
+            .into_iter()
+            .map(|j| self.nodes[j])
+            .collect()
     }
 }
 
@@ -337,10 +446,10 @@ fn extend<O: Space>(
         return Ok(Extend::Trapped);
     }
     let reached = new == *target;
-    if !search.edge_free(&from, &new)? {
+    if !search.tree_edge_ok(&from, &new)? {
         return Ok(Extend::Trapped);
     }
-    let id = tree.add(new, near);
+    let id = tree.add(new, near, !search.params.lazy_edges);
     Ok(if reached {
         Extend::Reached(id)
     } else {
@@ -468,7 +577,7 @@ fn search_path<O: Space>(
         if !bounds.contains(q) || !search.budget_left() || !search.edge_free(&from, q)? {
             break;
         }
-        tip = b.add(*q, tip);
+        tip = b.add(*q, tip, true);
     }
     let mut a_is_start = true;
     for iteration in 1..=params.max_iterations {
@@ -485,6 +594,13 @@ fn search_path<O: Space>(
                 continue;
             };
             if let Some(other) = connect(&mut search, &mut b, &new)? {
+                // Lazily added edges on the joining path are checked now; a blocked one cuts its
+                // subtree off and the search goes on.
+                if !(search.validate(&mut a, id)? && search.validate(&mut b, other)?) {
+                    std::mem::swap(&mut a, &mut b);
+                    a_is_start = !a_is_start;
+                    continue;
+                }
                 let (start_tree, start_id, goal_tree, goal_id) = if a_is_start {
                     (&a, id, &b, other)
                 } else {
@@ -851,6 +967,76 @@ mod tests {
             &params,
         );
         assert!(matches!(cut, Err(FreeSpaceError::NoPath { .. })), "{cut:?}");
+    }
+
+    /// A wall thinner than an RRT step: |q0| < 0.05 is blocked below q1 = 0.5, so both ends of a tree
+    /// edge can be free while the edge crosses it.
+    struct ThinWall {
+        asked: usize,
+    }
+
+    impl CollisionOracle for ThinWall {
+        type Error = String;
+        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+            self.asked += qs.len();
+            Ok(qs
+                .iter()
+                .map(|q| !(q[0].abs() < 0.05 && q[1] < 0.5))
+                .collect())
+        }
+    }
+
+    #[test]
+    fn lazy_trees_check_the_joining_path_only_and_never_cross_a_thin_wall() {
+        let mut start = [0.0; 7];
+        start[0] = -1.0;
+        let mut goal = start;
+        goal[0] = 1.0;
+        let (mut lazy_asked, mut eager_asked) = (0, 0);
+        for seed in 0..10 {
+            for lazy_edges in [true, false] {
+                let params = FreeSpaceParams {
+                    lazy_edges,
+                    ..FreeSpaceParams::default()
+                };
+                let mut oracle = ThinWall { asked: 0 };
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let p = plan(&start, &goal, &bounds(), &mut oracle, &mut rng, &params).unwrap();
+                assert_eq!(p.checks, oracle.asked);
+                assert_eq!(p.waypoints.first(), Some(&start));
+                assert_eq!(p.waypoints.last(), Some(&goal));
+                for w in p.waypoints.windows(2) {
+                    let pts = interpolate(&w[0], &w[1], 0.005);
+                    assert!(
+                        oracle.free(&pts).unwrap().iter().all(|f| *f),
+                        "seed {seed}, lazy {lazy_edges}: edge {w:?} crosses the wall"
+                    );
+                }
+                if lazy_edges {
+                    lazy_asked += p.checks;
+                } else {
+                    eager_asked += p.checks;
+                }
+            }
+        }
+        assert!(
+            lazy_asked < eager_asked,
+            "lazy {lazy_asked} vs eager {eager_asked} checks"
+        );
+    }
+
+    #[test]
+    fn a_blocked_edge_cuts_its_subtree_off() {
+        let mut tree = Tree::new([0.0; 7]);
+        let a = tree.add([1.0; 7], 0, false);
+        let b = tree.add([2.0; 7], a, false);
+        let c = tree.add([0.5; 7], 0, false);
+        let d = tree.add([3.0; 7], b, false);
+        tree.cut(a);
+        assert_eq!(tree.alive, vec![true, false, false, true, false]);
+        // The nearest live node to [3; 7] is c, not the cut d.
+        assert_eq!(tree.nearest(&[3.0; 7]), c);
+        assert_eq!(tree.branch_ids(d), vec![d, b, a, 0]);
     }
 
     #[test]
