@@ -132,6 +132,32 @@ fn a_single_waypoint_is_a_single_sample_at_rest() {
     assert_eq!(timed.trajectory.samples[0].qd, [0.0; ARM_DOF]);
 }
 
+/// A free-space segment along [`corner_path`]: a transit, or with an upright condition
+/// `(tcp_from_object, tolerance_rad)` a transfer carrying a cup.
+fn corner_segment(
+    upright: Option<(nalgebra::Isometry3<f64>, f64)>,
+) -> knowdemo::plan::task::PlannedSegment {
+    let carried = upright.is_some();
+    knowdemo::plan::task::PlannedSegment {
+        subtask: if carried { "carry" } else { "move" }.into(),
+        kind: if carried {
+            SegmentKind::Transfer
+        } else {
+            SegmentKind::Transit
+        },
+        path: corner_path(),
+        gripper: if carried {
+            GripperCommand::Close
+        } else {
+            GripperCommand::Open
+        },
+        attached: carried.then(|| "cup".into()),
+        moving_joint: None,
+        state: knowdemo::plan::task::WorldState::default(),
+        upright,
+    }
+}
+
 /// A path from home with four sharp corners, within the joint limits.
 fn corner_path() -> Vec<JointVector> {
     let home: JointVector = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -195,21 +221,12 @@ impl knowdemo::plan::task::SegmentTimer for OnTheEdges<'_> {
 
 #[test]
 fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them() {
-    use knowdemo::plan::task::{time_segments, PlannedSegment, TaskPlanOptions, WorldState};
+    use knowdemo::plan::task::{time_segments, TaskPlanOptions};
     let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
     let limits = JointLimits::panda();
     // A transit with sharp corners: the smooth timing cuts them, off the straight edges.
-    let path = corner_path();
-    let segment = PlannedSegment {
-        subtask: "move".into(),
-        kind: SegmentKind::Transit,
-        path: path.clone(),
-        gripper: GripperCommand::Open,
-        attached: None,
-        moving_joint: None,
-        state: WorldState::default(),
-        upright: None,
-    };
+    let segment = corner_segment(None);
+    let path = segment.path.clone();
     let mut timer = OnTheEdges {
         backend: &backend,
         path: path.clone(),
@@ -278,21 +295,12 @@ impl knowdemo::plan::task::SegmentTimer for Tilting<'_> {
 
 #[test]
 fn a_timed_transfer_that_tilts_its_object_off_the_checked_edges_is_retimed_along_them() {
-    use knowdemo::plan::task::{time_segments, PlannedSegment, TaskPlanOptions, WorldState};
+    use knowdemo::plan::task::{time_segments, TaskPlanOptions};
     use nalgebra::Isometry3;
     let backend = TimingBackend::connect().expect("the bridge starts (run scripts/setup)");
     let limits = JointLimits::panda();
-    let path = corner_path();
-    let segment = PlannedSegment {
-        subtask: "carry".into(),
-        kind: SegmentKind::Transfer,
-        path: path.clone(),
-        gripper: GripperCommand::Close,
-        attached: Some("cup".into()),
-        moving_joint: None,
-        state: WorldState::default(),
-        upright: Some((Isometry3::identity(), 0.26)),
-    };
+    let segment = corner_segment(Some((Isometry3::identity(), 0.26)));
+    let path = segment.path.clone();
     let options = TaskPlanOptions::default();
     let mut timer = Tilting {
         edges: OnTheEdges {

@@ -81,18 +81,6 @@ trait Space {
         b: &ArmQ,
         max_step_m: f64,
     ) -> Result<(bool, usize), Self::Error>;
-    /// The constraint first, then collisions.
-    fn edge_free(
-        &mut self,
-        a: &ArmQ,
-        b: &ArmQ,
-        max_step_m: f64,
-    ) -> Result<(bool, usize), Self::Error> {
-        if !self.constraint_ok(a, b)? {
-            return Ok((false, 0));
-        }
-        self.collision_free(a, b, max_step_m)
-    }
     fn project(&mut self, q: &ArmQ) -> Result<Option<ArmQ>, Self::Error>;
 }
 
@@ -264,13 +252,15 @@ struct Search<O: Space> {
 }
 
 impl<O: Space> Search<O> {
+    /// The constraint first (cheap), then collisions.
     fn edge_free(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
-        let (free, evaluations) = self
-            .oracle
-            .edge_free(a, b, self.params.max_step_m)
-            .map_err(FreeSpaceError::Oracle)?;
-        self.checks += evaluations;
-        Ok(free)
+        Ok(self.constraint_ok(a, b)? && self.collision_free(a, b)?)
+    }
+
+    fn constraint_ok(&mut self, a: &ArmQ, b: &ArmQ) -> Result<bool, FreeSpaceError<O::Error>> {
+        self.oracle
+            .constraint_ok(a, b)
+            .map_err(FreeSpaceError::Oracle)
     }
 
     /// The collision part of [`Search::edge_free`] (for lazily added edges, whose constraint was
@@ -290,14 +280,7 @@ impl<O: Space> Search<O> {
         if !self.params.lazy_edges {
             return self.edge_free(from, to);
         }
-        if !self
-            .oracle
-            .constraint_ok(from, to)
-            .map_err(FreeSpaceError::Oracle)?
-        {
-            return Ok(false);
-        }
-        self.collision_free(to, to)
+        Ok(self.constraint_ok(from, to)? && self.collision_free(to, to)?)
     }
 
     /// Checks the unchecked edges on the branch from `tree`'s root to `leaf`, root first (an edge found
