@@ -180,7 +180,7 @@ impl Default for FreeSpaceParams {
             max_checks: 60_000,
             shortcut_attempts: 60,
             // Cup-to-Cabinet, 20 candidates of seed 0, eager: a free 0.7 rad tree edge cost 11
-            // clearance queries, a blocked one 2, and tree edges were 70% of all queries.
+            // clearance queries, a blocked one 2, and tree edges were 64% of all queries.
             lazy_edges: true,
         }
     }
