@@ -25,6 +25,7 @@ fn cup_in_drawer_top_down_plan_is_complete_and_within_limits() {
     let request = cup_in_drawer_request();
     let limits = JointLimits::panda();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let t = std::time::Instant::now();
     let plan = match plan_task(
         &mut backend,
         &request,
@@ -35,6 +36,17 @@ fn cup_in_drawer_top_down_plan_is_complete_and_within_limits() {
         Ok(p) => p,
         Err(f) => panic!("planning failed: {f}"),
     };
+    // The stages partition the planning time: none is counted inside another.
+    let wall = t.elapsed().as_secs_f64();
+    let stages: f64 = plan.time_s.values().sum();
+    assert!(
+        stages <= wall,
+        "stages sum to {stages:.4} s in {wall:.4} s: {:?}",
+        plan.time_s
+    );
+    for stage in ["world", "collision", "ik", "free_space", "timing"] {
+        assert!(plan.time_s.get(stage).is_some_and(|s| *s > 0.0), "{stage}");
+    }
     let kinds: Vec<SegmentKind> = plan.segments.iter().map(|s| s.kind).collect();
     for k in [
         SegmentKind::Transit,

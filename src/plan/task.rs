@@ -2017,11 +2017,14 @@ pub fn plan_task<B: TaskBackend>(
         }
     }
     let t = Instant::now();
+    let before: f64 = planner.time_s.values().sum();
     let segments = std::mem::take(&mut planner.segments);
     let trajectory = time_segments(&mut planner, &segments, limits, options);
     planner.segments = segments;
+    // The timed motion's collision and orientation checks count in their own stages, not twice.
+    let inner = planner.time_s.values().sum::<f64>() - before;
+    *planner.time_s.entry("timing".into()).or_default() += t.elapsed().as_secs_f64() - inner;
     let trajectory = trajectory?;
-    planner.add_time("timing", t);
     Ok(TaskPlan {
         segments: planner.segments,
         trajectory,
