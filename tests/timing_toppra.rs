@@ -132,6 +132,16 @@ fn a_single_waypoint_is_a_single_sample_at_rest() {
     assert_eq!(timed.trajectory.samples[0].qd, [0.0; ARM_DOF]);
 }
 
+/// `segments` timed under the Panda's limits; panics with the failure's key and detail.
+fn time_all(
+    timer: &mut impl knowdemo::plan::task::SegmentTimer,
+    segments: &[knowdemo::plan::task::PlannedSegment],
+    options: &knowdemo::plan::task::TaskPlanOptions,
+) -> knowdemo::plan::trajectory::JointTrajectory {
+    knowdemo::plan::task::time_segments(timer, segments, &JointLimits::panda(), options)
+        .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail))
+}
+
 /// A free-space segment along [`corner_path`]: a transit, or with an upright condition
 /// `(tcp_from_object, tolerance_rad)` a transfer carrying a cup.
 fn corner_segment(
@@ -233,13 +243,7 @@ fn a_timed_free_space_path_that_leaves_its_checked_edges_is_retimed_along_them()
         checks: 0,
     };
     let options = TaskPlanOptions::default();
-    let traj = time_segments(
-        &mut timer,
-        std::slice::from_ref(&segment),
-        &limits,
-        &options,
-    )
-    .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail));
+    let traj = time_all(&mut timer, std::slice::from_ref(&segment), &options);
     // The smooth timing was checked and rejected, the edge-by-edge one checked and kept.
     assert_eq!(timer.checks, 2);
     assert!(traj.samples.iter().all(|s| timer.on_edges(&s.q)));
@@ -311,13 +315,7 @@ fn a_timed_transfer_that_tilts_its_object_off_the_checked_edges_is_retimed_along
         always: false,
         upright_checks: 0,
     };
-    let traj = time_segments(
-        &mut timer,
-        std::slice::from_ref(&segment),
-        &limits,
-        &options,
-    )
-    .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail));
+    let traj = time_all(&mut timer, std::slice::from_ref(&segment), &options);
     // The smooth timing tilted and was rejected; the edge-by-edge one kept the condition.
     assert_eq!(timer.upright_checks, 2);
     assert!(traj.samples.iter().all(|s| timer.edges.on_edges(&s.q)));
@@ -383,8 +381,7 @@ fn transits_are_timed_at_the_transit_speed_pushes_like_carrying_and_the_rest_at_
     for p in [vec![home, away], path.clone()] {
         let timed = |kind| {
             let mut timer = Unobstructed { backend: &backend };
-            time_segments(&mut timer, &[segment(kind, p.clone())], &limits, &options)
-                .unwrap_or_else(|e| panic!("{}: {:?}", e.key(), e.detail))
+            time_all(&mut timer, &[segment(kind, p.clone())], &options)
         };
         let transit = timed(SegmentKind::Transit);
         let withdraw = timed(SegmentKind::Withdraw);

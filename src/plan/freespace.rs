@@ -654,9 +654,20 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    /// A joint-space world with a wall: configurations with |q0| < 0.2 and q1 < 0.5 are blocked.
+    /// A joint-space world with a wall: configurations with |q0| < `half_width` and q1 < 0.5 are
+    /// blocked ([`Wall::new`]: 0.2).
     struct Wall {
         asked: usize,
+        half_width: f64,
+    }
+
+    impl Wall {
+        fn new() -> Wall {
+            Wall {
+                asked: 0,
+                half_width: 0.2,
+            }
+        }
     }
 
     impl CollisionOracle for Wall {
@@ -665,7 +676,7 @@ mod tests {
             self.asked += qs.len();
             Ok(qs
                 .iter()
-                .map(|q| !(q[0].abs() < 0.2 && q[1] < 0.5))
+                .map(|q| !(q[0].abs() < self.half_width && q[1] < 0.5))
                 .collect())
         }
     }
@@ -697,7 +708,7 @@ mod tests {
     #[test]
     fn direct_edge_when_free_and_rrt_around_the_wall() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut oracle = Wall { asked: 0 };
+        let mut oracle = Wall::new();
         let mut start = [0.0; 7];
         start[0] = -1.0;
         start[1] = 1.0;
@@ -743,7 +754,7 @@ mod tests {
     #[test]
     fn blocked_ends_and_limits_are_reported() {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let mut oracle = Wall { asked: 0 };
+        let mut oracle = Wall::new();
         let inside = [0.0; 7];
         let mut free = [0.0; 7];
         free[0] = 1.0;
@@ -952,23 +963,6 @@ mod tests {
         assert!(matches!(cut, Err(FreeSpaceError::NoPath { .. })), "{cut:?}");
     }
 
-    /// A wall thinner than an RRT step: |q0| < 0.05 is blocked below q1 = 0.5, so both ends of a tree
-    /// edge can be free while the edge crosses it.
-    struct ThinWall {
-        asked: usize,
-    }
-
-    impl CollisionOracle for ThinWall {
-        type Error = String;
-        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
-            self.asked += qs.len();
-            Ok(qs
-                .iter()
-                .map(|q| !(q[0].abs() < 0.05 && q[1] < 0.5))
-                .collect())
-        }
-    }
-
     #[test]
     fn lazy_trees_check_the_joining_path_only_and_never_cross_a_thin_wall() {
         let mut start = [0.0; 7];
@@ -982,7 +976,12 @@ mod tests {
                     lazy_edges,
                     ..FreeSpaceParams::default()
                 };
-                let mut oracle = ThinWall { asked: 0 };
+                // A wall thinner than an RRT step: both ends of a tree edge can be free while the
+                // edge crosses it.
+                let mut oracle = Wall {
+                    half_width: 0.05,
+                    ..Wall::new()
+                };
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
                 let p = plan(&start, &goal, &bounds(), &mut oracle, &mut rng, &params).unwrap();
                 assert_eq!(p.checks, oracle.asked);
@@ -1034,7 +1033,7 @@ mod tests {
                 &start,
                 &goal,
                 &bounds(),
-                &mut Wall { asked: 0 },
+                &mut Wall::new(),
                 &mut rng,
                 &FreeSpaceParams::default(),
             )
