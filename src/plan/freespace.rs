@@ -681,6 +681,15 @@ mod tests {
         }
     }
 
+    /// Ends on either side of the walls: q0 = -1 and q0 = 1, the other joints 0.
+    fn across() -> (ArmQ, ArmQ) {
+        let mut start = [0.0; 7];
+        start[0] = -1.0;
+        let mut goal = start;
+        goal[0] = 1.0;
+        (start, goal)
+    }
+
     fn bounds() -> JointBox {
         JointBox {
             lower: [-2.0; 7],
@@ -810,10 +819,7 @@ mod tests {
             asked: 0,
             projected: 0,
         };
-        let mut start = [0.0; 7];
-        start[0] = -1.0;
-        let mut goal = start;
-        goal[0] = 1.0;
+        let (start, goal) = across();
         let p = plan_constrained(
             &start,
             &goal,
@@ -965,10 +971,7 @@ mod tests {
 
     #[test]
     fn lazy_trees_check_the_joining_path_only_and_never_cross_a_thin_wall() {
-        let mut start = [0.0; 7];
-        start[0] = -1.0;
-        let mut goal = start;
-        goal[0] = 1.0;
+        let (start, goal) = across();
         let (mut lazy_asked, mut eager_asked) = (0, 0);
         for seed in 0..10 {
             for lazy_edges in [true, false] {
@@ -1023,10 +1026,7 @@ mod tests {
 
     #[test]
     fn same_seed_same_path() {
-        let mut start = [0.0; 7];
-        start[0] = -1.0;
-        let mut goal = start;
-        goal[0] = 1.0;
+        let (start, goal) = across();
         let run = |seed| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             plan(
