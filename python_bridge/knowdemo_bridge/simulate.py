@@ -238,17 +238,6 @@ def _sim_for(request: dict) -> _Sim:
     return _Sim(request)
 
 
-def _interp(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:
-    if t <= times[0]:
-        return values[0]
-    if t >= times[-1]:
-        return values[-1]
-    k = int(np.searchsorted(times, t, side="right")) - 1
-    k = min(max(k, 0), len(times) - 2)
-    a = (t - times[k]) / max(times[k + 1] - times[k], 1e-12)
-    return (1 - a) * values[k] + a * values[k + 1]
-
-
 def _control_times(end: float, control_dt: float) -> list:
     """The rollout's control instants: 0, then ``control_dt`` on (accumulated, as the loop steps) up to
     ``end``."""
@@ -261,9 +250,10 @@ def _control_times(end: float, control_dt: float) -> list:
 
 
 def _desired_arm(times: np.ndarray, qs: np.ndarray, qds: np.ndarray, control_ts: list):
-    """Per control instant: the arm's desired q (:func:`_interp` of the samples at the instant, held after
-    the last), qd (zero after the last sample) and the index of the trajectory sample in force (for the
-    gripper command). Vectorised with the same per-element arithmetic as :func:`_interp`."""
+    """Per control instant: the arm's desired q (the samples interpolated linearly at the instant, held
+    before the first and after the last), qd (likewise, zero after the last sample) and the index of the
+    trajectory sample in force (for the gripper command); vectorised, with the per-element arithmetic of
+    interpolating one instant at a time."""
     t = np.asarray(control_ts, float)
     tt = np.minimum(t, times[-1])
     n = len(times)

@@ -162,6 +162,18 @@ def test_every_control_steps_contacts_are_aggregated_per_frame_as_the_plain_loop
     assert robot_door  # the push touched the door: the check saw contacts
 
 
+def _interp(times: np.ndarray, values: np.ndarray, t: float) -> np.ndarray:
+    """One instant's linear interpolation of the samples, as the rollout loop did it step by step."""
+    if t <= times[0]:
+        return values[0]
+    if t >= times[-1]:
+        return values[-1]
+    k = int(np.searchsorted(times, t, side="right")) - 1
+    k = min(max(k, 0), len(times) - 2)
+    a = (t - times[k]) / max(times[k + 1] - times[k], 1e-12)
+    return (1 - a) * values[k] + a * values[k + 1]
+
+
 def test_the_desired_arm_state_is_the_step_by_step_interpolation_bit_for_bit():
     rng = np.random.default_rng(3)
     times = np.cumsum(rng.uniform(0.005, 0.02, 200)) - 0.005
@@ -170,8 +182,8 @@ def test_the_desired_arm_state_is_the_step_by_step_interpolation_bit_for_bit():
     q, qd, sample = simulate._desired_arm(times, qs, qds, ts)
     for i, t in enumerate(ts):
         tt = min(t, times[-1])
-        assert np.array_equal(q[i], simulate._interp(times, qs, tt))
-        expect_qd = simulate._interp(times, qds, tt) if t < times[-1] else np.zeros(7)
+        assert np.array_equal(q[i], _interp(times, qs, tt))
+        expect_qd = _interp(times, qds, tt) if t < times[-1] else np.zeros(7)
         assert np.array_equal(qd[i], expect_qd)
         k = max(min(int(np.searchsorted(times, tt, side="right")) - 1, len(times) - 1), 0)
         assert sample[i] == k

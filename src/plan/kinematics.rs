@@ -2,9 +2,10 @@
 //!
 //! The planner projects every RRT extension of an upright transfer onto the upright manifold: one FK and
 //! often one IK solve per extension, tens of thousands per Cup-to-Cabinet run. Through the bridge each cost
-//! a Python call (about 1.4 ms per IK solve in Pinocchio: 61 s of IK in a 50-candidate run, 3.8 s here). The chain is the one
-//! Pinocchio builds from the prepared URDF (`knowdemo_bridge.kinematics.chain`), so both agree to rounding
-//! (tested against Pinocchio in `tests/kinematics_rust.rs`).
+//! a Python call (about 1.4 ms per IK solve in Pinocchio: 61 s of IK in a 50-candidate run, 3.8 s
+//! here). The chain is the one Pinocchio builds from the prepared URDF
+//! (`knowdemo_bridge.kinematics.chain`), so both agree to rounding (tested against Pinocchio in
+//! `tests/bridge_kinematics.rs`).
 //!
 //! Frames: configurations are the 7 arm angles (rad); poses are world-from-frame, the arm's base being the
 //! world (as in the planning and simulation plants). The IK is the bridge's (`kinematics.ik`): solutions

@@ -499,13 +499,13 @@ fn ruckig_input(from: &JointState, limits: &JointLimits) -> InputParameter<ARM_D
     input
 }
 
-/// Computes a ruckig trajectory for `input` (time-synchronised over all joints).
-fn ruckig_calculate(
-    input: &InputParameter<ARM_DOF>,
+/// Computes a ruckig trajectory for `input` (time-synchronised over all its degrees of freedom).
+fn ruckig_calculate<const N: usize>(
+    input: &InputParameter<N>,
     dt: f64,
-) -> Result<Trajectory<ARM_DOF>, TimingError> {
-    let mut otg = Ruckig::<ARM_DOF, ThrowErrorHandler>::new(None, dt);
-    let mut trajectory = Trajectory::<ARM_DOF>::new(None);
+) -> Result<Trajectory<N>, TimingError> {
+    let mut otg = Ruckig::<N, ThrowErrorHandler>::new(None, dt);
+    let mut trajectory = Trajectory::<N>::new(None);
     let result = otg
         .calculate(input, &mut trajectory)
         .map_err(|e| TimingError::Ruckig {
@@ -553,6 +553,18 @@ fn sample_ruckig(
     end: Option<&JointState>,
     options: &RuckigOptions,
 ) -> JointTrajectory {
+    sample_mapped(trajectory, dt, end, options, |state| state)
+}
+
+/// [`sample_ruckig`] for a trajectory of any `N` degrees of freedom whose states `map` turns into joint
+/// states `(q, qd, qdd)`.
+fn sample_mapped<const N: usize>(
+    trajectory: &Trajectory<N>,
+    dt: f64,
+    end: Option<&JointState>,
+    options: &RuckigOptions,
+    map: impl Fn(([f64; N], [f64; N], [f64; N])) -> (JointVector, JointVector, JointVector),
+) -> JointTrajectory {
     let duration = trajectory.get_duration();
     let n = (duration / dt).round().max(0.0) as usize;
     let samples = (0..=n)
@@ -560,7 +572,7 @@ fn sample_ruckig(
             let time_s = i as f64 * dt;
             let (q, qd, qdd) = match end {
                 Some(end) if i == n => (end.q, end.qd, end.qdd),
-                _ => state_at(trajectory, time_s.min(duration)),
+                _ => map(state_at(trajectory, time_s.min(duration))),
             };
             TrajectorySample {
                 time_s,
@@ -647,22 +659,19 @@ pub fn ruckig_rest_to_rest(
             .map(|(d, l)| l / d.abs())
             .fold(f64::INFINITY, f64::min)
     };
-    let sample = |time_s: f64, s: f64, sd: f64, sdd: f64| TrajectorySample {
-        time_s,
-        q: std::array::from_fn(|i| from[i] + s * delta[i]),
-        qd: std::array::from_fn(|i| sd * delta[i]),
-        qdd: std::array::from_fn(|i| sdd * delta[i]),
-        gripper: options.gripper,
-        segment: options.segment,
-    };
-    let end = TrajectorySample {
-        q: *to,
-        ..sample(0.0, 1.0, 0.0, 0.0)
-    };
+    let end = JointState::at_rest(*to);
     let vmax = along(&limits.velocity);
     if !vmax.is_finite() {
         // No motion: one sample at rest.
-        return checked(JointTrajectory::new(vec![end]), limits, &options.check);
+        let at_rest = TrajectorySample {
+            time_s: 0.0,
+            q: end.q,
+            qd: end.qd,
+            qdd: end.qdd,
+            gripper: options.gripper,
+            segment: options.segment,
+        };
+        return checked(JointTrajectory::new(vec![at_rest]), limits, &options.check);
     }
     let mut input = InputParameter::<1>::new(None);
     input.current_position[0] = 0.0;
@@ -671,35 +680,22 @@ pub fn ruckig_rest_to_rest(
     input.max_acceleration[0] = along(&limits.acceleration);
     input.max_jerk[0] = along(&limits.jerk);
     input.duration_discretization = DurationDiscretization::Discrete;
-    let mut otg = Ruckig::<1, ThrowErrorHandler>::new(None, options.dt);
-    let mut trajectory = Trajectory::<1>::new(None);
-    match otg.calculate(&input, &mut trajectory) {
-        Ok(RuckigResult::Working | RuckigResult::Finished) => {}
-        Ok(other) => {
-            return Err(TimingError::Ruckig {
-                message: format!("no trajectory: {other:?}"),
-            })
-        }
-        Err(e) => {
-            return Err(TimingError::Ruckig {
-                message: e.to_string(),
-            })
-        }
-    }
-    let duration = trajectory.get_duration();
-    let n = (duration / options.dt).round().max(0.0) as usize;
-    let mut samples = Vec::with_capacity(n + 1);
-    for i in 0..n {
-        let time_s = i as f64 * options.dt;
-        let ([s], [sd], [sdd]) = state_at(&trajectory, time_s.min(duration));
-        samples.push(sample(time_s, s, sd, sdd));
-    }
-    // The exact target at rest (ruckig reaches it up to rounding).
-    samples.push(TrajectorySample {
-        time_s: n as f64 * options.dt,
-        ..end
-    });
-    checked(JointTrajectory::new(samples), limits, &options.check)
+    let trajectory = ruckig_calculate(&input, options.dt)?;
+    // The exact target at rest ends the samples (ruckig reaches it up to rounding).
+    let sampled = sample_mapped(
+        &trajectory,
+        options.dt,
+        Some(&end),
+        options,
+        |([s], [sd], [sdd])| {
+            (
+                std::array::from_fn(|i| from[i] + s * delta[i]),
+                std::array::from_fn(|i| sd * delta[i]),
+                std::array::from_fn(|i| sdd * delta[i]),
+            )
+        },
+    );
+    checked(sampled, limits, &options.check)
 }
 
 /// Brings a moving state to rest as fast as the velocity, acceleration and jerk limits allow (ruckig's
