@@ -293,18 +293,13 @@ impl Recorder<'_> {
             Vec::new()
         };
         add_time(summary, "verification", t.elapsed().as_secs_f64());
+        for f in &label_failures {
+            *summary.predicate_failures.entry(f.key()).or_default() += 1;
+        }
         for (stage, failures) in [("verify", &verdict.failures), ("labels", &label_failures)] {
             let Some(first) = failures.first() else {
                 continue;
             };
-            if stage == "labels" {
-                for f in failures {
-                    *summary
-                        .predicate_failures
-                        .entry(format!("{}/{}", f.subtask, f.predicate))
-                        .or_default() += 1;
-                }
-            }
             let detail = failures
                 .iter()
                 .map(ToString::to_string)
@@ -313,7 +308,7 @@ impl Recorder<'_> {
             fail(
                 summary,
                 outcome,
-                format!("{stage}:{}/{}", first.subtask, first.predicate),
+                format!("{stage}:{}", first.key()),
                 Some(detail),
             );
             return Ok(());

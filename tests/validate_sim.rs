@@ -31,7 +31,7 @@ fn failures_of(verdict: &Verdict) -> Vec<(String, String)> {
     verdict
         .failures
         .iter()
-        .map(|f| (f.subtask.clone(), f.predicate.clone()))
+        .map(|f| (f.subtask.clone(), f.predicate.key().to_string()))
         .collect()
 }
 
@@ -132,7 +132,7 @@ fn cup_in_drawer_rollout_is_accepted_and_crafted_failures_are_rejected() {
     let label_failures = verify_labels(&index, &handle_label, &rollout);
     assert_eq!(label_failures.len(), 1, "{label_failures:#?}");
     assert!(
-        ["label_target", "label_contact_part"].contains(&label_failures[0].predicate.as_str()),
+        ["label_target", "label_contact_part"].contains(&label_failures[0].predicate.key()),
         "{label_failures:#?}"
     );
 

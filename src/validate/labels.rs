@@ -3,10 +3,44 @@
 //! part and not the handle, and the subtasks' first contacts come in the labelled order.
 
 use crate::dataset::{ExecutionLabels, SubtaskLabel};
+use crate::knowledge::InteractionMode;
 use crate::scene::SceneIndex;
 
-use super::monitor::PredicateFailure;
+use super::monitor::{Predicate, PredicateFailure};
 use super::rollout::{Contact, Rollout};
+
+/// Why a label does not match the rollout's contacts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LabelFailure {
+    #[error("no target entity")]
+    NoTarget,
+    #[error("the robot never touched {entity}")]
+    NeverTouched { entity: String },
+    /// The robot touched the target only before the previous subtask's first contact.
+    #[error(
+        "the robot touched {entity} at t = {time_s:.2} s, only before {previous}'s first contact at {previous_s:.2} s"
+    )]
+    OnlyBefore {
+        entity: String,
+        time_s: f64,
+        previous: String,
+        previous_s: f64,
+    },
+    #[error("the robot never touched {entity}/{part}")]
+    PartNeverTouched { entity: String, part: String },
+    #[error("a surface push touched {entity}/handle at t = {time_s:.2} s")]
+    PushTouchedHandle { entity: String, time_s: f64 },
+    /// The subtask's first contact comes before the previous subtask's.
+    #[error("first contact at t = {time_s:.2} s, before {previous}'s at {previous_s:.2} s")]
+    OutOfOrder {
+        time_s: f64,
+        previous: String,
+        previous_s: f64,
+    },
+}
+
+/// The part a surface push must not touch.
+const HANDLE: &str = "handle";
 
 /// Whether a robot contact is with `entity`'s `part` (its collision pieces; a part without named pieces is
 /// its whole link).
@@ -60,35 +94,47 @@ pub fn verify_labels(
     rollout: &Rollout,
 ) -> Vec<PredicateFailure> {
     let mut failures = Vec::new();
-    let mut fail = |subtask: &str, predicate: &str, detail: String| {
+    let mut fail = |subtask: &str, predicate: Predicate, failure: LabelFailure| {
         failures.push(PredicateFailure {
             subtask: subtask.to_string(),
-            predicate: predicate.to_string(),
-            detail,
+            predicate,
+            failure: failure.into(),
         })
     };
     let mut previous: Option<(String, f64)> = None;
     for label in &labels.subtasks {
         let Some(entity) = label.target_entities.first() else {
-            fail(&label.subtask, "label_target", "no target entity".into());
+            fail(
+                &label.subtask,
+                Predicate::LabelTarget,
+                LabelFailure::NoTarget,
+            );
             continue;
         };
         // A subtask's contact is looked for from the previous subtask's first contact on, so that two
         // subtasks touching the same part (a handle opened, then closed) are told apart by time.
         let after_s = previous.as_ref().map_or(f64::NEG_INFINITY, |(_, t)| *t);
         let Some(t_entity) = first_touch(index, rollout, entity, None, after_s) else {
-            match (&previous, first_touch(index, rollout, entity, None, f64::NEG_INFINITY)) {
+            match (
+                &previous,
+                first_touch(index, rollout, entity, None, f64::NEG_INFINITY),
+            ) {
                 (Some((prev, t_prev)), Some(t)) => fail(
                     &label.subtask,
-                    "label_subtask_order",
-                    format!(
-                        "the robot touched {entity} at t = {t:.2} s, only before {prev}'s first contact at {t_prev:.2} s"
-                    ),
+                    Predicate::LabelSubtaskOrder,
+                    LabelFailure::OnlyBefore {
+                        entity: entity.clone(),
+                        time_s: t,
+                        previous: prev.clone(),
+                        previous_s: *t_prev,
+                    },
                 ),
                 _ => fail(
                     &label.subtask,
-                    "label_target",
-                    format!("the robot never touched {entity}"),
+                    Predicate::LabelTarget,
+                    LabelFailure::NeverTouched {
+                        entity: entity.clone(),
+                    },
                 ),
             }
             continue;
@@ -102,20 +148,28 @@ pub fn verify_labels(
         if has_part && t_part.is_none() {
             fail(
                 &label.subtask,
-                "label_contact_part",
-                format!("the robot never touched {entity}/{}", label.contact_part),
+                Predicate::LabelContactPart,
+                LabelFailure::PartNeverTouched {
+                    entity: entity.clone(),
+                    part: label.contact_part.clone(),
+                },
             );
         }
-        if label.interaction_mode == "surface_push" && label.contact_part != "handle" {
+        if label.interaction_mode == InteractionMode::SurfacePush.name()
+            && label.contact_part != HANDLE
+        {
             if let Some(t) = index
-                .part(entity, "handle")
+                .part(entity, HANDLE)
                 .ok()
-                .and_then(|_| first_touch(index, rollout, entity, Some("handle"), after_s))
+                .and_then(|_| first_touch(index, rollout, entity, Some(HANDLE), after_s))
             {
                 fail(
                     &label.subtask,
-                    "label_interaction_mode",
-                    format!("a surface push touched {entity}/handle at t = {t:.2} s"),
+                    Predicate::LabelInteractionMode,
+                    LabelFailure::PushTouchedHandle {
+                        entity: entity.clone(),
+                        time_s: t,
+                    },
                 );
             }
         }
@@ -124,8 +178,12 @@ pub fn verify_labels(
             if t + 1e-9 < *t_prev {
                 fail(
                     &label.subtask,
-                    "label_subtask_order",
-                    format!("first contact at t = {t:.2} s, before {prev}'s at {t_prev:.2} s"),
+                    Predicate::LabelSubtaskOrder,
+                    LabelFailure::OutOfOrder {
+                        time_s: t,
+                        previous: prev.clone(),
+                        previous_s: *t_prev,
+                    },
                 );
             }
         }
@@ -157,18 +215,26 @@ pub fn labels_for_request(request: &crate::plan::request::PlanRequest) -> Execut
                             targets.push(entity);
                         }
                     }
-                    (targets, "body", "grasp_transport", Some("body"))
+                    (
+                        targets,
+                        "body",
+                        InteractionMode::GraspTransport.name(),
+                        Some("body"),
+                    )
                 }
                 Step::Articulate(a) => match a.mode {
                     ArticulationMode::Grasped => (
                         vec![a.entity.clone()],
-                        "handle",
-                        "grasped_articulation",
-                        Some("handle"),
+                        HANDLE,
+                        InteractionMode::GraspedArticulation.name(),
+                        Some(HANDLE),
                     ),
-                    ArticulationMode::Push => {
-                        (vec![a.entity.clone()], "front_panel", "surface_push", None)
-                    }
+                    ArticulationMode::Push => (
+                        vec![a.entity.clone()],
+                        "front_panel",
+                        InteractionMode::SurfacePush.name(),
+                        None,
+                    ),
                 },
             };
             SubtaskLabel {

@@ -1,6 +1,6 @@
 //! Simulation requests and their results as plain data: a [`SimulationRequest`] (scene, layout, timed
-//! trajectory, recording rate, render flag) goes to the contact simulation
-//! ([`crate::backend::simulation::simulate`]); a [`Rollout`] comes back with frames at the recording rate.
+//! trajectory, recording rate, render flag) goes to the backend's contact simulation; a [`Rollout`] comes
+//! back with frames at the recording rate.
 //!
 //! Frames: every pose is `world_from_<thing>` in the world frame `W` (the robot base `panda_link0`); metres,
 //! radians, seconds, newtons.

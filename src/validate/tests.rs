@@ -6,8 +6,8 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 use super::labels::verify_labels;
 use super::monitor::{
-    evaluate, goal_conditions, grasp_windows, joint_fraction, Check, Condition, Goal,
-    MonitorOptions,
+    evaluate, goal_conditions, grasp_windows, joint_fraction, ArticulationFailure, Check,
+    ClearanceFailure, Condition, Failure, Goal, MonitorOptions, PlacementFailure, PredicateFailure,
 };
 use super::rollout::{Contact, GeometryRef, Rollout, RolloutFrame, SimStatus};
 use crate::dataset::{ExecutionLabels, SubtaskLabel};
@@ -126,7 +126,7 @@ fn predicates(index: &SceneIndex, r: &Rollout, c: &[Condition]) -> Vec<(String, 
     evaluate(index, r, c, &MonitorOptions::default())
         .failures
         .into_iter()
-        .map(|f| (f.subtask, f.predicate))
+        .map(|f| (f.subtask, f.predicate.key().to_string()))
         .collect()
 }
 
@@ -146,10 +146,110 @@ fn a_held_released_withdrawn_transport_passes() {
     );
 }
 
+/// The failures' report lines: `subtask: predicate: detail`, the detail with the measured values.
+fn reports(index: &SceneIndex, r: &Rollout, c: &[Condition]) -> Vec<String> {
+    evaluate(index, r, c, &MonitorOptions::default())
+        .failures
+        .iter()
+        .map(ToString::to_string)
+        .collect()
+}
+
+#[test]
+fn failures_report_what_was_measured() {
+    let index = index();
+    assert_eq!(
+        reports(&index, &rollout(&index, 0.005, false), &transport_conditions()),
+        ["move: grasp_held: cup moved 20.0 mm / 0.00 rad relative to the gripper (limits 15.0 mm / 0.25 rad), worst at t = 1.40 s"]
+    );
+    assert_eq!(
+        reports(&index, &rollout(&index, 0.0, true), &transport_conditions()),
+        ["move: released: the robot touches cup at t = 2.50 s, after the release at 1.50 s"]
+    );
+    let mut empty = rollout(&index, 0.0, false);
+    empty.frames.clear();
+    empty.status = SimStatus::Diverged {
+        reason: "speed".into(),
+    };
+    let verdict = evaluate(
+        &index,
+        &empty,
+        &transport_conditions(),
+        &MonitorOptions::default(),
+    );
+    let keys: Vec<String> = verdict.failures.iter().map(PredicateFailure::key).collect();
+    assert_eq!(keys, ["simulation/completed", "simulation/completed"]);
+    assert_eq!(
+        verdict
+            .failures
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>(),
+        [
+            "simulation: completed: speed",
+            "simulation: completed: no frames were recorded"
+        ]
+    );
+    assert_eq!(verdict.counts().get("simulation/completed"), Some(&2));
+    // details of the other families, value for value
+    let cases: [(Failure, &str); 5] = [
+        (
+            ClearanceFailure::TooClose {
+                entity: "cabinet".into(),
+                part: Some("handle".into()),
+                distance_m: 0.012,
+                required_m: 0.03,
+            }
+            .into(),
+            "the TCP ends 12.0 mm from cabinet/handle (needs > 30.0 mm)",
+        ),
+        (
+            ArticulationFailure::OutOfRange {
+                entity: "cabinet".into(),
+                joint: "drawer".into(),
+                q: 0.2,
+                min: None,
+                max: Some(0.1),
+            }
+            .into(),
+            "cabinet/drawer ends at 0.2000, required in [-, 0.1000]",
+        ),
+        (
+            PlacementFailure::OutsideSupport {
+                object: "cup".into(),
+                at: nalgebra::Point3::new(0.1, 0.2, 0.3),
+                support: vec!["cabinet".into(), "table".into()],
+            }
+            .into(),
+            "cup at (0.100, 0.200, 0.300) is in no region of cabinet, table",
+        ),
+        (
+            Failure::EntityAbsent {
+                entity: "cup".into(),
+                time_s: 3.0,
+            },
+            "cup is not in the rollout (t = 3.00 s)",
+        ),
+        (
+            crate::validate::LabelFailure::OnlyBefore {
+                entity: "cabinet".into(),
+                time_s: 1.0,
+                previous: "open".into(),
+                previous_s: 2.5,
+            }
+            .into(),
+            "the robot touched cabinet at t = 1.00 s, only before open's first contact at 2.50 s",
+        ),
+    ];
+    for (failure, detail) in cases {
+        assert_eq!(failure.to_string(), detail);
+    }
+}
+
 #[test]
 fn slip_and_late_contact_fail_their_predicates() {
     let index = index();
-    // 5 mm per frame relative to the TCP: 25 mm over the checked window
+    // 5 mm per frame relative to the TCP: 20 mm over the checked window (after the 0.5 s settling)
     let r = rollout(&index, 0.005, false);
     assert_eq!(
         predicates(&index, &r, &transport_conditions()),
@@ -261,13 +361,13 @@ fn a_push_touching_the_handle_is_not_a_panel_push() {
     assert!(verify_labels(&index, &label("front_panel", "surface_push"), &r).is_empty());
     let failures = verify_labels(&index, &label("handle", "grasped_articulation"), &r);
     assert_eq!(failures.len(), 1);
-    assert_eq!(failures[0].predicate, "label_contact_part");
+    assert_eq!(failures[0].predicate.key(), "label_contact_part");
     r.frames[4]
         .contacts
         .push(contact("cabinet", "drawer", "handle_bar"));
     let failures = verify_labels(&index, &label("front_panel", "surface_push"), &r);
     assert_eq!(failures.len(), 1);
-    assert_eq!(failures[0].predicate, "label_interaction_mode");
+    assert_eq!(failures[0].predicate.key(), "label_interaction_mode");
     assert!(verify_labels(&index, &label("handle", "grasped_articulation"), &r).is_empty());
 }
 

@@ -1,0 +1,155 @@
+//! The grasp family: the object held without slipping while the gripper is closed (`grasp_held`) and no
+//! robot contact with it after the release (`released`, per transport and as a final goal).
+
+use super::failure::Failure;
+use super::{object_pose, Context};
+use crate::validate::rollout::{Rollout, RolloutFrame};
+
+/// Why a grasp condition failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GraspFailure {
+    #[error("the gripper grasped {grasps} time(s); grasp {grasp} never happened")]
+    NeverGrasped { grasp: usize, grasps: usize },
+    #[error("the grasp window is shorter than the settling time")]
+    WindowTooShort,
+    /// The object moved relative to the TCP by more than the slip limits.
+    #[error(
+        "{object} moved {:.1} mm / {:.2} rad relative to the gripper (limits {:.1} mm / {:.2} rad), worst at t = {worst_at_s:.2} s",
+        .moved_m * 1e3, .moved_rad, .limit_m * 1e3, .limit_rad
+    )]
+    Slipped {
+        object: String,
+        moved_m: f64,
+        moved_rad: f64,
+        limit_m: f64,
+        limit_rad: f64,
+        worst_at_s: f64,
+    },
+    /// A release was checked for a grasp that never happened.
+    #[error("grasp {grasp} never happened")]
+    NoSuchGrasp { grasp: usize },
+    #[error("the gripper never opened after grasp {grasp} (trajectory ends closed)")]
+    NeverOpened { grasp: usize },
+    #[error(
+        "the robot touches {object} at t = {time_s:.2} s, after the release at {release_s:.2} s"
+    )]
+    TouchedAfterRelease {
+        object: String,
+        time_s: f64,
+        release_s: f64,
+    },
+    /// The robot touches the object in the final rest period.
+    #[error("the robot touches {object} at t = {time_s:.2} s")]
+    TouchedAtEnd { object: String, time_s: f64 },
+}
+
+/// Frame index ranges `[start, end)` of the runs of frames with the force grasp on, in order.
+pub fn grasp_windows(rollout: &Rollout) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (k, f) in rollout.frames.iter().enumerate() {
+        let closed = f.grasping;
+        match (closed, start) {
+            (true, None) => start = Some(k),
+            (false, Some(s)) => {
+                out.push((s, k));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        out.push((s, rollout.frames.len()));
+    }
+    out
+}
+
+/// Between the `grasp`-th close command (after settling) and its release, the object's pose relative to
+/// the TCP moves less than the slip thresholds.
+pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), Failure> {
+    let (frames, o) = (&cx.rollout.frames, cx.options);
+    let Some(&(start, end)) = cx.windows.get(grasp) else {
+        return Err(GraspFailure::NeverGrasped {
+            grasp,
+            grasps: cx.windows.len(),
+        }
+        .into());
+    };
+    let t_ref = frames.get(start).map(|f| f.time_s).unwrap_or(0.0) + o.grasp_settle_s;
+    let held: Vec<&RolloutFrame> = frames
+        .get(start..end)
+        .unwrap_or(&[])
+        .iter()
+        .filter(|f| f.time_s >= t_ref)
+        .collect();
+    let Some(first) = held.first() else {
+        return Err(GraspFailure::WindowTooShort.into());
+    };
+    let ref_rel = first.world_from_tcp.inverse() * object_pose(first, object)?;
+    let (mut worst_m, mut worst_rad, mut at) = (0.0f64, 0.0f64, first.time_s);
+    for f in &held {
+        let rel = f.world_from_tcp.inverse() * object_pose(f, object)?;
+        let dm = (rel.translation.vector - ref_rel.translation.vector).norm();
+        let dr = rel.rotation.angle_to(&ref_rel.rotation);
+        if dm > worst_m {
+            at = f.time_s;
+        }
+        worst_m = worst_m.max(dm);
+        worst_rad = worst_rad.max(dr);
+    }
+    if worst_m > o.grasp_slip_m || worst_rad > o.grasp_slip_rad {
+        return Err(GraspFailure::Slipped {
+            object: object.to_string(),
+            moved_m: worst_m,
+            moved_rad: worst_rad,
+            limit_m: o.grasp_slip_m,
+            limit_rad: o.grasp_slip_rad,
+            worst_at_s: at,
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// After the `grasp`-th release (and settling), no robot contact with the object.
+pub(super) fn released_after(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), Failure> {
+    let frames = &cx.rollout.frames;
+    let Some(&(_, end)) = cx.windows.get(grasp) else {
+        return Err(GraspFailure::NoSuchGrasp { grasp }.into());
+    };
+    let Some(release) = frames.get(end) else {
+        return Err(GraspFailure::NeverOpened { grasp }.into());
+    };
+    let t = release.time_s + cx.options.release_settle_s;
+    if let Some(f) = frames
+        .iter()
+        .skip(end)
+        .find(|f| f.time_s >= t && f.robot_touches(object, None))
+    {
+        return Err(GraspFailure::TouchedAfterRelease {
+            object: object.to_string(),
+            time_s: f.time_s,
+            release_s: release.time_s,
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// No robot contact with the object in the final `rest_duration_s`.
+pub(super) fn released_at_end(cx: &Context<'_>, object: &str) -> Result<(), Failure> {
+    let t = cx.last.time_s - cx.options.rest_duration_s;
+    match cx
+        .rollout
+        .frames
+        .iter()
+        .find(|f| f.time_s >= t && f.robot_touches(object, None))
+    {
+        Some(f) => Err(GraspFailure::TouchedAtEnd {
+            object: object.to_string(),
+            time_s: f.time_s,
+        }
+        .into()),
+        None => Ok(()),
+    }
+}
