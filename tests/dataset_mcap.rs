@@ -119,7 +119,11 @@ fn rust_reader_sees_exact_schemas_counts_and_metadata() {
     let image: serde_json::Value = serde_json::from_slice(&first_image.data).unwrap();
     assert_eq!(image["encoding"], "rgb8");
     assert_eq!(image["step"], 8 * 3);
-    let data = knowdemo::dataset::base64::decode(image["data"].as_str().unwrap()).unwrap();
+    let data = base64::Engine::decode(
+        &base64::engine::general_purpose::STANDARD,
+        image["data"].as_str().unwrap(),
+    )
+    .unwrap();
     assert_eq!(
         Some(&data),
         episode.frames[0].image.as_ref().map(|i| &i.data)

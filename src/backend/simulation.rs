@@ -232,7 +232,8 @@ pub fn rollout_from_reply(
         let image = match r.images.get(k) {
             None => None,
             Some(text) => {
-                let data = crate::dataset::base64::decode(text)
+                let data = base64::Engine::decode(&base64::engine::general_purpose::STANDARD, text)
+                    .ok()
                     .ok_or_else(|| SimulationBackendError::Reply(format!("images[{k}]")))?;
                 Some(RgbImage {
                     width: r.image_width,

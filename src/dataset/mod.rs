@@ -10,7 +10,6 @@
 
 use std::path::PathBuf;
 
-pub mod base64;
 pub mod episode;
 pub mod index;
 pub mod mcap_file;

@@ -1,0 +1,268 @@
+//! Reading episodes back: the metadata and summary only ([`read_summary`], the file's tail) or everything
+//! ([`read_episode`]).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+use nalgebra::{Isometry3, Vector3};
+use serde_json::Value;
+
+use super::foxglove::{self, MessageContext};
+use super::{io_err, mcap_err, EpisodeSummary, FORMAT};
+use crate::dataset::episode::{Action, CameraCalibration, Episode, Frame, TCP_FRAME_ID};
+use crate::dataset::{schema, DatasetError, ExecutionLabels};
+
+fn read_summary_section(
+    path: &Path,
+    file: &mut File,
+    size: u64,
+) -> Result<mcap::Summary, DatasetError> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    let mut reader =
+        SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+    while let Some(event) = reader.next_event() {
+        match event.map_err(mcap_err(path))? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = file.read(reader.insert(n)).map_err(io_err(path))?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to).map_err(io_err(path))?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    reader.finish().ok_or_else(|| DatasetError::Malformed {
+        path: path.to_path_buf(),
+        reason: "no summary section (not written by a finished writer)".into(),
+    })
+}
+
+fn read_metadata_records(
+    path: &Path,
+    file: &mut File,
+    summary: &mcap::Summary,
+) -> Result<MetadataRecords, DatasetError> {
+    let mut records = BTreeMap::new();
+    for index in &summary.metadata_indexes {
+        let length = usize::try_from(index.length).map_err(|_| DatasetError::Malformed {
+            path: path.to_path_buf(),
+            reason: format!("metadata `{}` too long", index.name),
+        })?;
+        let mut buf = vec![0u8; length];
+        file.seek(SeekFrom::Start(index.offset))
+            .map_err(io_err(path))?;
+        file.read_exact(&mut buf).map_err(io_err(path))?;
+        let mut linear = mcap::read::LinearReader::sans_magic(&buf);
+        match linear.next() {
+            Some(Ok(mcap::records::Record::Metadata(m))) => {
+                records.insert(m.name, m.metadata);
+            }
+            Some(Err(source)) => {
+                return Err(DatasetError::Mcap {
+                    path: path.to_path_buf(),
+                    source,
+                })
+            }
+            _ => {
+                return Err(DatasetError::Malformed {
+                    path: path.to_path_buf(),
+                    reason: format!(
+                        "metadata index `{}` does not point at a metadata record",
+                        index.name
+                    ),
+                })
+            }
+        }
+    }
+    Ok(records)
+}
+
+fn meta<'a>(
+    path: &Path,
+    records: &'a MetadataRecords,
+    name: &str,
+    key: &str,
+) -> Result<&'a str, DatasetError> {
+    let Some(record) = records.get(name) else {
+        return Err(DatasetError::MissingMetadata {
+            path: path.to_path_buf(),
+            name: name.into(),
+        });
+    };
+    record
+        .get(key)
+        .map(String::as_str)
+        .ok_or_else(|| DatasetError::BadMetadata {
+            path: path.to_path_buf(),
+            name: name.into(),
+            key: key.into(),
+            reason: "missing".into(),
+        })
+}
+
+fn meta_parse<T: std::str::FromStr>(
+    path: &Path,
+    records: &MetadataRecords,
+    name: &str,
+    key: &str,
+) -> Result<T, DatasetError>
+where
+    T::Err: std::fmt::Display,
+{
+    let text = meta(path, records, name, key)?;
+    text.parse().map_err(|e: T::Err| DatasetError::BadMetadata {
+        path: path.to_path_buf(),
+        name: name.into(),
+        key: key.into(),
+        reason: e.to_string(),
+    })
+}
+
+fn meta_json<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    records: &MetadataRecords,
+    name: &str,
+    key: &str,
+) -> Result<T, DatasetError> {
+    let text = meta(path, records, name, key)?;
+    serde_json::from_str(text).map_err(|e| DatasetError::BadMetadata {
+        path: path.to_path_buf(),
+        name: name.into(),
+        key: key.into(),
+        reason: e.to_string(),
+    })
+}
+
+/// Reads an episode's metadata and summary (the file's tail only; frames are not read).
+///
+/// Errors: [`DatasetError::Io`], [`DatasetError::Mcap`], [`DatasetError::Malformed`] (no summary),
+/// [`DatasetError::MissingMetadata`] / [`DatasetError::BadMetadata`] naming the record and key.
+pub fn read_summary(path: &Path) -> Result<EpisodeSummary, DatasetError> {
+    Ok(read_summary_and_metadata(path)?.0)
+}
+
+type MetadataRecords = BTreeMap<String, BTreeMap<String, String>>;
+
+fn read_summary_and_metadata(
+    path: &Path,
+) -> Result<(EpisodeSummary, MetadataRecords), DatasetError> {
+    let mut file = File::open(path).map_err(io_err(path))?;
+    let size = file.metadata().map_err(io_err(path))?.len();
+    let summary = read_summary_section(path, &mut file, size)?;
+    let records = read_metadata_records(path, &mut file, &summary)?;
+    let format = meta(path, &records, "episode", "format")?;
+    if format != FORMAT {
+        return Err(DatasetError::BadMetadata {
+            path: path.to_path_buf(),
+            name: "episode".into(),
+            key: "format".into(),
+            reason: format!("`{format}`, expected `{FORMAT}`"),
+        });
+    }
+    let labels: ExecutionLabels = meta_json(path, &records, "labels", "json")?;
+    let mut message_counts = BTreeMap::new();
+    let mut schemas = BTreeMap::new();
+    let counts = summary.stats.as_ref().map(|s| &s.channel_message_counts);
+    for (id, channel) in &summary.channels {
+        let count = counts.and_then(|c| c.get(id)).copied().unwrap_or(0);
+        *message_counts.entry(channel.topic.clone()).or_insert(0) += count;
+        if let Some(s) = &channel.schema {
+            schemas.insert(channel.topic.clone(), s.name.clone());
+        }
+    }
+    let summary = EpisodeSummary {
+        path: path.to_path_buf(),
+        task: meta(path, &records, "task", "instruction")?.to_owned(),
+        mode: labels.mode().id(),
+        labels,
+        frames: meta_parse(path, &records, "episode", "frames")?,
+        duration_s: meta_parse(path, &records, "episode", "duration_s")?,
+        rate_hz: meta_parse(path, &records, "episode", "rate_hz")?,
+        size_bytes: size,
+        message_counts,
+        schemas,
+    };
+    Ok((summary, records))
+}
+
+/// Reads a whole episode back (frames included). Times come back rounded to the nanosecond.
+///
+/// Errors: as [`read_summary`], plus [`DatasetError::BadMessage`] naming the topic and sequence number.
+pub fn read_episode(path: &Path) -> Result<Episode, DatasetError> {
+    let (summary, records) = read_summary_and_metadata(path)?;
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let camera: CameraCalibration = meta_json(path, &records, "episode", "camera")?;
+    let knowledge: Value = meta_json(path, &records, "knowledge", "json")?;
+    let bindings: Value = meta_json(path, &records, "bindings", "json")?;
+
+    let mut frames: BTreeMap<u64, Frame> = BTreeMap::new();
+    let blank = |t: u64| Frame {
+        time_s: t as f64 * 1e-9,
+        joint_positions_rad: [0.0; 7],
+        joint_velocities_rad_s: [0.0; 7],
+        gripper_width_m: 0.0,
+        gripper_velocity_m_s: 0.0,
+        world_from_tcp: Isometry3::identity(),
+        world_from_objects: BTreeMap::new(),
+        action: Action {
+            translation_m: Vector3::zeros(),
+            rotation_vector_rad: Vector3::zeros(),
+            gripper_close: false,
+        },
+        image: None,
+    };
+    let stream = mcap::MessageStream::new(&bytes).map_err(mcap_err(path))?;
+    for message in stream {
+        let message = message.map_err(mcap_err(path))?;
+        let topic = message.channel.topic.as_str();
+        let cx = MessageContext {
+            path,
+            topic,
+            sequence: message.sequence,
+        };
+        let value: Value =
+            serde_json::from_slice(&message.data).map_err(|e| cx.err(format!("not JSON: {e}")))?;
+        let t = message.log_time;
+        let frame = frames.entry(t).or_insert_with(|| blank(t));
+        match topic {
+            schema::TOPIC_JOINT_STATES => foxglove::decode_joint_states(&cx, &value, frame)?,
+            schema::TOPIC_TF => {
+                let (child, pose) = foxglove::decode_transform(&cx, &value)?;
+                if child == TCP_FRAME_ID || child == camera.frame_id {
+                    // The TCP comes from /tcp_pose; the camera from the metadata.
+                } else {
+                    frame.world_from_objects.insert(child.to_owned(), pose);
+                }
+            }
+            schema::TOPIC_TCP_POSE => {
+                frame.world_from_tcp = foxglove::decode_tcp_pose(&cx, &value)?
+            }
+            schema::TOPIC_ACTIONS => frame.action = foxglove::decode_action(&cx, &value)?,
+            schema::TOPIC_IMAGE => frame.image = Some(foxglove::decode_image(&cx, &value)?),
+            _ => {}
+        }
+    }
+    let episode = Episode {
+        task: summary.task,
+        labels: summary.labels,
+        knowledge,
+        bindings,
+        rate_hz: summary.rate_hz,
+        camera,
+        frames: frames.into_values().collect(),
+    };
+    if episode.frames.len() as u64 != summary.frames {
+        return Err(DatasetError::Malformed {
+            path: path.to_path_buf(),
+            reason: format!(
+                "{} frames in the messages, {} in the metadata",
+                episode.frames.len(),
+                summary.frames
+            ),
+        });
+    }
+    Ok(episode)
+}
