@@ -22,6 +22,7 @@ use crate::backend::workers::{Simulator, WorkerError};
 use crate::dataset::{CameraCalibration, DatasetError, DatasetWriter, ExecutionLabels};
 use crate::knowledge::Knowledge;
 use crate::plan::limits::JointLimits;
+use crate::plan::metrics::{joint_path_length_rad, max_jerk_rad_s3};
 use crate::plan::request::PlanRequest;
 use crate::plan::run::{plan_one, quantile, RunItem};
 use crate::plan::task::{TaskBackend, TaskPlanOptions};
@@ -451,10 +452,8 @@ pub fn generate<B: TaskBackend>(
         };
         summary.planned += 1;
         outcome.duration_s = Some(plan.trajectory.duration_s());
-        outcome.path_length_rad = Some(crate::study::metrics::joint_path_length_rad(
-            &plan.trajectory,
-        ));
-        outcome.max_jerk = Some(crate::study::metrics::max_jerk_rad_s3(&plan.trajectory));
+        outcome.path_length_rad = Some(joint_path_length_rad(&plan.trajectory));
+        outcome.max_jerk = Some(max_jerk_rad_s3(&plan.trajectory));
 
         // simulate: make room, then start (or run) this attempt's simulation
         while in_flight.len() >= simulator.capacity() {

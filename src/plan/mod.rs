@@ -14,6 +14,7 @@ pub mod check;
 pub mod freespace;
 pub mod kinematics;
 pub mod limits;
+pub mod metrics;
 pub mod reference;
 pub mod request;
 pub mod run;
