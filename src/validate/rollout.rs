@@ -46,11 +46,9 @@ pub struct SimulationOptions {
     pub control_dt_s: f64,
     /// How long the arm holds its last configuration after the trajectory, s (placement stability).
     pub settle_s: f64,
-    /// The squeeze force of each finger while the gripper command is `Close`, N. 25 N by default: SAP's
-    /// regularised friction lets a squeezed object creep, and more force creeps faster (over one Cup-in-Drawer
-    /// transport a rim-grasped cup turned 0.24 rad at 50 N and 0.30 rad at 100 N with hydroelastic contact;
-    /// 0.15 rad at 25 N with point contact, and it fell at 10 N).
+    /// The squeeze force of each finger while the gripper command is `Close`, N.
     pub grasp_force_n: f64,
+    /// Drake's contact model.
     pub contact_model: ContactModel,
 }
 
