@@ -7,15 +7,35 @@ pub mod scene;
 pub mod simulation;
 pub mod workers;
 
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 
 pub use knowdemo_ffi::collision::{Shape, WorldObject};
 use knowdemo_ffi::{Bridge, BridgeError};
+pub use knowdemo_ffi::{CallStat, Environment};
 
 use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSolver};
 
 /// Joint positions of the Panda's arm (radians), `panda_joint1..7`.
 pub type ArmQ = [f64; 7];
+
+/// Whether the user pressed Ctrl-C since the backend started. Long runs check this between work items:
+/// an interrupt inside a Python call may surface as that call's failure.
+pub fn interrupted() -> bool {
+    knowdemo_ffi::interrupted()
+}
+
+/// The project root the backend's Python package and prepared models come from.
+pub fn project_root() -> &'static str {
+    knowdemo_ffi::PROJECT_ROOT
+}
+
+/// The venv the backend starts its interpreter on: `$VIRTUAL_ENV` when set, otherwise `<root>/.venv`.
+pub fn venv_path() -> PathBuf {
+    knowdemo_ffi::venv_path()
+}
 
 /// A fault at the Python boundary, with the message and traceback the bridge captured.
 #[derive(Debug, thiserror::Error)]
@@ -83,9 +103,19 @@ impl Backend {
         })
     }
 
-    /// The underlying bridge (for statistics).
+    /// The underlying bridge (for calls the adapter does not wrap).
     pub fn bridge(&self) -> &'static Bridge {
         self.bridge
+    }
+
+    /// Where the interpreter runs from: venv, Python executable and version.
+    pub fn environment(&self) -> &'static Environment {
+        self.bridge.environment()
+    }
+
+    /// Calls into Python so far by name: count and seconds.
+    pub fn call_stats(&self) -> BTreeMap<&'static str, CallStat> {
+        self.bridge.stats()
     }
 
     /// A structured call: `knowdemo_bridge.<module>.<function>(request)`.

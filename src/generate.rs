@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::backend::interrupted;
 use crate::backend::simulation::SimulationBackendError;
 use crate::backend::workers::{Simulator, WorkerError};
 use crate::dataset::{CameraCalibration, DatasetError, DatasetWriter, ExecutionLabels};
@@ -202,7 +203,7 @@ fn fail(
     key: String,
     detail: Option<String>,
 ) {
-    let key = if knowdemo_ffi::interrupted() {
+    let key = if interrupted() {
         "interrupted".to_string()
     } else {
         key
@@ -404,7 +405,7 @@ pub fn generate<B: TaskBackend>(
         })
     };
     for item in items {
-        if knowdemo_ffi::interrupted() {
+        if interrupted() {
             summary.interrupted = true;
             break;
         }
@@ -494,7 +495,7 @@ pub fn generate<B: TaskBackend>(
     }
     // the simulations still running: finished unless interrupted (then they are dropped, not counted)
     while let Some(oldest) = in_flight.pop_front() {
-        if summary.interrupted || knowdemo_ffi::interrupted() {
+        if summary.interrupted || interrupted() {
             summary.interrupted = true;
             break;
         }
@@ -503,7 +504,7 @@ pub fn generate<B: TaskBackend>(
         finished += 1;
         report(&summary, finished, "done");
     }
-    if knowdemo_ffi::interrupted() {
+    if interrupted() {
         summary.interrupted = true;
     }
     summary.attempts = finished;

@@ -22,8 +22,8 @@ pub const AGREEMENT_TOLERANCE_M: f64 = 1e-9;
 /// Runs the checks and prints one line per item.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut failures = 0usize;
-    let venv = knowdemo_ffi::venv_path();
-    println!("{:<22} {}", "project", knowdemo_ffi::PROJECT_ROOT);
+    let venv = crate::backend::venv_path();
+    println!("{:<22} {}", "project", crate::backend::project_root());
     println!("{:<22} {}", "venv", venv.display());
     let backend = match Backend::start() {
         Ok(b) => b,
@@ -33,7 +33,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(1));
         }
     };
-    let env = backend.bridge().environment();
+    let env = backend.environment();
     println!(
         "{:<22} ok {} ({})",
         "python",

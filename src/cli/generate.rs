@@ -291,7 +291,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     crate::fsutil::write_atomic(&path, text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     print_summary(&summary);
-    super::plan::print_bridge_stats(backend.backend().bridge());
+    super::plan::print_bridge_stats(backend.backend());
     Ok(if summary.interrupted {
         ExitCode::from(130)
     } else {

@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
+use crate::backend::Backend;
 use crate::plan::limits::JointLimits;
 use crate::plan::run::{plan_run, run_items, PlanSummary};
 use crate::resolve::CandidateConfig;
@@ -72,9 +73,9 @@ pub(crate) fn print_summary(summary: &PlanSummary) {
 }
 
 /// Prints the calls into Python by name: count and seconds (the time spent crossing into Python).
-pub(crate) fn print_bridge_stats(bridge: &knowdemo_ffi::Bridge) {
+pub(crate) fn print_bridge_stats(backend: &Backend) {
     println!("calls into Python (name: calls, seconds):");
-    for (name, stat) in bridge.stats() {
+    for (name, stat) in backend.call_stats() {
         println!("  {name:<36} {:>8} {:>9.3}", stat.calls, stat.total_s);
     }
 }
@@ -134,6 +135,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
     }
     print_summary(&summary);
-    print_bridge_stats(backend.backend().bridge());
+    print_bridge_stats(backend.backend());
     Ok(ExitCode::SUCCESS)
 }
