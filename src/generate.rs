@@ -158,8 +158,29 @@ pub struct Progress {
     pub total: usize,
     pub planned: usize,
     pub verified: usize,
-    /// What the current attempt is doing (`planning`, `simulating`, ...), or `done`.
-    pub stage: &'static str,
+    /// What the current attempt is doing.
+    pub stage: Stage,
+}
+
+/// What an attempt is doing, for progress displays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    Planning,
+    /// Waiting for a simulation (its own or an earlier attempt's).
+    Simulating,
+    /// An attempt just finished (recorded or failed).
+    Done,
+}
+
+impl Stage {
+    /// The stage's name in progress displays.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Planning => "planning",
+            Stage::Simulating => "simulating",
+            Stage::Done => "done",
+        }
+    }
 }
 
 /// Errors that stop a run: the dataset cannot be written, a simulation worker cannot be started.
@@ -395,7 +416,7 @@ pub fn generate<B: TaskBackend>(
     let mut planning_times = Vec::new();
     let mut in_flight: std::collections::VecDeque<InFlight<'_>> = Default::default();
     let mut finished = 0usize;
-    let mut report = |summary: &GenerateSummary, done: usize, stage: &'static str| {
+    let mut report = |summary: &GenerateSummary, done: usize, stage: Stage| {
         progress(&Progress {
             done,
             total: items.len(),
@@ -418,7 +439,7 @@ pub fn generate<B: TaskBackend>(
                     Some(r.detail.clone()),
                 );
                 finished += 1;
-                report(&summary, finished, "done");
+                report(&summary, finished, Stage::Done);
                 continue;
             }
             RunItem::Plan(request) => request,
@@ -428,7 +449,7 @@ pub fn generate<B: TaskBackend>(
         let mut outcome = AttemptOutcome::new(request.candidate, Some(labels.mode().id()));
 
         // plan
-        report(&summary, finished, "planning");
+        report(&summary, finished, Stage::Planning);
         let attempt = plan_one(
             backend,
             request,
@@ -447,7 +468,7 @@ pub fn generate<B: TaskBackend>(
             Err(f) => {
                 fail(&mut summary, outcome, format!("plan:{}", f.key), f.detail);
                 finished += 1;
-                report(&summary, finished, "done");
+                report(&summary, finished, Stage::Done);
                 continue;
             }
         };
@@ -461,11 +482,11 @@ pub fn generate<B: TaskBackend>(
             let Some(oldest) = in_flight.pop_front() else {
                 break;
             };
-            report(&summary, finished, "simulating");
+            report(&summary, finished, Stage::Simulating);
             let result = simulator.take(oldest.ticket)?;
             recorder.finish(&mut summary, dataset, oldest, result)?;
             finished += 1;
-            report(&summary, finished, "done");
+            report(&summary, finished, Stage::Done);
         }
         let mut sim = SimulationRequest::new(
             request.scene.clone(),
@@ -483,12 +504,12 @@ pub fn generate<B: TaskBackend>(
             outcome,
             started: Instant::now(),
         };
-        report(&summary, finished, "simulating");
+        report(&summary, finished, Stage::Simulating);
         match simulator.start(flight.ticket, sim)? {
             Some(result) => {
                 recorder.finish(&mut summary, dataset, flight, result)?;
                 finished += 1;
-                report(&summary, finished, "done");
+                report(&summary, finished, Stage::Done);
             }
             None => in_flight.push_back(flight),
         }
@@ -502,7 +523,7 @@ pub fn generate<B: TaskBackend>(
         let result = simulator.take(oldest.ticket)?;
         recorder.finish(&mut summary, dataset, oldest, result)?;
         finished += 1;
-        report(&summary, finished, "done");
+        report(&summary, finished, Stage::Done);
     }
     if interrupted() {
         summary.interrupted = true;

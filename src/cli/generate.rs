@@ -5,7 +5,6 @@
 //! writes `DIR/summary.json`. Ctrl-C stops after the current step: finished episodes stay, the summary
 //! says `"interrupted": true`.
 
-use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -14,8 +13,9 @@ use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
+use crate::cli::progress::ProgressDisplay;
 use crate::dataset::DatasetWriter;
-use crate::generate::{generate, GenerateSettings, GenerateSummary, Progress, TaskContext};
+use crate::generate::{generate, GenerateSettings, GenerateSummary, Progress, Stage, TaskContext};
 use crate::resolve::CandidateConfig;
 use crate::validate::{ContactModel, SimulationOptions};
 
@@ -102,42 +102,42 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
 }
 
 /// The progress display: a bar on a terminal, a line per finished attempt otherwise (logs).
-struct ProgressBar {
-    tty: bool,
+struct AttemptProgress {
+    display: ProgressDisplay,
     start: Instant,
     last_done: usize,
 }
 
-impl ProgressBar {
+impl AttemptProgress {
     fn show(&mut self, p: &Progress) {
-        let elapsed = self.start.elapsed().as_secs_f64();
-        let eta = if p.done > 0 && p.done < p.total {
-            let left = elapsed / p.done as f64 * (p.total - p.done) as f64;
-            format!(", about {} left", minutes(left))
+        let stage = if p.stage == Stage::Done {
+            ""
         } else {
-            String::new()
+            p.stage.name()
         };
-        let line = format!(
-            "{}/{} attempts, {} planned, {} verified, {}{}",
+        self.display.set(
             p.done,
-            p.total,
-            p.planned,
-            p.verified,
-            minutes(elapsed),
-            eta
+            format!("{} planned, {} verified {stage}", p.planned, p.verified),
         );
-        let mut err = std::io::stderr();
-        if self.tty {
-            const WIDTH: usize = 24;
-            let filled = (p.done * WIDTH).checked_div(p.total).unwrap_or(0);
-            let bar: String = "#".repeat(filled) + &".".repeat(WIDTH - filled);
-            let stage = if p.stage == "done" { "" } else { p.stage };
-            let _ = write!(err, "\r\x1b[2K[{bar}] {line} {stage}");
-        } else if p.done > self.last_done {
-            let _ = writeln!(err, "{line}");
+        if p.done > self.last_done {
+            let elapsed = self.start.elapsed().as_secs_f64();
+            let eta = if p.done > 0 && p.done < p.total {
+                let left = elapsed / p.done as f64 * (p.total - p.done) as f64;
+                format!(", about {} left", minutes(left))
+            } else {
+                String::new()
+            };
+            self.display.line(&format!(
+                "{}/{} attempts, {} planned, {} verified, {}{}",
+                p.done,
+                p.total,
+                p.planned,
+                p.verified,
+                minutes(elapsed),
+                eta
+            ));
         }
         self.last_done = p.done;
-        let _ = err.flush();
     }
 }
 
@@ -252,8 +252,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(crate::backend::workers::default_jobs);
     let exe = std::env::current_exe().context("locating the knowdemo binary for the workers")?;
     let mut simulator = Simulator::new(jobs, exe).context("starting the simulation workers")?;
-    let mut bar = ProgressBar {
-        tty: std::io::stderr().is_terminal(),
+    let mut bar = AttemptProgress {
+        display: ProgressDisplay::new(
+            items.len(),
+            "",
+            "[{bar:24}] {pos}/{len} attempts, {msg} ({elapsed}, about {eta} left)",
+        ),
         start: t,
         last_done: 0,
     };
@@ -279,9 +283,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         |p| bar.show(p),
     )
     .context("generating demonstrations")?;
-    if bar.tty {
-        eprintln!();
-    }
+    bar.display.finish();
     summary.time_s.insert("sampling".into(), sampling_s);
     let total = t.elapsed().as_secs_f64();
     summary.time_s.insert("total".into(), total);

@@ -14,6 +14,7 @@ mod dataset;
 mod doctor;
 mod generate;
 mod plan;
+mod progress;
 mod scene;
 mod schema;
 mod study;
@@ -54,27 +55,6 @@ impl SpeedArgs {
             transit_speed: self.transit_speed,
             ..crate::plan::task::TaskPlanOptions::default()
         })
-    }
-}
-
-/// Shows one progress line on stderr: rewritten in place on a terminal, one line each otherwise (so a
-/// log or a pipe gets readable lines, not one long run of carriage returns).
-pub(crate) fn progress_line(line: &str) {
-    use std::io::{IsTerminal, Write};
-    let mut err = std::io::stderr();
-    if err.is_terminal() {
-        let _ = write!(err, "\r\x1b[2K{line}");
-    } else {
-        let _ = writeln!(err, "{line}");
-    }
-    let _ = err.flush();
-}
-
-/// Ends a run of [`progress_line`]s (a newline after the last in-place line on a terminal).
-pub(crate) fn progress_done() {
-    use std::io::IsTerminal;
-    if std::io::stderr().is_terminal() {
-        eprintln!();
     }
 }
 

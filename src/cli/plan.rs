@@ -11,6 +11,7 @@ use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::Backend;
+use crate::cli::progress::ProgressDisplay;
 use crate::plan::limits::JointLimits;
 use crate::plan::run::{plan_run, run_items, PlanSummary};
 use crate::resolve::CandidateConfig;
@@ -108,6 +109,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let limits = JointLimits::panda();
+    let progress = ProgressDisplay::new(
+        items.len(),
+        "planning",
+        "{prefix} [{bar:24}] {pos}/{len} candidates, {msg} ({elapsed})",
+    );
     let (mut summary, _) = plan_run(
         &mut backend,
         &run.task,
@@ -119,13 +125,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             out: args.out.as_deref(),
         },
         |done, total, complete| {
-            super::progress_line(&format!(
+            progress.set(done, format!("{complete} complete"));
+            progress.line(&format!(
                 "planning {done}/{total} candidates, {complete} complete"
             ));
         },
     )
     .context("planning")?;
-    super::progress_done();
+    progress.finish();
     summary.time_s.insert("sampling".into(), sampling_s);
     summary
         .time_s

@@ -14,6 +14,7 @@ use std::time::Instant;
 use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
+use crate::cli::progress::ProgressDisplay;
 use crate::plan::limits::JointLimits;
 use crate::plan::run::RunSettings;
 use crate::resolve::CandidateConfig;
@@ -114,6 +115,11 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
     for (task, pair) in &runs {
         for (config, run) in pair {
             let items = crate::plan::run::run_items(run);
+            let progress = ProgressDisplay::new(
+                items.len(),
+                &format!("{task} ({})", config.name()),
+                "{prefix}: [{bar:24}] planned {pos}/{len}, {msg} ({elapsed})",
+            );
             let (row, metrics) = grasp::plan_config(
                 &mut backend,
                 task,
@@ -121,14 +127,15 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
                 &items,
                 &settings,
                 |done, total, complete| {
-                    super::progress_line(&format!(
+                    progress.set(done, format!("{complete} complete"));
+                    progress.line(&format!(
                         "{task} ({}): planned {done}/{total}, {complete} complete",
                         config.name()
                     ));
                 },
             )
             .with_context(|| format!("{task} ({})", config.name()))?;
-            super::progress_done();
+            progress.finish();
             study.rows.push(row);
             study.metrics.extend(metrics);
         }

@@ -6,7 +6,6 @@
 //! `DIR/modes_metrics.csv` (planning-quality metrics of the verified demonstrations' plans).
 
 use std::fmt::Write as _;
-use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -15,12 +14,13 @@ use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
+use crate::cli::progress::ProgressDisplay;
 use crate::dataset::DatasetWriter;
-use crate::generate::{generate, GenerateSettings, TaskContext};
+use crate::generate::{generate, GenerateSettings, Stage, TaskContext};
 use crate::resolve::CandidateConfig;
 use crate::study::modes::{
     contact_spread, modes_csv, modes_markdown, run_dir, ContactSpread, ModesRow, CONFIGS,
-    MODE_TASKS,
+    MODE_TASKS, SPREAD_TASK,
 };
 
 use super::InputError;
@@ -69,7 +69,7 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
                 budget: args.budget,
                 seed: args.seed,
                 guidance: true,
-                reference_only: config == "reference_only",
+                reference_only: config.reference_only(),
             };
             runs.push((
                 task,
@@ -88,7 +88,6 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
     let mut spreads: Vec<ContactSpread> = Vec::new();
     let mut metrics =
         String::from("task,config,attempt,mode,duration_s,path_length_rad,max_jerk_rad_s3\n");
-    let tty = std::io::stderr().is_terminal();
     let mut interrupted = false;
     for (task, config, (knowledge, index, run)) in &runs {
         let (task, config) = (*task, *config);
@@ -104,6 +103,11 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
             seed: args.seed,
             ..GenerateSettings::default()
         };
+        let progress = ProgressDisplay::new(
+            items.len(),
+            &format!("{task} / {config}"),
+            "{prefix}: [{bar:24}] {pos}/{len} attempts, {msg} ({elapsed})",
+        );
         let summary = generate(
             &mut backend,
             TaskContext {
@@ -116,23 +120,20 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
             &mut simulator,
             &settings,
             |p| {
-                let line = format!(
-                    "{task} / {config}: {}/{} attempts, {} planned, {} verified",
-                    p.done, p.total, p.planned, p.verified
+                progress.set(
+                    p.done,
+                    format!("{} planned, {} verified", p.planned, p.verified),
                 );
-                let mut err = std::io::stderr();
-                if tty {
-                    let _ = write!(err, "\r\x1b[2K{line}");
-                } else if p.stage == "done" {
-                    let _ = writeln!(err, "{line}");
+                if p.stage == Stage::Done {
+                    progress.line(&format!(
+                        "{task} / {config}: {}/{} attempts, {} planned, {} verified",
+                        p.done, p.total, p.planned, p.verified
+                    ));
                 }
-                let _ = err.flush();
             },
         )
         .with_context(|| format!("generating {task} / {config}"))?;
-        if tty {
-            eprintln!();
-        }
+        progress.finish();
         let text = serde_json::to_string_pretty(&summary).context("serialising")?;
         write(&dir.join("summary.json"), &text)?;
         for o in summary.outcomes.iter().filter(|o| o.episode.is_some()) {
@@ -146,7 +147,7 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
                 o.max_jerk.unwrap_or(f64::NAN),
             );
         }
-        if task == "close_microwave" {
+        if task == SPREAD_TASK {
             spreads.extend(contact_spread(config, run, &summary));
         }
         rows.push(ModesRow::from_summary(config, &summary));

@@ -26,14 +26,48 @@ pub const PAPER_MODES: [(&str, usize, usize); 3] = [
     ("close_microwave", 1, 1),
 ];
 
-/// The two configurations compared.
-pub const CONFIGS: [&str; 2] = ["reference_only", "knowdemo"];
+/// The task whose contact positions are reported ([`contact_spread`]).
+pub const SPREAD_TASK: &str = "close_microwave";
+
+/// A configuration of the study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModesConfig {
+    /// Only the demonstrated contacts and the observed order.
+    ReferenceOnly,
+    /// Every admissible alternative and order.
+    Knowdemo,
+}
+
+impl ModesConfig {
+    /// The `config` column value and run folder name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModesConfig::ReferenceOnly => "reference_only",
+            ModesConfig::Knowdemo => "knowdemo",
+        }
+    }
+
+    /// Whether candidates keep only the demonstrated contacts and order.
+    pub fn reference_only(self) -> bool {
+        self == ModesConfig::ReferenceOnly
+    }
+}
+
+impl std::fmt::Display for ModesConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The two configurations compared, in table order.
+pub const CONFIGS: [ModesConfig; 2] = [ModesConfig::ReferenceOnly, ModesConfig::Knowdemo];
 
 /// One row of `modes.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ModesRow {
     pub task: String,
-    pub config: String,
+    pub config: ModesConfig,
     pub verified_modes: usize,
     pub verified_demos: usize,
     pub attempts: usize,
@@ -43,10 +77,10 @@ pub struct ModesRow {
 
 impl ModesRow {
     /// The row of one generation run.
-    pub fn from_summary(config: &str, summary: &GenerateSummary) -> ModesRow {
+    pub fn from_summary(config: ModesConfig, summary: &GenerateSummary) -> ModesRow {
         ModesRow {
             task: summary.task.clone(),
-            config: config.to_string(),
+            config,
             verified_modes: summary.modes.len(),
             verified_demos: summary.verified,
             attempts: summary.attempts,
@@ -59,7 +93,7 @@ impl ModesRow {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ContactSpread {
     pub task: String,
-    pub config: String,
+    pub config: ModesConfig,
     pub subtask: String,
     pub positions: Vec<[f64; 3]>,
     /// Per axis: max - min.
@@ -70,7 +104,7 @@ pub struct ContactSpread {
 
 /// The contact positions of the verified attempts of a run, per articulation subtask.
 pub fn contact_spread(
-    config: &str,
+    config: ModesConfig,
     run: &CandidateRun,
     summary: &GenerateSummary,
 ) -> Vec<ContactSpread> {
@@ -113,7 +147,7 @@ pub fn contact_spread(
             }
             ContactSpread {
                 task: summary.task.clone(),
-                config: config.to_string(),
+                config,
                 subtask,
                 positions,
                 extent_m: extent,
@@ -146,7 +180,7 @@ pub fn modes_markdown(rows: &[ModesRow], spreads: &[ContactSpread], command: &st
             .iter()
             .find(|(t, _, _)| *t == r.task)
             .map(|(_, reference, ours)| {
-                if r.config == "reference_only" {
+                if r.config.reference_only() {
                     reference.to_string()
                 } else {
                     ours.to_string()
@@ -190,18 +224,18 @@ pub fn modes_markdown(rows: &[ModesRow], spreads: &[ContactSpread], command: &st
 }
 
 /// The run folder of a (task, config) inside the study folder.
-pub fn run_dir(out: &Path, task: &str, config: &str) -> PathBuf {
-    out.join(task).join(config)
+pub fn run_dir(out: &Path, task: &str, config: ModesConfig) -> PathBuf {
+    out.join(task).join(config.name())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn row(task: &str, config: &str, modes: &[&str]) -> ModesRow {
+    fn row(task: &str, config: ModesConfig, modes: &[&str]) -> ModesRow {
         ModesRow {
             task: task.into(),
-            config: config.into(),
+            config,
             verified_modes: modes.len(),
             verified_demos: modes.len() * 2,
             attempts: 10,
@@ -212,8 +246,8 @@ mod tests {
     #[test]
     fn csv_has_the_interface_columns() {
         let csv = modes_csv(&[
-            row("drawer_storage", "reference_only", &["a"]),
-            row("drawer_storage", "knowdemo", &["a", "b"]),
+            row("drawer_storage", ModesConfig::ReferenceOnly, &["a"]),
+            row("drawer_storage", ModesConfig::Knowdemo, &["a", "b"]),
         ]);
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(
@@ -227,7 +261,7 @@ mod tests {
     #[test]
     fn markdown_puts_the_papers_numbers_beside_ours() {
         let md = modes_markdown(
-            &[row("drawer_storage", "knowdemo", &["x", "y"])],
+            &[row("drawer_storage", ModesConfig::Knowdemo, &["x", "y"])],
             &[],
             "knowdemo study modes --out d",
         );
