@@ -92,12 +92,19 @@ pub struct GraspStudy {
     pub wall_s: f64,
 }
 
+/// The plotting library's error drawing the chart.
+pub type ChartError = plotters::drawing::DrawingAreaErrorKind<std::io::Error>;
+
 /// Errors writing the study's files.
 #[derive(Debug, thiserror::Error)]
-#[error("cannot write {path}: {source}")]
-pub struct WriteError {
-    pub path: PathBuf,
-    pub source: std::io::Error,
+pub enum WriteError {
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot draw grasp.svg: {0}")]
+    Chart(#[from] ChartError),
 }
 
 /// Why a configuration of the study could not be run to the end.
@@ -354,112 +361,116 @@ pub fn grasp_markdown(study: &GraspStudy) -> String {
     out
 }
 
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+/// The chart's bars per task, in order: label and colour (RGB).
+const BARS: [(&str, (u8, u8, u8)); 4] = [
+    ("ours, no guidance", (0x9e, 0xca, 0xe1)),
+    ("ours, guidance", (0x31, 0x82, 0xbd)),
+    ("paper, no guidance", (0xfd, 0xd0, 0xa2)),
+    ("paper, guidance", (0xe6, 0x55, 0x0d)),
+];
+
+/// The chart's size in pixels.
+const CHART_PX: (u32, u32) = (640, 360);
+
+/// Per task, the four bars' `(complete plans, candidates)`: ours without / with guidance, the paper's
+/// without / with.
+fn bar_values(rows: &[GraspRow], task: &str) -> [Option<(usize, usize)>; 4] {
+    let ours = |config| {
+        rows.iter()
+            .find(|r| r.task == task && r.config == config)
+            .map(|r| (r.complete_plans, r.candidates))
+    };
+    let paper = PAPER_TABLE2.iter().find(|p| p.0 == task);
+    [
+        ours(GraspConfig::NoGuidance),
+        ours(GraspConfig::Guidance),
+        paper.map(|p| (p.1, PAPER_CANDIDATES)),
+        paper.map(|p| (p.2, PAPER_CANDIDATES)),
+    ]
 }
 
 /// `grasp.svg`: per task, four bars (ours without / with guidance, the paper's without / with) as
-/// complete-task plans in percent of the candidates.
-pub fn grasp_svg(rows: &[GraspRow]) -> String {
-    const W: f64 = 640.0;
-    const H: f64 = 360.0;
-    const LEFT: f64 = 60.0;
-    const BOTTOM: f64 = 300.0;
-    const TOP: f64 = 40.0;
-    let colours = ["#9ecae1", "#3182bd", "#fdd0a2", "#e6550d"];
-    let labels = [
-        "ours, no guidance",
-        "ours, guidance",
-        "paper, no guidance",
-        "paper, guidance",
-    ];
+/// complete-task plans in percent of the candidates, each labelled `n/of`; a legend below.
+///
+/// Errors: the plotting library failing to lay out or draw the chart.
+pub fn grasp_svg(rows: &[GraspRow]) -> Result<String, ChartError> {
+    use plotters::prelude::*;
+    use plotters::style::text_anchor::{HPos, Pos, VPos};
     let tasks = tasks_of(rows);
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(
-        out,
-        r#"<text x="{}" y="20" text-anchor="middle" font-size="14">Complete-task plans / candidates (%)</text>"#,
-        W / 2.0
-    );
-    let plot_h = BOTTOM - TOP;
-    for k in 0..=4 {
-        let pct = k * 25;
-        let y = BOTTOM - plot_h * pct as f64 / 100.0;
-        let _ = writeln!(
-            out,
-            r##"<line x1="{LEFT}" y1="{y}" x2="{}" y2="{y}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{pct}</text>"##,
-            W - 20.0,
-            LEFT - 6.0,
-            y + 4.0
-        );
-    }
-    let group_w = (W - LEFT - 20.0) / tasks.len().max(1) as f64;
-    let bar_w = (group_w - 40.0) / 4.0;
-    for (t, task) in tasks.iter().enumerate() {
-        let x0 = LEFT + group_w * t as f64 + 20.0;
-        let paper = PAPER_TABLE2.iter().find(|p| p.0 == task);
-        let values: [Option<(usize, usize)>; 4] = [
-            rows.iter()
-                .find(|r| &r.task == task && r.config == GraspConfig::NoGuidance)
-                .map(|r| (r.complete_plans, r.candidates)),
-            rows.iter()
-                .find(|r| &r.task == task && r.config == GraspConfig::Guidance)
-                .map(|r| (r.complete_plans, r.candidates)),
-            paper.map(|p| (p.1, PAPER_CANDIDATES)),
-            paper.map(|p| (p.2, PAPER_CANDIDATES)),
-        ];
-        for (b, v) in values.iter().enumerate() {
-            let Some((n, of)) = v else { continue };
-            let frac = if *of == 0 {
-                0.0
-            } else {
-                *n as f64 / *of as f64
-            };
-            let h = plot_h * frac;
-            let x = x0 + bar_w * b as f64;
-            let _ = writeln!(
-                out,
-                r#"<rect x="{x:.1}" y="{:.1}" width="{:.1}" height="{h:.1}" fill="{}"><title>{}: {n}/{of}</title></rect><text x="{:.1}" y="{:.1}" text-anchor="middle" font-size="10">{n}/{of}</text>"#,
-                BOTTOM - h,
-                bar_w - 4.0,
-                colours[b],
-                labels[b],
-                x + (bar_w - 4.0) / 2.0,
-                BOTTOM - h - 4.0
-            );
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, CHART_PX).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (plot, legend) = root.split_vertically(CHART_PX.1 - 40);
+        let mut chart = ChartBuilder::on(&plot)
+            .caption(
+                "Complete-task plans / candidates (%)",
+                ("sans-serif", 18).into_font(),
+            )
+            .margin(10)
+            .x_label_area_size(24)
+            .y_label_area_size(40)
+            .build_cartesian_2d(0.0..tasks.len().max(1) as f64, 0.0..110.0)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .disable_x_axis()
+            .y_labels(6)
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()?;
+        let text = |size: u32, h: HPos, v: VPos| {
+            TextStyle::from(("sans-serif", size).into_font()).pos(Pos::new(h, v))
+        };
+        for (t, task) in tasks.iter().enumerate() {
+            let left = t as f64 + 0.1;
+            let width = 0.8 / BARS.len() as f64;
+            let bars = bar_values(rows, task).into_iter().zip(BARS).enumerate();
+            for (b, (value, (_, (r, g, bl)))) in bars {
+                let Some((n, of)) = value else { continue };
+                let pct = if of == 0 {
+                    0.0
+                } else {
+                    100.0 * n as f64 / of as f64
+                };
+                let (x0, x1) = (left + width * b as f64, left + width * (b as f64 + 0.9));
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(x0, 0.0), (x1, pct)],
+                    RGBColor(r, g, bl).filled(),
+                )))?;
+                chart.draw_series(std::iter::once(Text::new(
+                    format!("{n}/{of}"),
+                    ((x0 + x1) / 2.0, pct),
+                    text(14, HPos::Center, VPos::Bottom),
+                )))?;
+            }
+            let (x, y) = chart.backend_coord(&(t as f64 + 0.5, 0.0));
+            root.draw(&Text::new(
+                task.clone(),
+                (x, y + 6),
+                text(15, HPos::Center, VPos::Top),
+            ))?;
         }
-        let _ = writeln!(
-            out,
-            r#"<text x="{:.1}" y="{}" text-anchor="middle">{}</text>"#,
-            x0 + 2.0 * bar_w,
-            BOTTOM + 18.0,
-            xml_escape(task)
-        );
+        for (b, (label, (r, g, bl))) in BARS.iter().enumerate() {
+            let x = 60 + 140 * b as i32;
+            legend.draw(&Rectangle::new(
+                [(x, 10), (x + 12, 22)],
+                RGBColor(*r, *g, *bl).filled(),
+            ))?;
+            legend.draw(&Text::new(
+                label.to_string(),
+                (x + 16, 16),
+                text(14, HPos::Left, VPos::Center),
+            ))?;
+        }
+        root.present()?;
     }
-    for (b, label) in labels.iter().enumerate() {
-        let x = LEFT + 140.0 * b as f64;
-        let _ = writeln!(
-            out,
-            r#"<rect x="{x}" y="{}" width="12" height="12" fill="{}"/><text x="{}" y="{}">{label}</text>"#,
-            BOTTOM + 32.0,
-            colours[b],
-            x + 16.0,
-            BOTTOM + 42.0
-        );
-    }
-    out.push_str("</svg>\n");
-    out
+    Ok(svg)
 }
 
 /// Writes `grasp.csv`, `grasp_metrics.csv`, `grasp.md` and `grasp.svg` into `dir` (created), each
 /// atomically.
 pub fn write_outputs(dir: &Path, study: &GraspStudy) -> Result<Vec<PathBuf>, WriteError> {
-    std::fs::create_dir_all(dir).map_err(|source| WriteError {
+    std::fs::create_dir_all(dir).map_err(|source| WriteError::Io {
         path: dir.to_path_buf(),
         source,
     })?;
@@ -467,12 +478,12 @@ pub fn write_outputs(dir: &Path, study: &GraspStudy) -> Result<Vec<PathBuf>, Wri
         ("grasp.csv", grasp_csv(&study.rows)),
         ("grasp_metrics.csv", metrics_csv(&study.metrics)),
         ("grasp.md", grasp_markdown(study)),
-        ("grasp.svg", grasp_svg(&study.rows)),
+        ("grasp.svg", grasp_svg(&study.rows)?),
     ];
     let mut written = Vec::new();
     for (name, text) in files {
         let path = dir.join(name);
-        crate::fsutil::write_atomic(&path, text.as_bytes()).map_err(|source| WriteError {
+        crate::fsutil::write_atomic(&path, text.as_bytes()).map_err(|source| WriteError::Io {
             path: path.clone(),
             source,
         })?;
@@ -582,16 +593,52 @@ mod tests {
     }
 
     #[test]
-    fn svg_has_four_bars_per_task_scaled_to_percent() {
-        let svg = grasp_svg(&rows());
-        assert!(svg.starts_with("<svg"));
-        assert!(svg.trim_end().ends_with("</svg>"));
-        // 4 bars x 2 tasks + 4 legend swatches.
-        assert_eq!(svg.matches("<rect").count(), 12);
-        // 50/50 is the full plot height (260 px); 29/50 is 58 % of it.
-        assert!(svg.contains(r#"height="260.0""#), "{svg}");
-        assert!(svg.contains(r#"height="150.8""#), "{svg}");
-        assert!(svg.contains("cup_to_cabinet"));
+    fn svg_has_four_labelled_bars_per_task_scaled_to_percent() {
+        let svg = grasp_svg(&rows()).unwrap();
+        let doc = roxmltree::Document::parse(&svg).expect("the chart is well-formed SVG");
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        let fill_of =
+            |colour: (u8, u8, u8)| format!("#{:02X}{:02X}{:02X}", colour.0, colour.1, colour.2);
+        // Per colour: one bar per task plus the legend swatch; heights in pixels.
+        let mut heights: Vec<Vec<f64>> = Vec::new();
+        for (_, colour) in BARS {
+            let fill = fill_of(colour);
+            let h: Vec<f64> = doc
+                .descendants()
+                .filter(|n| n.has_tag_name("rect"))
+                .filter(|n| {
+                    n.attribute("fill")
+                        .is_some_and(|f| f.eq_ignore_ascii_case(&fill))
+                })
+                .map(|n| n.attribute("height").unwrap().parse().unwrap())
+                .collect();
+            assert_eq!(h.len(), 2 + 1, "{fill}: {svg}");
+            heights.push(h);
+        }
+        // cup_in_drawer: ours 30/50 and 50/50, the paper's 29/50 and 50/50.
+        let full = heights[1][0];
+        assert!(full > 100.0, "{full}");
+        assert!((heights[0][0] / full - 0.6).abs() < 0.02, "{heights:?}");
+        assert!((heights[2][0] / full - 0.58).abs() < 0.02, "{heights:?}");
+        assert!((heights[3][0] - full).abs() < 1.0, "{heights:?}");
+        let texts: Vec<String> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+            .collect();
+        for label in [
+            "cup_in_drawer",
+            "cup_to_cabinet",
+            "30/50",
+            "29/50",
+            "48/50",
+            "45/50",
+            "ours, no guidance",
+            "paper, guidance",
+            "Complete-task plans / candidates (%)",
+        ] {
+            assert!(texts.iter().any(|t| t == label), "{label}: {texts:?}");
+        }
     }
 
     #[test]
