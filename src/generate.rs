@@ -44,7 +44,7 @@ pub struct GenerateSettings {
     pub sim: SimulationOptions,
     /// The dataset rate (frames per second).
     pub rate_hz: f64,
-    /// Side of the square RGB images from the task's fixed camera; `None`: no images.
+    /// Side of the square RGB images from the task's fixed camera, pixels; `None`: no images.
     pub image_size: Option<u32>,
     /// The run seed (planner randomness per candidate derives from it and the candidate index).
     pub seed: u64,
