@@ -166,31 +166,6 @@ fn failures_report_what_was_measured() {
         reports(&index, &rollout(&index, 0.0, true), &transport_conditions()),
         ["move: released: the robot touches cup at t = 2.50 s, after the release at 1.50 s"]
     );
-    let mut empty = rollout(&index, 0.0, false);
-    empty.frames.clear();
-    empty.status = SimStatus::Diverged {
-        reason: "speed".into(),
-    };
-    let verdict = evaluate(
-        &index,
-        &empty,
-        &transport_conditions(),
-        &MonitorOptions::default(),
-    );
-    let keys: Vec<String> = verdict.failures.iter().map(PredicateFailure::key).collect();
-    assert_eq!(keys, ["simulation/completed", "simulation/completed"]);
-    assert_eq!(
-        verdict
-            .failures
-            .iter()
-            .map(ToString::to_string)
-            .collect::<Vec<_>>(),
-        [
-            "simulation: completed: speed",
-            "simulation: completed: no frames were recorded"
-        ]
-    );
-    assert_eq!(verdict.counts().get("simulation/completed"), Some(&2));
     // details of the other families, value for value
     let cases: [(Failure, &str); 5] = [
         (
@@ -288,6 +263,24 @@ fn a_diverged_rollout_is_not_accepted() {
     );
     assert!(!v.accepted);
     assert_eq!(v.counts().get("simulation/completed"), Some(&1));
+    assert_eq!(
+        v.failures[0].to_string(),
+        "simulation: completed: non-finite state"
+    );
+    // Without frames nothing else can be checked.
+    r.frames.clear();
+    let v = evaluate(
+        &index,
+        &r,
+        &transport_conditions(),
+        &MonitorOptions::default(),
+    );
+    let keys: Vec<String> = v.failures.iter().map(PredicateFailure::key).collect();
+    assert_eq!(keys, ["simulation/completed", "simulation/completed"]);
+    assert_eq!(
+        v.failures[1].to_string(),
+        "simulation: completed: no frames were recorded"
+    );
 }
 
 #[test]
