@@ -1,0 +1,378 @@
+//! Pose-track files (`knowdemo.pose_track/1`): the file form, reading with every problem reported at its JSON
+//! path, and the validated [`PoseTrack`].
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use super::{MotionError, PoseSeries, SampleProblem, TimedPose};
+use crate::knowledge::SourceMap;
+
+/// The value of [`PoseTrackFile::format`].
+pub const TRACK_FORMAT: &str = "knowdemo.pose_track/1";
+
+/// Quaternions whose norm differs from 1 by at most this are normalised; beyond it they are rejected.
+pub const QUATERNION_TOLERANCE: f64 = 1e-3;
+
+/// The file form of a pose track.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PoseTrackFile {
+    /// Always [`TRACK_FORMAT`].
+    pub format: String,
+    /// Track id (the `id` of the knowledge's track record).
+    pub id: String,
+    /// The object id of the knowledge this track follows.
+    pub object: String,
+    /// The rigid part followed, if not the whole object.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part: Option<String>,
+    /// The frame poses are expressed in; always `camera` (the source camera `C`).
+    pub frame: String,
+    /// Who produced the track (informative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<String>,
+    /// Edge lengths of the tracked mesh's bounding box in its own frame, in the tracker's units.
+    pub extent_m: [f64; 3],
+    pub samples: Vec<PoseSampleFile>,
+}
+
+/// One tracked pose: `camera_from_object` at time `t_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSampleFile {
+    /// Seconds of the source video.
+    #[serde(deserialize_with = "nan_f64")]
+    pub t_s: f64,
+    /// Video frame index (informative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<u64>,
+    /// Object origin in the camera frame.
+    #[serde(deserialize_with = "nan_array3")]
+    pub translation: [f64; 3],
+    /// Rotation camera-from-object as `[w, x, y, z]`.
+    #[serde(deserialize_with = "nan_array4")]
+    pub quaternion_wxyz: [f64; 4],
+}
+
+// Python's `json` writes NaN and infinities as bare `NaN`/`Infinity` tokens, which JSON does not allow. Track
+// text has them replaced by `null` before parsing, and these read `null` back as NaN, so that a non-finite pose
+// is reported as such (with its path) rather than as malformed JSON.
+fn nan_f64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+fn nan_array3<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    let [a, b, c] = <[Option<f64>; 3]>::deserialize(d)?;
+    Ok([a, b, c].map(|x| x.unwrap_or(f64::NAN)))
+}
+
+fn nan_array4<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 4], D::Error> {
+    let [a, b, c, e] = <[Option<f64>; 4]>::deserialize(d)?;
+    Ok([a, b, c, e].map(|x| x.unwrap_or(f64::NAN)))
+}
+
+/// Replaces the bare tokens `NaN`, `Infinity` and `-Infinity` outside strings by `null`.
+fn replace_non_finite_literals(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut in_string = false;
+    let mut escaped = false;
+    let mut rest = text;
+    while let Some(c) = rest.chars().next() {
+        if in_string {
+            if escaped {
+                escaped = false;
+            } else if c == '\\' {
+                escaped = true;
+            } else if c == '"' {
+                in_string = false;
+            }
+        } else if c == '"' {
+            in_string = true;
+        } else {
+            let token = ["-Infinity", "Infinity", "NaN"]
+                .into_iter()
+                .find(|t| rest.starts_with(t));
+            if let Some(t) = token {
+                out.push_str("null");
+                rest = rest.get(t.len()..).unwrap_or("");
+                continue;
+            }
+        }
+        out.push(c);
+        rest = rest.get(c.len_utf8()..).unwrap_or("");
+    }
+    out
+}
+
+/// A validated pose track: `camera_from_object` over time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseTrack {
+    pub id: String,
+    pub object: String,
+    pub part: Option<String>,
+    /// Source extent (bounding-box edges in the object's frame), tracker units.
+    pub extent_m: Vector3<f64>,
+    /// `camera_from_object` samples.
+    pub camera_from_object: PoseSeries,
+}
+
+impl PoseTrack {
+    /// Reads and validates a track file; every problem of the file is returned.
+    pub fn load(file: &Path) -> Result<PoseTrack, Vec<MotionError>> {
+        let text = std::fs::read_to_string(file).map_err(|e| {
+            vec![MotionError::Io {
+                file: file.to_path_buf(),
+                message: e.to_string(),
+            }]
+        })?;
+        PoseTrack::from_json_str(&text, file)
+    }
+
+    /// Parses and validates the text of a track file; `file` names it in errors.
+    pub fn from_json_str(text: &str, file: &Path) -> Result<PoseTrack, Vec<MotionError>> {
+        let map = SourceMap::new(text);
+        let cleaned = replace_non_finite_literals(text);
+        let parsed: PoseTrackFile = serde_json::from_str(&cleaned).map_err(|e| {
+            let message = e.to_string();
+            let message = message
+                .rfind(" at line ")
+                .and_then(|i| message.get(..i))
+                .unwrap_or(&message)
+                .to_string();
+            vec![MotionError::Json {
+                file: file.to_path_buf(),
+                line: e.line(),
+                column: e.column(),
+                path: map.path_at(e.line(), e.column()).unwrap_or("$").to_string(),
+                message,
+            }]
+        })?;
+        PoseTrack::from_file(parsed, file, &map)
+    }
+
+    /// Validates a parsed track file (positions from `map` when it holds the file's text).
+    pub fn from_file(
+        f: PoseTrackFile,
+        file: &Path,
+        map: &SourceMap,
+    ) -> Result<PoseTrack, Vec<MotionError>> {
+        let mut errors = Vec::new();
+        let mut err = |path: String, problem: SampleProblem| {
+            errors.push(MotionError::Sample {
+                file: file.to_path_buf(),
+                position: map.position(&path),
+                path,
+                problem,
+            })
+        };
+        if f.format != TRACK_FORMAT {
+            err(
+                "$.format".into(),
+                SampleProblem::Format {
+                    found: f.format.clone(),
+                },
+            );
+        }
+        if f.frame != "camera" {
+            err(
+                "$.frame".into(),
+                SampleProblem::Frame {
+                    found: f.frame.clone(),
+                },
+            );
+        }
+        if !f.extent_m.iter().all(|x| x.is_finite() && *x > 0.0) {
+            err(
+                "$.extent_m".into(),
+                SampleProblem::BadExtent { extent: f.extent_m },
+            );
+        }
+        if f.samples.is_empty() {
+            err("$.samples".into(), SampleProblem::Empty);
+        }
+        let mut samples = Vec::with_capacity(f.samples.len());
+        let mut previous: Option<f64> = None;
+        for (i, s) in f.samples.iter().enumerate() {
+            let base = format!("$.samples[{i}]");
+            let mut ok = true;
+            if !s.t_s.is_finite() {
+                err(
+                    format!("{base}.t_s"),
+                    SampleProblem::NonFinite { value: s.t_s },
+                );
+                ok = false;
+            } else if let Some(p) = previous {
+                if s.t_s.partial_cmp(&p) != Some(std::cmp::Ordering::Greater) {
+                    err(
+                        format!("{base}.t_s"),
+                        SampleProblem::TimeNotIncreasing {
+                            previous_s: p,
+                            t_s: s.t_s,
+                        },
+                    );
+                    ok = false;
+                }
+            }
+            for (j, x) in s.translation.iter().enumerate() {
+                if !x.is_finite() {
+                    err(
+                        format!("{base}.translation[{j}]"),
+                        SampleProblem::NonFinite { value: *x },
+                    );
+                    ok = false;
+                }
+            }
+            let [w, x, y, z] = s.quaternion_wxyz;
+            let mut rotation = None;
+            if let Some(bad) = s.quaternion_wxyz.iter().position(|v| !v.is_finite()) {
+                err(
+                    format!("{base}.quaternion_wxyz[{bad}]"),
+                    SampleProblem::NonFinite {
+                        value: s.quaternion_wxyz.get(bad).copied().unwrap_or(f64::NAN),
+                    },
+                );
+                ok = false;
+            } else {
+                let q = Quaternion::new(w, x, y, z);
+                let norm = q.norm();
+                if (norm - 1.0).abs() > QUATERNION_TOLERANCE {
+                    err(
+                        format!("{base}.quaternion_wxyz"),
+                        SampleProblem::NonUnitQuaternion { norm },
+                    );
+                    ok = false;
+                } else {
+                    rotation = Some(UnitQuaternion::from_quaternion(q));
+                }
+            }
+            if s.t_s.is_finite() {
+                previous = Some(previous.map_or(s.t_s, |p| p.max(s.t_s)));
+            }
+            if let (true, Some(rotation)) = (ok, rotation) {
+                let [tx, ty, tz] = s.translation;
+                samples.push(TimedPose {
+                    t_s: s.t_s,
+                    pose: Isometry3::from_parts(Translation3::new(tx, ty, tz), rotation),
+                });
+            }
+        }
+        if !errors.is_empty() {
+            return Err(errors);
+        }
+        let series = PoseSeries::new(samples).map_err(|e| vec![e])?;
+        Ok(PoseTrack {
+            id: f.id,
+            object: f.object,
+            part: f.part,
+            extent_m: Vector3::from(f.extent_m),
+            camera_from_object: series,
+        })
+    }
+
+    /// The file form of this track (poses written as translation + `[w, x, y, z]`).
+    pub fn to_file(&self, tracker: Option<String>) -> PoseTrackFile {
+        PoseTrackFile {
+            format: TRACK_FORMAT.to_string(),
+            id: self.id.clone(),
+            object: self.object.clone(),
+            part: self.part.clone(),
+            frame: "camera".to_string(),
+            tracker,
+            extent_m: [self.extent_m.x, self.extent_m.y, self.extent_m.z],
+            samples: self
+                .camera_from_object
+                .samples()
+                .iter()
+                .map(|s| {
+                    let t = s.pose.translation.vector;
+                    let q = s.pose.rotation.into_inner();
+                    PoseSampleFile {
+                        t_s: s.t_s,
+                        frame: None,
+                        translation: [t.x, t.y, t.z],
+                        quaternion_wxyz: [q.w, q.i, q.j, q.k],
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TRACK: &str = r#"{"format":"knowdemo.pose_track/1","id":"cup","object":"cup","frame":"camera",
+"extent_m":[0.08,0.08,0.1],"samples":[
+{"t_s":0.0,"translation":[0,0,1],"quaternion_wxyz":[1,0,0,0]},
+{"t_s":0.1,"translation":[0,0,1],"quaternion_wxyz":[1.0005,0,0,0]},
+{"t_s":0.05,"translation":[0,0,1],"quaternion_wxyz":[1,0,0,0]},
+{"t_s":0.2,"translation":[0,0,1],"quaternion_wxyz":[1.2,0,0,0]}]}"#;
+
+    #[test]
+    fn track_files_report_every_bad_sample() {
+        let errors = PoseTrack::from_json_str(TRACK, Path::new("t.json")).unwrap_err();
+        let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
+        assert_eq!(text.len(), 2, "{text:?}");
+        assert!(text[0].starts_with("t.json:5:"), "{}", text[0]);
+        assert!(text[0].contains("$.samples[2].t_s: time goes backwards"));
+        assert!(text[1].contains("$.samples[3].quaternion_wxyz: quaternion norm 1.2"));
+    }
+
+    #[test]
+    fn nan_poses_are_reported_with_their_path() {
+        let bad = TRACK
+            .replace(
+                "{\"t_s\":0.05,\"translation\":[0,0,1],\"quaternion_wxyz\":[1,0,0,0]},\n",
+                "",
+            )
+            .replace("[1.2,0,0,0]", "[1,0,0,0]")
+            .replace(
+                "\"t_s\":0.1,\"translation\":[0,0,1]",
+                "\"t_s\":0.1,\"translation\":[0,NaN,1]",
+            );
+        let errors = PoseTrack::from_json_str(&bad, Path::new("t.json")).unwrap_err();
+        assert_eq!(errors.len(), 1);
+        assert!(errors[0]
+            .to_string()
+            .contains("$.samples[1].translation[1]: not a finite number: NaN"));
+        assert_eq!(
+            replace_non_finite_literals("[\"NaN\", -Infinity]"),
+            "[\"NaN\", null]"
+        );
+    }
+
+    #[test]
+    fn near_unit_quaternions_are_normalised() {
+        let ok = TRACK.replace(
+            "{\"t_s\":0.05,\"translation\":[0,0,1],\"quaternion_wxyz\":[1,0,0,0]},\n",
+            "",
+        );
+        let ok = ok.replace("[1.2,0,0,0]", "[1,0,0,0]");
+        let t = PoseTrack::from_json_str(&ok, Path::new("t.json")).unwrap();
+        let q = t.camera_from_object.samples()[1].pose.rotation;
+        assert!((q.into_inner().norm() - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn empty_tracks_and_bad_frames_are_rejected() {
+        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"world",
+"extent_m":[0.1,0.0,0.1],"samples":[]}"#;
+        let errors = PoseTrack::from_json_str(empty, Path::new("e.json")).unwrap_err();
+        let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
+        assert_eq!(text.len(), 3, "{text:?}");
+        assert!(text[0].contains("$.frame: poses must be in the `camera` frame"));
+        assert!(text[1].contains("$.extent_m: extent must be positive"));
+        assert!(text[2].contains("$.samples: the track has no samples"));
+        let malformed =
+            PoseTrack::from_json_str("{\"format\": 1}", Path::new("m.json")).unwrap_err();
+        assert!(
+            malformed[0].to_string().starts_with("m.json:1:"),
+            "{}",
+            malformed[0]
+        );
+    }
+}
