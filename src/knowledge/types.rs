@@ -566,7 +566,7 @@ pub struct ContactReference {
     pub provenance: Provenance,
 }
 
-/// A pose track file of the task folder (see [`crate::motion`]).
+/// A pose track file of the task folder (format `knowdemo.pose_track/1`, read by `knowdemo::motion`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrackRecord {
