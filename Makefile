@@ -17,7 +17,7 @@ test: setup
 # What CI runs besides the tests.
 check:
 	cargo fmt --all -- --check
-	cargo clippy --all-targets -- -D warnings
+	cargo clippy --release --workspace --all-targets -- -D warnings
 
 bench: setup
 	scripts/bench-bridge

@@ -4,6 +4,8 @@
 //! diverse, verified Franka Panda demonstrations for a target workspace. Each stage takes plain data and
 //! returns plain data; only [`backend`] talks to the embedded Python bridge (`knowdemo-ffi`).
 
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 pub mod backend;
 pub mod cli;
 pub mod dataset;

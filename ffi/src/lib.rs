@@ -9,6 +9,8 @@
 //! (self and world collision, minimum distance) and [`json`] (structured requests for planning, simulation
 //! and rendering). Arrays cross as numpy `float64` arrays whose shape and dtype are checked on the way back.
 
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::collections::BTreeMap;
 use std::ffi::CString;
 use std::path::{Path, PathBuf};
@@ -214,6 +216,7 @@ impl Drop for CallLock {
 
 /// Initialises CPython with `program_name = <venv>/bin/python` so that `sys.prefix` is the venv and its
 /// `.pth` files (cmeel's, which makes Pinocchio importable) are processed, then releases the GIL.
+#[allow(unsafe_code, reason = "CPython's PyConfig initialisation API")]
 fn init_interpreter(python: &Path) -> Result<(), String> {
     use pyo3::ffi;
     let program = CString::new(python.as_os_str().as_encoded_bytes()).map_err(|e| e.to_string())?;
@@ -252,6 +255,10 @@ pub fn interrupted() -> bool {
     INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)
 }
 
+#[allow(
+    unsafe_code,
+    reason = "a signal handler calling async-signal-safe C functions"
+)]
 extern "C" fn on_sigint(signum: libc::c_int) {
     if INTERRUPTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
         // A second Ctrl-C: stop now. Files are written atomically, so nothing half-written stays.
@@ -266,6 +273,7 @@ extern "C" fn on_sigint(signum: libc::c_int) {
 }
 
 /// Replaces Python's SIGINT handler with one that also records the interrupt for [`interrupted`].
+#[allow(unsafe_code, reason = "sigaction")]
 fn install_interrupt_handler() {
     // SAFETY: a plain sigaction with an async-signal-safe handler, installed once after initialisation.
     unsafe {
@@ -277,6 +285,7 @@ fn install_interrupt_handler() {
     }
 }
 
+#[allow(unsafe_code, reason = "reading CPython's C status message")]
 fn status_message(status: &pyo3::ffi::PyStatus) -> String {
     if status.err_msg.is_null() {
         return "unknown initialisation error".into();

@@ -231,6 +231,10 @@ impl Drop for SimWorkers {
 /// through this process's bridge and answers on the original stdout (fd 1 is pointed at stderr first).
 ///
 /// Errors: I/O on the protocol channel.
+#[allow(
+    unsafe_code,
+    reason = "dup2 and from_raw_fd on the standard descriptors"
+)]
 pub fn worker_main() -> std::io::Result<()> {
     use std::os::fd::FromRawFd;
     // SAFETY: dup/dup2 on the process's own standard descriptors before any other thread writes to them.
@@ -260,6 +264,7 @@ pub fn worker_main() -> std::io::Result<()> {
     Ok(())
 }
 
+#[allow(unsafe_code, reason = "dup of a descriptor")]
 fn libc_dup(fd: i32) -> std::io::Result<i32> {
     // SAFETY: dup of a valid descriptor.
     let r = unsafe { libc::dup(fd) };
