@@ -206,40 +206,21 @@ fn cfg_test_at(toks: &[Token], i: usize, inner: bool) -> Option<usize> {
     ok.then_some(j + 6)
 }
 
-/// The index after the bracketed group (`(`, `[` or `{`) that opens at `i`.
-fn skip_group(toks: &[Token], mut i: usize) -> usize {
+/// The index after the bracketed group (`(`, `[` or `{`) that opens at `i` or, for an `item`, after the item
+/// that starts at `i`: after its `;` or the `}` closing its body.
+fn skip(toks: &[Token], mut i: usize, item: bool) -> usize {
     let mut depth = 0usize;
     while let Some(t) = toks.get(i) {
         i += 1;
         match t.tok {
             Tok::Punct('(' | '[' | '{') => depth += 1,
-            Tok::Punct(')' | ']' | '}') => {
+            Tok::Punct(close @ (')' | ']' | '}')) => {
                 depth = depth.saturating_sub(1);
-                if depth == 0 {
+                if depth == 0 && (close == '}' || !item) {
                     return i;
                 }
             }
-            _ => {}
-        }
-    }
-    i
-}
-
-/// The index after the item that starts at `i`: after its `;` or the `}` closing its body.
-fn skip_item(toks: &[Token], mut i: usize) -> usize {
-    let mut depth = 0usize;
-    while let Some(t) = toks.get(i) {
-        i += 1;
-        match t.tok {
-            Tok::Punct('(' | '[' | '{') => depth += 1,
-            Tok::Punct(')' | ']') => depth = depth.saturating_sub(1),
-            Tok::Punct('}') => {
-                depth = depth.saturating_sub(1);
-                if depth == 0 {
-                    return i;
-                }
-            }
-            Tok::Punct(';') if depth == 0 => return i,
+            Tok::Punct(';') if item && depth == 0 => return i,
             _ => {}
         }
     }
@@ -265,12 +246,12 @@ fn without_tests(toks: &[Token]) -> (Vec<Token>, Vec<String>) {
         };
         // Further attributes of the item, then its visibility.
         while is_punct(toks.get(j), '#') && is_punct(toks.get(j + 1), '[') {
-            j = skip_group(toks, j + 1);
+            j = skip(toks, j + 1, false);
         }
         if is_ident(toks.get(j), "pub") {
             j += 1;
             if is_punct(toks.get(j), '(') {
-                j = skip_group(toks, j);
+                j = skip(toks, j, false);
             }
         }
         if is_ident(toks.get(j), "mod") && is_punct(toks.get(j + 2), ';') {
@@ -278,7 +259,7 @@ fn without_tests(toks: &[Token]) -> (Vec<Token>, Vec<String>) {
                 test_mods.push(name.to_string());
             }
         }
-        i = skip_item(toks, j);
+        i = skip(toks, j, true);
     }
     (kept, test_mods)
 }
