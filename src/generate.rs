@@ -15,11 +15,13 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::backend::simulation::SimulationBackendError;
 use crate::backend::workers::{Simulator, WorkerError};
-use crate::dataset::{CameraCalibration, DatasetError, DatasetWriter, ExecutionLabels};
+use crate::dataset::{
+    CameraCalibration, DatasetError, DatasetWriter, EpisodeEntry, ExecutionLabels,
+};
 use crate::knowledge::Knowledge;
 use crate::plan::limits::JointLimits;
 use crate::plan::request::PlanRequest;
@@ -71,7 +73,7 @@ pub struct TaskContext<'a> {
 }
 
 /// One attempt's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AttemptOutcome {
     pub attempt: usize,
     /// `None` when verified and recorded; else the failure key (see the module documentation).
@@ -111,6 +113,43 @@ impl AttemptOutcome {
     }
 }
 
+/// Everything a finished attempt adds to the run's summary: the summary of a run is the fold of its
+/// attempts' records ([`GenerateSummary::add`]), whichever process (or shard) ran them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttemptRecord {
+    pub outcome: AttemptOutcome,
+    /// It reached the planner (not rejected while sampling).
+    pub candidate: bool,
+    /// It has a complete, checked task plan.
+    pub planned: bool,
+    /// Its plan was simulated to the end.
+    pub simulated: bool,
+    /// Every failed monitor of its rollout, by `subtask/predicate`.
+    pub predicate_failures: BTreeMap<String, u64>,
+    /// Wall-clock seconds per stage spent on it.
+    pub time_s: BTreeMap<String, f64>,
+    /// Wall-clock seconds of its simulation inside the simulator (for the real-time factor).
+    pub sim_wall_s: f64,
+}
+
+impl AttemptRecord {
+    fn new(outcome: AttemptOutcome) -> AttemptRecord {
+        AttemptRecord {
+            outcome,
+            candidate: false,
+            planned: false,
+            simulated: false,
+            predicate_failures: BTreeMap::new(),
+            time_s: BTreeMap::new(),
+            sim_wall_s: 0.0,
+        }
+    }
+
+    fn add_time(&mut self, stage: &str, s: f64) {
+        *self.time_s.entry(stage.to_string()).or_default() += s;
+    }
+}
+
 /// The run's summary (`DIR/summary.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct GenerateSummary {
@@ -147,6 +186,59 @@ pub struct GenerateSummary {
     pub interrupted: bool,
     pub dataset: PathBuf,
     pub outcomes: Vec<AttemptOutcome>,
+    /// Simulated seconds and the simulator's wall-clock seconds of every attempt (the real-time factor's
+    /// terms).
+    #[serde(skip)]
+    pub sim_seconds: (f64, f64),
+}
+
+impl GenerateSummary {
+    /// Folds one finished attempt into the counts, the stage times and the outcomes (kept in attempt
+    /// order). The rates are [`GenerateSummary::finish`]'s.
+    pub fn add(&mut self, record: &AttemptRecord) {
+        let o = &record.outcome;
+        self.attempts += 1;
+        self.candidates += usize::from(record.candidate);
+        self.planned += usize::from(record.planned);
+        self.simulated += usize::from(record.simulated);
+        match (&o.failure, &o.episode) {
+            (Some(key), _) => *self.failures.entry(key.clone()).or_default() += 1,
+            (None, Some(_)) => {
+                self.verified += 1;
+                if let Some(mode) = &o.mode {
+                    *self.modes.entry(mode.clone()).or_default() += 1;
+                }
+            }
+            (None, None) => {}
+        }
+        for (k, n) in &record.predicate_failures {
+            *self.predicate_failures.entry(k.clone()).or_default() += n;
+        }
+        for (k, s) in &record.time_s {
+            *self.time_s.entry(k.clone()).or_default() += s;
+        }
+        self.sim_seconds.0 += o.sim_time_s;
+        self.sim_seconds.1 += record.sim_wall_s;
+        let at = self.outcomes.partition_point(|x| x.attempt < o.attempt);
+        self.outcomes.insert(at, o.clone());
+    }
+
+    /// Sets the rates from the counts: verified over planned, verified per minute of `wall_s`, the
+    /// real-time factor and the median planning time.
+    pub fn finish(&mut self, wall_s: f64) {
+        let planning: Vec<f64> = self
+            .outcomes
+            .iter()
+            .filter(|o| o.planning_s > 0.0)
+            .map(|o| o.planning_s)
+            .collect();
+        self.planning_median_s = quantile(&planning, 0.5);
+        self.verified_fraction_of_plans =
+            (self.planned > 0).then(|| self.verified as f64 / self.planned as f64);
+        self.verified_per_minute = (wall_s > 0.0).then(|| self.verified as f64 * 60.0 / wall_s);
+        let (sim, wall) = self.sim_seconds;
+        self.real_time_factor = (wall > 0.0).then(|| sim / wall);
+    }
 }
 
 /// Where a run is, for progress displays.
@@ -193,27 +285,46 @@ fn bindings_json(request: &PlanRequest) -> serde_json::Value {
     serde_json::Value::Object(map)
 }
 
-/// Counts a failed attempt under `key` (under `interrupted` when Ctrl-C was pressed: an interrupt inside a
-/// call may surface as that call's failure).
-fn fail(
-    summary: &mut GenerateSummary,
-    mut outcome: AttemptOutcome,
-    key: String,
-    detail: Option<String>,
-) {
-    let key = if knowdemo_ffi::interrupted() {
-        "interrupted".to_string()
-    } else {
-        key
-    };
-    *summary.failures.entry(key.clone()).or_default() += 1;
-    outcome.failure = Some(key);
-    outcome.detail = detail;
-    summary.outcomes.push(outcome);
+/// What is called with each finished attempt (and its index entry when recorded): the journal's writer.
+pub type OnAttempt<'f> =
+    dyn FnMut(&AttemptRecord, Option<&EpisodeEntry>) -> Result<(), DatasetError> + 'f;
+
+/// Where finished attempts go: folded into the summary and handed to `on_attempt` (which journals them).
+/// An attempt cut short by Ctrl-C is not finished (an interrupt inside a call may surface as that call's
+/// failure): it is neither counted nor handed on, so a resumed run makes it again.
+struct Finished<'f> {
+    summary: GenerateSummary,
+    on_attempt: &'f mut OnAttempt<'f>,
+    done: usize,
 }
 
-fn add_time(summary: &mut GenerateSummary, stage: &str, s: f64) {
-    *summary.time_s.entry(stage.to_string()).or_default() += s;
+impl Finished<'_> {
+    fn push(
+        &mut self,
+        record: AttemptRecord,
+        entry: Option<&EpisodeEntry>,
+    ) -> Result<(), GenerateError> {
+        self.done += 1;
+        if record.outcome.failure.is_some() && knowdemo_ffi::interrupted() {
+            self.summary.interrupted = true;
+            return Ok(());
+        }
+        (self.on_attempt)(&record, entry)?;
+        self.summary.add(&record);
+        Ok(())
+    }
+
+    /// Counts a failed attempt under `key`.
+    fn fail(
+        &mut self,
+        mut record: AttemptRecord,
+        key: String,
+        detail: Option<String>,
+    ) -> Result<(), GenerateError> {
+        record.outcome.failure = Some(key);
+        record.outcome.detail = detail;
+        self.push(record, None)
+    }
 }
 
 /// An attempt whose plan is being simulated.
@@ -221,7 +332,7 @@ struct InFlight<'r> {
     ticket: usize,
     request: &'r PlanRequest,
     labels: ExecutionLabels,
-    outcome: AttemptOutcome,
+    record: AttemptRecord,
     started: Instant,
 }
 
@@ -231,15 +342,13 @@ struct Recorder<'a> {
     settings: &'a GenerateSettings,
     knowledge_json: serde_json::Value,
     calibration: CameraCalibration,
-    sim_time_s: f64,
-    sim_wall_s: f64,
 }
 
 impl Recorder<'_> {
     /// Verifies a finished simulation and records it when accepted.
     fn finish(
         &mut self,
-        summary: &mut GenerateSummary,
+        finished: &mut Finished<'_>,
         dataset: &mut DatasetWriter,
         attempt: InFlight<'_>,
         rollout: Result<Rollout, SimulationBackendError>,
@@ -247,31 +356,26 @@ impl Recorder<'_> {
         let InFlight {
             request,
             labels,
-            mut outcome,
+            mut record,
             started,
             ..
         } = attempt;
         let wall = started.elapsed().as_secs_f64();
-        outcome.simulation_s = wall;
-        add_time(summary, "simulation", wall);
+        record.outcome.simulation_s = wall;
+        record.add_time("simulation", wall);
         let rollout = match rollout {
             Ok(r) => r,
             Err(e) => {
-                fail(
-                    summary,
-                    outcome,
+                return finished.fail(
+                    record,
                     format!("simulate:{}", sim_reason(&e)),
                     Some(e.to_string()),
                 );
-                return Ok(());
             }
         };
-        outcome.sim_time_s = rollout.sim_time_s;
-        self.sim_time_s += rollout.sim_time_s;
-        self.sim_wall_s += rollout.wall_time_s;
-        if rollout.status == crate::validate::SimStatus::Completed {
-            summary.simulated += 1;
-        }
+        record.outcome.sim_time_s = rollout.sim_time_s;
+        record.sim_wall_s = rollout.wall_time_s;
+        record.simulated = rollout.status == crate::validate::SimStatus::Completed;
 
         // verify
         let t = Instant::now();
@@ -285,21 +389,21 @@ impl Recorder<'_> {
         )));
         let verdict = evaluate(task.index, &rollout, &conditions, &self.settings.monitor);
         for (k, n) in verdict.counts() {
-            *summary.predicate_failures.entry(k).or_default() += n as u64;
+            *record.predicate_failures.entry(k).or_default() += n as u64;
         }
         let label_failures = if verdict.accepted {
             verify_labels(task.index, &labels, &rollout)
         } else {
             Vec::new()
         };
-        add_time(summary, "verification", t.elapsed().as_secs_f64());
+        record.add_time("verification", t.elapsed().as_secs_f64());
         for (stage, failures) in [("verify", &verdict.failures), ("labels", &label_failures)] {
             let Some(first) = failures.first() else {
                 continue;
             };
             if stage == "labels" {
                 for f in failures {
-                    *summary
+                    *record
                         .predicate_failures
                         .entry(format!("{}/{}", f.subtask, f.predicate))
                         .or_default() += 1;
@@ -310,13 +414,11 @@ impl Recorder<'_> {
                 .map(ToString::to_string)
                 .collect::<Vec<_>>()
                 .join("; ");
-            fail(
-                summary,
-                outcome,
+            return finished.fail(
+                record,
                 format!("{stage}:{}/{}", first.subtask, first.predicate),
                 Some(detail),
             );
-            return Ok(());
         }
 
         // record
@@ -333,26 +435,19 @@ impl Recorder<'_> {
             },
             task.index,
         );
-        let entry = dataset.add(&episode);
-        add_time(summary, "recording", t.elapsed().as_secs_f64());
+        let entry = dataset.add_attempt(request.candidate as u64, &episode);
+        record.add_time("recording", t.elapsed().as_secs_f64());
         match entry {
             Ok(entry) => {
-                summary.verified += 1;
-                *summary.modes.entry(mode).or_default() += 1;
-                outcome.episode = Some(entry.file);
-                summary.outcomes.push(outcome);
+                record.outcome.mode = Some(mode);
+                record.outcome.episode = Some(entry.file.clone());
+                finished.push(record, Some(&entry))
             }
             Err(e @ DatasetError::InvalidEpisode { .. }) => {
-                fail(
-                    summary,
-                    outcome,
-                    "record:invalid_episode".into(),
-                    Some(e.to_string()),
-                );
+                finished.fail(record, "record:invalid_episode".into(), Some(e.to_string()))
             }
-            Err(e) => return Err(e.into()),
+            Err(e) => Err(e.into()),
         }
-        Ok(())
     }
 }
 
@@ -360,9 +455,13 @@ impl Recorder<'_> {
 ///
 /// Plans run here one after another; simulations run on `simulator` (in this process, or on worker
 /// processes while the next attempts are planned). Attempts are verified and recorded in attempt order,
-/// so the dataset does not depend on which simulation finished first. `progress` is called when an
-/// attempt changes stage and after each attempt finishes. Errors: only writing the dataset
+/// so the dataset does not depend on which simulation finished first; a verified attempt's episode is
+/// `episodes/episode_<attempt>.mcap`. `summary` holds what earlier sessions of the same run recorded
+/// (empty for a new run); each attempt finished here is folded into it and handed to `on_attempt` (with its
+/// index entry when recorded) as soon as it is finished. `progress` is called when an attempt changes stage
+/// and after each attempt finishes. Errors: writing the dataset or `on_attempt` failing
 /// ([`GenerateError::Dataset`]) and a worker that cannot be started; the summary is the caller's to write.
+#[allow(clippy::too_many_arguments)]
 pub fn generate<B: TaskBackend>(
     backend: &mut B,
     task: TaskContext<'_>,
@@ -370,18 +469,25 @@ pub fn generate<B: TaskBackend>(
     dataset: &mut DatasetWriter,
     simulator: &mut Simulator,
     settings: &GenerateSettings,
+    summary: GenerateSummary,
+    on_attempt: &mut OnAttempt<'_>,
     mut progress: impl FnMut(&Progress),
 ) -> Result<GenerateSummary, GenerateError> {
     let run_start = Instant::now();
-    let mut summary = GenerateSummary {
-        task: task.knowledge.task.clone(),
-        attempts: items.len(),
-        image_size: settings.image_size,
-        rate_hz: settings.rate_hz,
-        seed: settings.seed,
-        dataset: dataset.dir().to_path_buf(),
-        ..GenerateSummary::default()
+    let earlier = summary.attempts;
+    let mut finished = Finished {
+        summary: GenerateSummary {
+            task: task.knowledge.task.clone(),
+            image_size: settings.image_size,
+            rate_hz: settings.rate_hz,
+            seed: settings.seed,
+            dataset: dataset.dir().to_path_buf(),
+            ..summary
+        },
+        on_attempt,
+        done: 0,
     };
+    let total = earlier + items.len();
     let camera = settings
         .image_size
         .map(|size| square_camera(&task.index.camera, size));
@@ -392,46 +498,43 @@ pub fn generate<B: TaskBackend>(
         calibration: CameraCalibration::from_scene_camera(
             camera.as_ref().unwrap_or(&task.index.camera),
         ),
-        sim_time_s: 0.0,
-        sim_wall_s: 0.0,
     };
-    let mut planning_times = Vec::new();
     let mut in_flight: std::collections::VecDeque<InFlight<'_>> = Default::default();
-    let mut finished = 0usize;
-    let mut report = |summary: &GenerateSummary, done: usize, stage: &'static str| {
+    let mut report = |finished: &Finished<'_>, stage: &'static str| {
         progress(&Progress {
-            done,
-            total: items.len(),
-            planned: summary.planned,
-            verified: summary.verified,
+            done: earlier + finished.done,
+            total,
+            planned: finished.summary.planned,
+            verified: finished.summary.verified,
             stage,
         })
     };
     for item in items {
         if knowdemo_ffi::interrupted() {
-            summary.interrupted = true;
+            finished.summary.interrupted = true;
             break;
         }
         let request = match item {
             RunItem::Rejected(r) => {
-                fail(
-                    &mut summary,
-                    AttemptOutcome::new(r.candidate, None),
+                finished.fail(
+                    AttemptRecord::new(AttemptOutcome::new(r.candidate, None)),
                     r.key.clone(),
                     Some(r.detail.clone()),
-                );
-                finished += 1;
-                report(&summary, finished, "done");
+                )?;
+                report(&finished, "done");
                 continue;
             }
             RunItem::Plan(request) => request,
         };
-        summary.candidates += 1;
         let labels = labels_for_request(request);
-        let mut outcome = AttemptOutcome::new(request.candidate, Some(labels.mode().id()));
+        let mut record = AttemptRecord::new(AttemptOutcome::new(
+            request.candidate,
+            Some(labels.mode().id()),
+        ));
+        record.candidate = true;
 
         // plan
-        report(&summary, finished, "planning");
+        report(&finished, "planning");
         let attempt = plan_one(
             backend,
             request,
@@ -439,38 +542,35 @@ pub fn generate<B: TaskBackend>(
             &settings.plan,
             settings.seed,
         );
-        outcome.planning_s = attempt.planning_s;
-        planning_times.push(attempt.planning_s);
-        add_time(&mut summary, "planning", attempt.planning_s);
+        record.outcome.planning_s = attempt.planning_s;
+        record.add_time("planning", attempt.planning_s);
         for (stage, s) in &attempt.time_s {
-            add_time(&mut summary, &format!("plan.{stage}"), *s);
+            record.add_time(&format!("plan.{stage}"), *s);
         }
         let plan = match attempt.result {
             Ok(plan) => plan,
             Err(f) => {
-                fail(&mut summary, outcome, format!("plan:{}", f.key), f.detail);
-                finished += 1;
-                report(&summary, finished, "done");
+                finished.fail(record, format!("plan:{}", f.key), f.detail)?;
+                report(&finished, "done");
                 continue;
             }
         };
-        summary.planned += 1;
-        outcome.duration_s = Some(plan.trajectory.duration_s());
-        outcome.path_length_rad = Some(crate::study::metrics::joint_path_length_rad(
+        record.planned = true;
+        record.outcome.duration_s = Some(plan.trajectory.duration_s());
+        record.outcome.path_length_rad = Some(crate::study::metrics::joint_path_length_rad(
             &plan.trajectory,
         ));
-        outcome.max_jerk = Some(crate::study::metrics::max_jerk_rad_s3(&plan.trajectory));
+        record.outcome.max_jerk = Some(crate::study::metrics::max_jerk_rad_s3(&plan.trajectory));
 
         // simulate: make room, then start (or run) this attempt's simulation
         while in_flight.len() >= simulator.capacity() {
             let Some(oldest) = in_flight.pop_front() else {
                 break;
             };
-            report(&summary, finished, "simulating");
+            report(&finished, "simulating");
             let result = simulator.take(oldest.ticket)?;
-            recorder.finish(&mut summary, dataset, oldest, result)?;
-            finished += 1;
-            report(&summary, finished, "done");
+            recorder.finish(&mut finished, dataset, oldest, result)?;
+            report(&finished, "done");
         }
         let mut sim = SimulationRequest::new(
             request.scene.clone(),
@@ -485,41 +585,32 @@ pub fn generate<B: TaskBackend>(
             ticket: request.candidate,
             request,
             labels,
-            outcome,
+            record,
             started: Instant::now(),
         };
-        report(&summary, finished, "simulating");
+        report(&finished, "simulating");
         match simulator.start(flight.ticket, sim)? {
             Some(result) => {
-                recorder.finish(&mut summary, dataset, flight, result)?;
-                finished += 1;
-                report(&summary, finished, "done");
+                recorder.finish(&mut finished, dataset, flight, result)?;
+                report(&finished, "done");
             }
             None => in_flight.push_back(flight),
         }
     }
     // the simulations still running: finished unless interrupted (then they are dropped, not counted)
     while let Some(oldest) = in_flight.pop_front() {
-        if summary.interrupted || knowdemo_ffi::interrupted() {
-            summary.interrupted = true;
+        if finished.summary.interrupted || knowdemo_ffi::interrupted() {
+            finished.summary.interrupted = true;
             break;
         }
         let result = simulator.take(oldest.ticket)?;
-        recorder.finish(&mut summary, dataset, oldest, result)?;
-        finished += 1;
-        report(&summary, finished, "done");
+        recorder.finish(&mut finished, dataset, oldest, result)?;
+        report(&finished, "done");
     }
+    let mut summary = finished.summary;
     if knowdemo_ffi::interrupted() {
         summary.interrupted = true;
     }
-    summary.attempts = finished;
-    summary.outcomes.sort_by_key(|o| o.attempt);
-    let total = run_start.elapsed().as_secs_f64();
-    summary.planning_median_s = quantile(&planning_times, 0.5);
-    summary.verified_fraction_of_plans =
-        (summary.planned > 0).then(|| summary.verified as f64 / summary.planned as f64);
-    summary.verified_per_minute = (total > 0.0).then(|| summary.verified as f64 * 60.0 / total);
-    summary.real_time_factor =
-        (recorder.sim_wall_s > 0.0).then(|| recorder.sim_time_s / recorder.sim_wall_s);
+    summary.finish(run_start.elapsed().as_secs_f64());
     Ok(summary)
 }

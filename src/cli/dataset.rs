@@ -1,5 +1,5 @@
 //! `knowdemo dataset`: list a dataset directory's episodes with their labels, select episodes by execution
-//! mode.
+//! mode, merge the shard directories of one generation run.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -36,6 +36,90 @@ pub enum DatasetCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Merge shard directories of one generation run (`generate --attempts`): the same task, settings
+    /// and seed, disjoint attempt ranges, each finished; writes the merged dataset (the same episodes and
+    /// index as one run over the union of the attempts) with a merged summary, and reports gaps.
+    Merge {
+        /// The shard directories.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// The merged dataset's directory (must be absent or empty).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// Writes the merged summary (the fold of every merged attempt's record) into the merged directory.
+fn merged_summary(
+    dir: &Path,
+    merged: &crate::dataset::merge::Merged,
+    out: &Path,
+) -> Result<crate::generate::GenerateSummary, crate::dataset::merge::MergeError> {
+    use crate::dataset::merge::MergeError;
+    let bad = |reason: String| {
+        MergeError::Dataset(DatasetError::Malformed {
+            path: dir.join(crate::dataset::journal::JOURNAL_FILE),
+            reason,
+        })
+    };
+    let mut summary = crate::generate::GenerateSummary {
+        task: merged.identity.task.clone(),
+        seed: merged.identity.seed,
+        dataset: out.to_path_buf(),
+        ..Default::default()
+    };
+    let mut walls: std::collections::BTreeMap<u64, f64> = Default::default();
+    for line in &merged.lines {
+        let record: crate::generate::AttemptRecord = serde_json::from_value(line.record.clone())
+            .map_err(|e| bad(format!("attempt {}: {e}", line.attempt)))?;
+        summary.add(&record);
+        let w = walls.entry(line.session).or_default();
+        *w = w.max(line.elapsed_s);
+    }
+    let wall: f64 = walls.values().sum();
+    summary.time_s.insert("total".into(), wall);
+    summary.finish(wall);
+    summary.rate_hz = merged
+        .identity
+        .settings
+        .get("--rate")
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_default();
+    summary.image_size = merged
+        .identity
+        .settings
+        .get("--image-size")
+        .and_then(|r| r.parse().ok());
+    let text = serde_json::to_string_pretty(&summary)
+        .map_err(|e| bad(format!("cannot serialise the summary: {e}")))?;
+    let path = dir.join("summary.json");
+    crate::fsutil::write_atomic(&path, text.as_bytes())
+        .map_err(|source| MergeError::Io { path, source })?;
+    Ok(summary)
+}
+
+fn merge(shards: &[PathBuf], out: &Path) -> anyhow::Result<ExitCode> {
+    let mut verified = 0;
+    let merged = crate::dataset::merge::merge_shards(shards, out, |dir, merged| {
+        verified = merged_summary(dir, merged, out)?.verified;
+        Ok(())
+    })
+    .map_err(|e| anyhow::Error::new(InputError(e.to_string())))?;
+    println!(
+        "merged {} shard(s) into {}: attempts {}, {} verified of {} attempts",
+        shards.len(),
+        out.display(),
+        super::run_state::show_ranges(&merged.attempts),
+        verified,
+        merged.lines.len()
+    );
+    if !merged.gaps.is_empty() {
+        eprintln!(
+            "gaps: attempts {} are in no shard",
+            super::run_state::show_ranges(&merged.gaps)
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Bad input (a missing directory, an unreadable episode) is reported as an input error (exit 2).
@@ -155,5 +239,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     match args.command {
         DatasetCommand::Ls { dir } => ls(&dir),
         DatasetCommand::Select { dir, mode, out } => select(&dir, &mode, out.as_deref()),
+        DatasetCommand::Merge { shards, out } => merge(&shards, &out),
     }
 }

@@ -4,6 +4,10 @@
 //! `DIR/episodes/` (listed by `DIR/index.jsonl`). Prints a progress bar while it runs and a final table;
 //! writes `DIR/summary.json`. Ctrl-C stops after the current step: finished episodes stay, the summary
 //! says `"interrupted": true`.
+//!
+//! A run is a deterministic function of (task, settings, seed, attempts): `--attempts START..END` runs a
+//! range of it (`--budget N` is `0..N`), `--resume` continues an interrupted directory from its journal,
+//! `--append` adds other attempts of the same run (see `docs/cluster.md`).
 
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -14,8 +18,11 @@ use anyhow::Context;
 
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
+use crate::dataset::journal::{Journal, JournalLine, RunIdentity, JOURNAL_FILE};
 use crate::dataset::DatasetWriter;
-use crate::generate::{generate, GenerateSettings, GenerateSummary, Progress, TaskContext};
+use crate::generate::{
+    generate, AttemptRecord, GenerateSettings, GenerateSummary, Progress, TaskContext,
+};
 use crate::resolve::CandidateConfig;
 use crate::validate::{ContactModel, SimulationOptions};
 
@@ -26,16 +33,25 @@ use super::InputError;
 pub struct Args {
     /// A task folder holding knowledge.json and scene.json.
     pub task: PathBuf,
-    /// The attempt budget B: candidates sampled (each planned, simulated and checked).
-    #[arg(long, default_value_t = 10)]
-    pub budget: usize,
+    /// The attempt budget B: candidates sampled (each planned, simulated and checked); the attempts
+    /// 0..B of the run. Default 10.
+    #[arg(long, conflicts_with = "attempts")]
+    pub budget: Option<usize>,
+    /// The attempts START..END (END exclusive) of the run seeded --seed, instead of --budget: shards of
+    /// one run, merged with `knowdemo dataset merge`, give the same episodes as one run over them all.
+    #[arg(long, value_name = "START..END", value_parser = parse_attempts)]
+    pub attempts: Option<(u64, u64)>,
+    /// Continue an interrupted run in --out: its finished attempts (verified or failed, from
+    /// DIR/journal.jsonl) are kept and the others run; the result equals an uninterrupted run's.
+    #[arg(long, conflicts_with = "append")]
+    pub resume: bool,
     /// The run seed (layouts, grasps, placements, planner).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// The dataset directory (episodes, index.jsonl, summary.json).
     #[arg(long)]
     pub out: PathBuf,
-    /// Add to the episodes already in DIR instead of refusing a non-empty dataset.
+    /// Add other attempts of the same run (same task, settings and seed) to the dataset in DIR.
     #[arg(long)]
     pub append: bool,
     /// Turn task guidance off (strategy and approach rule drawn uniformly).
@@ -72,8 +88,43 @@ fn input(msg: String) -> anyhow::Error {
     anyhow::Error::new(InputError(msg))
 }
 
+fn parse_attempts(text: &str) -> Result<(u64, u64), String> {
+    crate::dataset::journal::parse_range(text)
+}
+
+/// The attempt range of the invocation: `--attempts`, or `0..--budget`.
+fn attempt_range(args: &Args) -> (u64, u64) {
+    args.attempts
+        .unwrap_or((0, args.budget.unwrap_or(10) as u64))
+}
+
+/// Every setting that decides the episodes' bytes, by its flag (the run's identity besides task and seed).
+fn identity_settings(args: &Args) -> std::collections::BTreeMap<String, String> {
+    let mut s = std::collections::BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        s.insert(k.to_string(), v);
+    };
+    put("--no-guidance", args.no_guidance.to_string());
+    put("--reference-only", args.reference_only.to_string());
+    put(
+        "--image-size",
+        if args.no_images {
+            "none".into()
+        } else {
+            args.image_size.to_string()
+        },
+    );
+    put("--rate", args.rate.to_string());
+    put("--speed", args.speed.speed.to_string());
+    put("--transit-speed", args.speed.transit_speed.to_string());
+    put("--contact-model", format!("{:?}", args.contact_model));
+    put("--time-step", args.time_step.to_string());
+    put("version", env!("CARGO_PKG_VERSION").to_string());
+    s
+}
+
 fn check_args(args: &Args) -> anyhow::Result<()> {
-    if args.budget == 0 {
+    if args.budget == Some(0) {
         return Err(input("--budget must be at least 1".into()));
     }
     args.speed.options().map_err(anyhow::Error::new)?;
@@ -211,26 +262,34 @@ pub(crate) fn print_summary(s: &GenerateSummary) {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     check_args(&args)?;
     let t = Instant::now();
-    if !args.append {
-        if let Ok(existing) = crate::dataset::list_episodes(&args.out) {
-            if !existing.is_empty() {
-                return Err(input(format!(
-                    "{}: already holds {} episode(s); pass --append to add to them, or choose another --out",
-                    args.out.display(),
-                    existing.len()
-                )));
-            }
-        }
-    }
+    let range = attempt_range(&args);
+    let knowledge_file = args.task.join(crate::knowledge::KNOWLEDGE_FILE);
+    let task_name = crate::knowledge::Knowledge::load(&knowledge_file)
+        .map_err(|e| input(e.to_string()))?
+        .task;
+    let identity = RunIdentity {
+        task: task_name,
+        inputs: super::run_state::task_inputs(&args.task)?,
+        seed: args.seed,
+        settings: identity_settings(&args),
+    };
+    let state = super::run_state::prepare(&args.out, &identity, range, args.resume, args.append)?;
+    let finished = state.finished();
     let config = CandidateConfig {
-        budget: args.budget,
+        budget: range.1 as usize,
         seed: args.seed,
         guidance: !args.no_guidance,
         reference_only: args.reference_only,
     };
     let (knowledge, index, run) = super::candidates::load_task_run(&args.task, &config)?;
     let sampling_s = t.elapsed().as_secs_f64();
-    let items = crate::plan::run::run_items(&run);
+    let items: Vec<_> = crate::plan::run::run_items(&run)
+        .into_iter()
+        .filter(|item| {
+            let a = item.candidate() as u64;
+            (range.0..range.1).contains(&a) && !finished.contains(&a)
+        })
+        .collect();
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let mut dataset = DatasetWriter::open(&args.out)
         .with_context(|| format!("opening the dataset {}", args.out.display()))?;
@@ -257,14 +316,54 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         start: t,
         last_done: 0,
     };
-    eprintln!(
-        "generating {} attempts of {} (seed {}) into {}, {} simulation(s) at once",
-        items.len(),
-        run.task,
-        args.seed,
-        args.out.display(),
-        simulator.capacity()
-    );
+    let mut earlier = GenerateSummary::default();
+    for line in &state.previous {
+        let record: AttemptRecord =
+            serde_json::from_value(line.record.clone()).with_context(|| {
+                format!(
+                    "{}: attempt {}: not a record of this version of knowdemo",
+                    args.out.join(JOURNAL_FILE).display(),
+                    line.attempt
+                )
+            })?;
+        earlier.add(&record);
+    }
+    if state.previous.is_empty() {
+        eprintln!(
+            "generating attempts {}..{} of {} (seed {}) into {}, {} simulation(s) at once",
+            range.0,
+            range.1,
+            run.task,
+            args.seed,
+            args.out.display(),
+            simulator.capacity()
+        );
+    } else {
+        eprintln!(
+            "resuming {}: {} attempt(s) finished earlier, {} to run, {} simulation(s) at once",
+            args.out.display(),
+            state.previous.len(),
+            items.len(),
+            simulator.capacity()
+        );
+    }
+    let mut journal = Journal::open(&args.out, state.journal_len)
+        .with_context(|| format!("opening the journal in {}", args.out.display()))?;
+    let session = state.session;
+    let mut on_attempt = |record: &AttemptRecord, entry: Option<&crate::dataset::EpisodeEntry>| {
+        let value =
+            serde_json::to_value(record).map_err(|e| crate::dataset::DatasetError::Malformed {
+                path: args.out.join(JOURNAL_FILE),
+                reason: format!("cannot serialise attempt {}: {e}", record.outcome.attempt),
+            })?;
+        journal.append(&JournalLine {
+            attempt: record.outcome.attempt as u64,
+            session,
+            elapsed_s: t.elapsed().as_secs_f64(),
+            episode: entry.cloned(),
+            record: value,
+        })
+    };
     let mut summary = generate(
         &mut backend,
         TaskContext {
@@ -276,16 +375,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         &mut dataset,
         &mut simulator,
         &settings,
+        earlier,
+        &mut on_attempt,
         |p| bar.show(p),
     )
     .context("generating demonstrations")?;
     if bar.tty {
         eprintln!();
     }
-    summary.time_s.insert("sampling".into(), sampling_s);
-    let total = t.elapsed().as_secs_f64();
+    *summary.time_s.entry("sampling".into()).or_default() += sampling_s;
+    let total = state.earlier_wall_s + t.elapsed().as_secs_f64();
     summary.time_s.insert("total".into(), total);
-    summary.verified_per_minute = (total > 0.0).then(|| summary.verified as f64 * 60.0 / total);
+    summary.finish(total);
     let path = args.out.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).context("serialising the summary")?;
     crate::fsutil::write_atomic(&path, text.as_bytes())

@@ -14,6 +14,7 @@ mod dataset;
 mod doctor;
 mod generate;
 mod plan;
+mod run_state;
 mod scene;
 mod schema;
 mod study;

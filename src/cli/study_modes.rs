@@ -115,6 +115,8 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
             &mut dataset,
             &mut simulator,
             &settings,
+            crate::generate::GenerateSummary::default(),
+            &mut |_, _| Ok(()),
             |p| {
                 let line = format!(
                     "{task} / {config}: {}/{} attempts, {} planned, {} verified",

@@ -164,7 +164,13 @@ pub struct DatasetWriter {
     next_index: u64,
 }
 
-fn episode_number(file: &str) -> Option<u64> {
+/// The episode file (relative to the dataset directory) of a generation run's attempt `attempt`.
+pub fn attempt_file(attempt: u64) -> String {
+    format!("{EPISODES_DIR}/episode_{attempt:06}.mcap")
+}
+
+/// The attempt (or sequence) number of an episode file name `episodes/episode_N.mcap`.
+pub fn episode_number(file: &str) -> Option<u64> {
     file.strip_prefix(&format!("{EPISODES_DIR}/episode_"))?
         .strip_suffix(".mcap")?
         .parse()
@@ -224,6 +230,32 @@ impl DatasetWriter {
         let file = self.next_file();
         let summary = write_episode(&self.dir.join(&file), episode)?;
         self.commit(file, summary)
+    }
+
+    /// Writes the episode of attempt `attempt` as `episodes/episode_<attempt, 6 digits>.mcap` and updates the
+    /// index (a generation run's naming: a shard's episodes never collide with another's).
+    ///
+    /// Errors: [`DatasetError::Malformed`] when that file is already in the dataset; those of
+    /// [`write_episode`] and [`write_index`]; on error no episode file is added.
+    pub fn add_attempt(
+        &mut self,
+        attempt: u64,
+        episode: &Episode,
+    ) -> Result<EpisodeEntry, DatasetError> {
+        let file = attempt_file(attempt);
+        if self.entries.iter().any(|e| e.file == file) {
+            return Err(DatasetError::Malformed {
+                path: self.dir.join(&file),
+                reason: format!("attempt {attempt} is already recorded in this dataset"),
+            });
+        }
+        let summary = write_episode(&self.dir.join(&file), episode)?;
+        let entry = EpisodeEntry::from_summary(file, summary);
+        self.entries.push(entry.clone());
+        self.entries.sort_by(|a, b| a.file.cmp(&b.file));
+        self.next_index = self.next_index.max(attempt + 1);
+        write_index(&self.dir, &self.entries)?;
+        Ok(entry)
     }
 
     /// Starts streaming the next episode; hand the writer back to [`finish_episode`](Self::finish_episode).

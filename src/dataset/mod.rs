@@ -6,6 +6,8 @@
 //!   ([`EpisodeWriter`], [`write_episode`]) and read back ([`read_summary`], [`read_episode`]).
 //! - [`index`]: a dataset directory (`DIR/episodes/*.mcap` + `DIR/index.jsonl`): adding episodes, listing
 //!   them with their labels, selecting by execution mode.
+//! - [`journal`]: a generation run's identity (`DIR/run.json`) and its journal of finished attempts
+//!   (`DIR/journal.jsonl`), which resume and merge read.
 //! - [`schema`]: the channels' JSON schemas and topic names.
 
 use std::path::PathBuf;
@@ -13,7 +15,9 @@ use std::path::PathBuf;
 pub mod base64;
 pub mod episode;
 pub mod index;
+pub mod journal;
 pub mod mcap_file;
+pub mod merge;
 pub mod sample;
 pub mod schema;
 
@@ -21,7 +25,9 @@ pub use episode::{
     actions_from_poses, Action, CameraCalibration, Episode, EpisodeHeader, ExecutionLabels,
     ExecutionMode, Frame, Intrinsics, Issue, RgbImage, SubtaskLabel,
 };
-pub use index::{list_episodes, mode_counts, select_by_mode, DatasetWriter, EpisodeEntry};
+pub use index::{
+    attempt_file, list_episodes, mode_counts, select_by_mode, DatasetWriter, EpisodeEntry,
+};
 pub use mcap_file::{read_episode, read_summary, write_episode, EpisodeSummary, EpisodeWriter};
 
 fn list_issues(issues: &[Issue]) -> String {

@@ -64,6 +64,16 @@ pub enum RunItem {
     Rejected(PrePlanRejection),
 }
 
+impl RunItem {
+    /// The attempt (candidate) number.
+    pub fn candidate(&self) -> usize {
+        match self {
+            RunItem::Plan(r) => r.candidate,
+            RunItem::Rejected(r) => r.candidate,
+        }
+    }
+}
+
 /// The run's items: a plan request per candidate, a counted rejection (`stage:code`) per attempt that
 /// gave none.
 pub fn run_items(run: &crate::resolve::CandidateRun) -> Vec<RunItem> {
