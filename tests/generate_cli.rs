@@ -92,6 +92,21 @@ fn generate_records_verified_episodes_and_a_consistent_summary() {
     assert_eq!(first.labels.subtasks[0].subtask, "place_cup_in_drawer");
     let mode = read_summary(&files[0]).unwrap().mode;
     assert!(s["modes"].get(&mode).is_some(), "{mode} not in {s:#}");
+    // episodes are named after their attempt: the first verified outcome's
+    let first_file = files[0].file_name().unwrap().to_string_lossy().into_owned();
+    let first_verified = s["outcomes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["failure"].is_null())
+        .unwrap();
+    assert_eq!(
+        first_file,
+        format!(
+            "episode_{:06}.mcap",
+            first_verified["attempt"].as_u64().unwrap()
+        )
+    );
 
     // dataset ls / select see the same episodes
     let ls = knowdemo()
@@ -101,7 +116,7 @@ fn generate_records_verified_episodes_and_a_consistent_summary() {
         .unwrap();
     assert!(ls.status.success());
     let ls = String::from_utf8_lossy(&ls.stdout);
-    assert!(ls.contains("episode_000000.mcap"), "{ls}");
+    assert!(ls.contains(&first_file), "{ls}");
     let select = knowdemo()
         .args(["dataset", "select"])
         .arg(out.path())
@@ -109,7 +124,7 @@ fn generate_records_verified_episodes_and_a_consistent_summary() {
         .output()
         .unwrap();
     assert!(select.status.success());
-    assert!(String::from_utf8_lossy(&select.stdout).contains("episode_000000.mcap"));
+    assert!(String::from_utf8_lossy(&select.stdout).contains(&first_file));
 
     // a second run into the same dataset is refused without --append (nothing written)
     let again = knowdemo()
