@@ -2,9 +2,11 @@
 (``knowdemo.pose_track/1``, docs/knowledge-format.md).
 
 Per frame (decoded with PyAV; its time is the frame's pts x time_base), fiducial markers (ArUco or AprilTag,
-the dictionaries the marker file names) are detected with OpenCV's ``ArucoDetector`` (sub-pixel corners),
-and each marker's pose ``camera_from_marker`` comes from its four corners with
-``solvePnP(..., SOLVEPNP_IPPE_SQUARE)`` (both solutions of the planar ambiguity are kept). An object's pose
+the dictionaries the marker file names, cut down to the ids it lists) are detected with OpenCV's
+``ArucoDetector``; their corners are refined by straight lines fitted to the four outer edges
+(:func:`refine_corners`, lens distortion removed), and each marker's pose ``camera_from_marker`` comes from
+its four corners with ``solvePnP(..., SOLVEPNP_IPPE_SQUARE)`` (both solutions of the planar ambiguity are
+kept). An object's pose
 is ``camera_from_marker * (object_from_marker)^-1``: with one marker seen, the IPPE solution with the lower
 reprojection error, or, when both fit within :data:`AMBIGUITY_PX`, the one closer in rotation to the
 object's pose in the previous frame; with several markers seen, the candidate (of every marker's solutions)
@@ -252,7 +254,6 @@ def refine_corners(gray: np.ndarray, corners: np.ndarray, cells: np.ndarray, cam
 class _Pose:
     camera_from_object: np.ndarray
     reprojection_px: float
-    markers: tuple
 
 
 @dataclass
@@ -290,8 +291,6 @@ class _Estimator:
         self.detector.setDictionaries(subsets)
         self.states = {t.track: _TrackState(t, {(m.dictionary, m.id): m for m in markers.markers_of(t.track)}) for t in markers.tracks}
         self.cells = {n: dictionary(n).markerSize + 2 for n in self.dict_names}
-        self.refined = 0  # markers whose corners came from the edge fit
-        self.unrefined = 0  # markers that kept the detector's corners
         h = 0.5
         self.square = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
@@ -304,18 +303,23 @@ class _Estimator:
         for c, i, d in zip(corners, ids.reshape(-1), np.asarray(dict_idx).reshape(-1)):
             specs.append(self.listed[int(d)][int(i)])
             raw.append(c.reshape(4, 2))
-        refined, good = refine_corners(gray, np.array(raw), np.array([self.cells[s.dictionary] for s in specs], dtype=float), self.camera)
-        self.refined += int(good.sum())
-        self.unrefined += int((~good).sum())
-        return list(zip(specs, refined))
+        refined, _ = refine_corners(gray, np.array(raw), np.array([self.cells[s.dictionary] for s in specs], dtype=float), self.camera)
+        # a marker seen twice in one frame (a reflection, a duplicate print) is ambiguous: neither is used
+        twice = {id(s) for s in specs if sum(x is s for x in specs) > 1}
+        return [(s, c) for s, c in zip(specs, refined) if id(s) not in twice]
 
     def _marker_solutions(self, spec, pixels) -> list:
         """camera_from_object candidates of one marker (the IPPE pair), with their RMS errors (px)."""
         import cv2
 
-        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(self.square * spec.size_m, pixels, self.camera.K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        square = self.square * spec.size_m
+        n, rvecs, tvecs, _ = cv2.solvePnPGeneric(square, pixels, self.camera.K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
         marker_from_object = invert(spec.object_from_marker)
-        return [(_rt_matrix(rvecs[k], tvecs[k]) @ marker_from_object, float(np.asarray(errs).reshape(-1)[k])) for k in range(int(n))]
+        out = []
+        for k in range(int(n)):
+            camera_from_marker = _rt_matrix(rvecs[k], tvecs[k])
+            out.append((camera_from_marker @ marker_from_object, _rms_reprojection(square, pixels, camera_from_marker, self.camera.K)))
+        return out
 
     def frame(self, index: int, gray) -> None:
         found: dict = {}
@@ -342,7 +346,7 @@ class _Estimator:
             plausible = [s for s in solutions if s[1] - best[1] < AMBIGUITY_PX]
             R_prev = state.last[1][:3, :3]
             best = min(plausible, key=lambda s: rotation_angle(R_prev, s[0][:3, :3]))
-        return _Pose(best[0], best[1], (spec.id,))
+        return _Pose(best[0], best[1])
 
     def _joint(self, seen: list) -> _Pose | None:
         import cv2
@@ -357,7 +361,7 @@ class _Estimator:
         rvec, tvec = _rvec_tvec(X0)
         rvec, tvec = cv2.solvePnPRefineLM(points, pixels, K, None, rvec, tvec)
         X = _rt_matrix(rvec, tvec)
-        return _Pose(X, _rms_reprojection(points, pixels, X, K), tuple(spec.id for spec, _ in seen))
+        return _Pose(X, _rms_reprojection(points, pixels, X, K))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -391,7 +395,7 @@ def _smoothed(poses: dict, window: int) -> dict:
             X = np.eye(4)
             X[:3, :3] = quaternion_matrix(q / np.linalg.norm(q))
             X[:3, 3] = ts[lo:hi].mean(axis=0)
-            out[f] = _Pose(X, poses[f].reprojection_px, poses[f].markers)
+            out[f] = _Pose(X, poses[f].reprojection_px)
     return out
 
 
@@ -408,7 +412,7 @@ def _gaps(times: list[float], present: set) -> list[dict]:
     return gaps
 
 
-def _tracker_note(state: _TrackState, markers: MarkerSet, opts: Options, video_name: str) -> str:
+def _tracker_note(state: _TrackState, opts: Options, video_name: str) -> str:
     import cv2
 
     dicts = sorted({m.dictionary for m in state.markers.values()})
@@ -416,7 +420,7 @@ def _tracker_note(state: _TrackState, markers: MarkerSet, opts: Options, video_n
     fusion = "one marker" if len(state.markers) == 1 else "several markers fused by a joint PnP over their corners"
     smoothing = "none" if opts.smoothing_window <= 1 else f"centred moving average over {opts.smoothing_window} samples within runs of consecutive frames (reprojection_px is that of the measured pose)"
     return (
-        f"knowdemo track: OpenCV {cv2.__version__} {'/'.join(dicts)} markers {ids} ({fusion}), "
+        f"knowdemo track: OpenCV {cv2.__version__} {'/'.join(dicts)} markers {ids} ({fusion}), edge-fitted corners, "
         f"solvePnP IPPE_SQUARE; poses with RMS reprojection error > {opts.max_reprojection_px:g} px dropped; "
         f"smoothing: {smoothing}; video {video_name}"
     )
@@ -512,7 +516,7 @@ def track_video(video_path, camera, markers, options: dict | None = None) -> dic
         doc.update(
             {
                 "frame": frame_kind,
-                "tracker": _tracker_note(state, mset, opts, Path(video_path).name),
+                "tracker": _tracker_note(state, opts, Path(video_path).name),
                 "extent_m": [float(v) for v in state.spec.extent_m],
                 "samples": samples,
                 "gaps": _gaps(times, set(poses)),
