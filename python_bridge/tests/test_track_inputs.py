@@ -262,3 +262,9 @@ def test_the_previous_pose_resolves_the_planar_ambiguity_of_a_small_marker():
         stale = est._single(state, 11 + track.AMBIGUITY_MEMORY_FRAMES, spec, px).camera_from_object
         assert np.allclose(stale, solutions[0][0])
     assert overruled > 0  # the noise made the wrong solution fit better at least once, and the prior fixed it
+
+
+def test_the_json_calls_name_a_missing_field(tmp_path):
+    expect(TrackInputError, "<request>: $.markers: missing field", track.track, {"video": "v.mp4", "camera": CAMERA})
+    expect(TrackInputError, "<request>: $.board: missing field", calibrate.calibrate_request, {"video": "v.mp4"})
+    assert not any(tmp_path.iterdir())
