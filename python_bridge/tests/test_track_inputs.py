@@ -264,7 +264,6 @@ def test_the_previous_pose_resolves_the_planar_ambiguity_of_a_small_marker():
     assert overruled > 0  # the noise made the wrong solution fit better at least once, and the prior fixed it
 
 
-def test_the_json_calls_name_a_missing_field(tmp_path):
+def test_the_json_calls_name_a_missing_field():
     expect(TrackInputError, "<request>: $.markers: missing field", track.track, {"video": "v.mp4", "camera": CAMERA})
     expect(TrackInputError, "<request>: $.board: missing field", calibrate.calibrate_request, {"video": "v.mp4"})
-    assert not any(tmp_path.iterdir())
