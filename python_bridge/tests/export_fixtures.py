@@ -1,0 +1,192 @@
+"""Synthetic episodes for the dataset writer tests, shared by the main venv and the train venv tests.
+
+Frames look like composited renders: a textured, photo-like background (smooth multi-scale noise, a
+table-like lower half), a moving red cup (disc) and a grey arm (thick segment) with hard edges, and sensor
+noise. Everything is a pure function of the seed, so a loader test can rebuild what the writer was given.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+FPS = 10
+SIZE = 224
+STATE_NAMES = [f"panda_joint{i}" for i in range(1, 8)] + ["gripper_width"]
+ACTION_NAMES = [f"panda_joint{i}_target" for i in range(1, 8)] + ["gripper_command"]
+TASKS = ["put the cup in the drawer", "close the drawer"]
+SUBTASKS = ["reach", "grasp", "transport", "release"]
+LENGTHS = (23, 31, 17)
+
+
+def _smooth_noise(rng: np.random.Generator, size: int) -> np.ndarray:
+    """Multi-scale value noise in [0, 1], [size, size]."""
+    out = np.zeros((size, size))
+    for cells, weight in ((4, 0.5), (8, 0.25), (16, 0.15), (32, 0.1)):
+        grid = rng.random((cells + 1, cells + 1))
+        coords = np.linspace(0, cells, size, endpoint=False)
+        i = coords.astype(int)
+        f = coords - i
+        f = f * f * (3 - 2 * f)
+        top = grid[i][:, i] * (1 - f)[None, :] + grid[i][:, i + 1] * f[None, :]
+        bottom = grid[i + 1][:, i] * (1 - f)[None, :] + grid[i + 1][:, i + 1] * f[None, :]
+        out += weight * (top * (1 - f)[:, None] + bottom * f[:, None])
+    return out
+
+
+def background(seed: int) -> np.ndarray:
+    """A photo-like workspace background, float [size, size, 3] in 0..255."""
+    rng = np.random.default_rng(seed)
+    wall = _smooth_noise(rng, SIZE)
+    wood = _smooth_noise(rng, SIZE)
+    yy = np.arange(SIZE)[:, None].repeat(SIZE, axis=1)
+    img = np.empty((SIZE, SIZE, 3))
+    img[..., 0] = 150 + 60 * wall
+    img[..., 1] = 160 + 50 * wall
+    img[..., 2] = 175 + 50 * wall
+    table = yy > SIZE * 0.55
+    grain = 0.5 + 0.5 * np.sin(np.arange(SIZE)[None, :] / 3.0 + 8 * wood)
+    for c, (base, amp) in enumerate(((110, 50), (80, 35), (55, 25))):
+        img[..., c] = np.where(table, base + amp * (0.6 * wood + 0.4 * grain), img[..., c])
+    return img
+
+
+def frames(seed: int, length: int) -> np.ndarray:
+    """uint8 frames [length, size, size, 3] of one episode."""
+    rng = np.random.default_rng(seed + 1000)
+    bg = background(seed)
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64)
+    out = np.empty((length, SIZE, SIZE, 3), dtype=np.uint8)
+    for t in range(length):
+        img = bg.copy()
+        cx, cy = 60 + 3.0 * t, 150 - 20 * np.sin(t / 6)
+        img[(xx - cx) ** 2 + (yy - cy) ** 2 < 14**2] = (200, 30, 35)
+        # The arm: a thick segment from the top-left corner to near the cup.
+        ax, ay = cx - 10, cy - 25
+        d = np.abs((ay - 0) * xx - (ax - 0) * yy) / np.hypot(ax, ay)
+        along = (xx * ax + yy * ay) / (ax * ax + ay * ay)
+        arm = (d < 9) & (along > 0) & (along < 1)
+        img[arm] = 0.5 * img[arm] + 0.5 * np.array([120.0, 122.0, 128.0]) + 40
+        img += rng.normal(0, 1.5, img.shape)
+        out[t] = np.clip(np.round(img), 0, 255).astype(np.uint8)
+    return out
+
+
+def lerobot_dataset(cameras=("front",)) -> dict:
+    return {
+        "fps": FPS,
+        "robot_type": "panda",
+        "state_names": STATE_NAMES,
+        "action_names": ACTION_NAMES,
+        "cameras": list(cameras),
+        "labels": ["subtask_index", "mode_index", "verified"],
+        "subtasks": SUBTASKS,
+    }
+
+
+def lerobot_episode(e: int, length: int, cameras=("front",)) -> dict:
+    """Episode ``e``: smooth joint trajectories, next-state actions, labels, one frame stream per camera."""
+    t = np.arange(length)[:, None] / FPS
+    joints = 0.3 * np.sin(0.7 * t + np.arange(7)[None, :] + e) + np.linspace(-1, 1, 7)[None, :]
+    gripper = 0.04 * (t[:, 0] < length / (2 * FPS))
+    state = np.concatenate([joints, gripper[:, None]], axis=1).astype(np.float32)
+    action = np.concatenate([state[1:], state[-1:]], axis=0)
+    episode = {
+        "task": TASKS[e % 2],
+        "observation.state": state,
+        "action": action,
+        "subtask_index": (np.arange(length) * len(SUBTASKS) // length).astype(np.int64),
+        "mode_index": np.full(length, e % 3, dtype=np.int64),
+        "verified": np.full(length, e != 1),
+    }
+    for k, camera in enumerate(cameras):
+        episode[f"observation.images.{camera}"] = frames(100 * e + k, length)
+    return episode
+
+
+def lerobot_episodes(lengths=LENGTHS, cameras=("front",)) -> list[dict]:
+    return [lerobot_episode(e, n, cameras) for e, n in enumerate(lengths)]
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """Peak signal-to-noise ratio of two uint8-range images, in dB."""
+    mse = np.mean((np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)) ** 2)
+    return float("inf") if mse == 0 else float(10 * np.log10(255.0**2 / mse))
+
+
+def writer_python() -> str:
+    """The main venv's interpreter, which has the writers' dependencies (av, pyarrow, h5py)."""
+    return os.environ.get("KNOWDEMO_PYTHON", str(ROOT / ".venv" / "bin" / "python"))
+
+
+def write_input_pair(json_path: Path, npz_path: Path, dataset: dict, episodes: list[dict]) -> None:
+    """The documented JSON + npz input of flat (LeRobot) episodes, written as the Rust side writes it."""
+    arrays, entries = {}, []
+    for i, episode in enumerate(episodes):
+        key = f"ep{i}"
+        entries.append({"key": key, "task": episode["task"]})
+        arrays.update({f"{key}/{name}": value for name, value in episode.items() if name != "task"})
+    np.savez(npz_path, **arrays)
+    json_path.write_text(json.dumps({"dataset": dataset, "episodes": entries}))
+
+
+def export_with_cli(tmp: Path, target: str, dataset: dict, episodes: list[dict], out: Path, *extra: str):
+    """Runs ``python -m knowdemo_bridge.export`` in the main venv on a JSON + npz pair of the episodes."""
+    json_path, npz_path = tmp / "input.json", tmp / "input.npz"
+    write_input_pair(json_path, npz_path, dataset, episodes)
+    cmd = [writer_python(), "-m", "knowdemo_bridge.export", target, "--input", str(json_path),
+           "--arrays", str(npz_path), "--out", str(out), *extra]
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "python_bridge"))
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+
+
+def check_loaded(ds, episodes: list[dict], chunk: int, cameras=("front",), subtasks: bool = False) -> None:
+    """Asserts that a real ``LeRobotDataset`` ``ds`` gives back ``episodes`` frame by frame.
+
+    Every frame: state equal to the input (1e-6), labels equal, the task string, an action chunk of
+    ``chunk`` frames (``delta_timestamps``) equal to the input with the tail past the episode's end padded,
+    and every camera's decoded image within PSNR >= 35 dB of the input frame.
+    """
+    lengths = [e["observation.state"].shape[0] for e in episodes]
+    assert len(ds) == sum(lengths)
+    assert ds.num_episodes == len(episodes)
+    assert ds.fps == FPS
+    assert ds.meta.robot_type == "panda"
+    assert ds.meta.shapes["observation.state"] == (8,)
+    assert ds.meta.shapes["action"] == (8,)
+    assert ds.meta.names["observation.state"] == STATE_NAMES
+    assert ds.meta.names["action"] == ACTION_NAMES
+    for camera in cameras:
+        assert ds.meta.shapes[f"observation.images.{camera}"] == (SIZE, SIZE, 3)
+    worst = float("inf")
+    index = 0
+    for e, episode in enumerate(episodes):
+        for t in range(lengths[e]):
+            item = ds[index]
+            assert item["episode_index"].item() == e and item["frame_index"].item() == t
+            assert item["index"].item() == index
+            assert abs(item["timestamp"].item() - t / FPS) < 1e-6
+            assert item["task"] == episode["task"]
+            np.testing.assert_allclose(item["observation.state"].numpy(), episode["observation.state"][t], atol=1e-6)
+            steps = np.minimum(np.arange(t, t + chunk), lengths[e] - 1)
+            assert tuple(item["action"].shape) == (chunk, 8)
+            np.testing.assert_allclose(item["action"].numpy(), episode["action"][steps], atol=1e-6)
+            assert item["action_is_pad"].tolist() == [t + k >= lengths[e] for k in range(chunk)]
+            for label in ("subtask_index", "mode_index", "verified"):
+                assert item[label].item() == episode[label][t]
+            if subtasks:
+                assert item["subtask"] == SUBTASKS[episode["subtask_index"][t]]
+            for camera in cameras:
+                key = f"observation.images.{camera}"
+                image = item[key]
+                assert tuple(image.shape) == (3, SIZE, SIZE)
+                decoded = np.round(image.numpy().transpose(1, 2, 0) * 255)
+                worst = min(worst, psnr(decoded, episode[key][t]))
+            index += 1
+    assert worst >= 35, f"worst decoded frame PSNR {worst:.1f} dB"
