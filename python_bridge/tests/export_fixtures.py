@@ -125,6 +125,43 @@ def writer_python() -> str:
     return os.environ.get("KNOWDEMO_PYTHON", str(ROOT / ".venv" / "bin" / "python"))
 
 
+# The loader tests' cameras and action chunk length (frames).
+LOADER_CAMERAS = ("front", "wrist")
+ACTION_CHUNK = 6
+
+
+def action_chunk() -> dict:
+    """``delta_timestamps`` asking LeRobotDataset for ACTION_CHUNK actions from each frame on."""
+    return {"action": [k / FPS for k in range(ACTION_CHUNK)]}
+
+
+def exported(tmp: Path, episodes: list[dict], version: str) -> Path:
+    """The LeRobot ``version`` export of ``episodes`` (LOADER_CAMERAS) by the main venv's CLI, in tmp/ds."""
+    tmp.mkdir(parents=True, exist_ok=True)
+    run = export_with_cli(tmp, "lerobot", lerobot_dataset(LOADER_CAMERAS), episodes, tmp / "ds", "--format", version)
+    assert run.returncode == 0, run.stderr
+    return tmp / "ds"
+
+
+def recorder_case(tmp: Path, episodes: list[dict], version: str) -> tuple[Path, dict, list[dict]]:
+    """For comparing with lerobot's own recorder: our export of two 12-frame episodes, the features to
+    create lerobot's dataset with (from our info.json), and those episodes."""
+    short = [{k: (v if k == "task" else v[:12]) for k, v in e.items()} for e in episodes[:2]]
+    ours = exported(tmp, short, version)
+    info = json.loads((ours / "meta/info.json").read_text())
+    defaults = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+    features = {k: {key: (tuple(v) if key == "shape" else v) for key, v in ft.items() if key != "info"}
+                for k, ft in info["features"].items() if k not in defaults}
+    return ours, features, short
+
+
+def recorder_frames(episode: dict):
+    """An episode's frames as lerobot's ``add_frame`` takes them (scalars as [1] arrays), without the task."""
+    length = episode["observation.state"].shape[0]
+    for t in range(length):
+        yield {k: (np.array([v[t]]) if v.ndim == 1 else v[t]) for k, v in episode.items() if k != "task"}
+
+
 def write_input_pair(json_path: Path, npz_path: Path, dataset: dict, episodes: list[dict]) -> None:
     """The documented JSON + npz input of flat (LeRobot) episodes, written as the Rust side writes it."""
     arrays, entries = {}, []

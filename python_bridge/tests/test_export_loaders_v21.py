@@ -22,48 +22,27 @@ assert version("lerobot") == "0.3.3", f"needs lerobot 0.3.3 (the train venv's v2
 
 from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION, LeRobotDataset  # noqa: E402
 
-CAMERAS = ("front", "wrist")
-CHUNK = 6
-
-
-@pytest.fixture(scope="module")
-def episodes():
-    return fx.lerobot_episodes(cameras=CAMERAS)
-
-
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory, episodes):
-    tmp = tmp_path_factory.mktemp("v21")
-    run = fx.export_with_cli(tmp, "lerobot", fx.lerobot_dataset(CAMERAS), episodes, tmp / "ds", "--format", "v2.1")
-    assert run.returncode == 0, run.stderr
-    return tmp / "ds"
+CAMERAS = fx.LOADER_CAMERAS
+# The format the ``loader_export`` fixture (conftest.py) writes.
+FORMAT = "v2.1"
 
 
 @pytest.mark.parametrize("backend", ["torchcodec", "pyav"])
-def test_lerobot_reads_every_frame_back(exported, episodes, backend):
+def test_lerobot_reads_every_frame_back(loader_export, loader_episodes, backend):
     assert CODEBASE_VERSION == "v2.1"
-    ds = LeRobotDataset("knowdemo/synthetic", root=exported, video_backend=backend,
-                        delta_timestamps={"action": [k / fx.FPS for k in range(CHUNK)]})
-    fx.check_loaded(ds, episodes, CHUNK, CAMERAS)
-    state = np.concatenate([e["observation.state"] for e in episodes])
+    ds = LeRobotDataset("knowdemo/synthetic", root=loader_export, video_backend=backend,
+                        delta_timestamps=fx.action_chunk())
+    fx.check_loaded(ds, loader_episodes, fx.ACTION_CHUNK, CAMERAS)
+    state = np.concatenate([e["observation.state"] for e in loader_episodes])
     np.testing.assert_allclose(ds.meta.stats["observation.state"]["mean"], state.mean(axis=0), rtol=1e-5)
 
 
-def test_files_match_lerobots_own_recorder(tmp_path, episodes):
-    short = [{k: (v if k == "task" else v[:12]) for k, v in e.items()} for e in episodes[:2]]
-    ours = tmp_path / "ours"
-    run = fx.export_with_cli(tmp_path, "lerobot", fx.lerobot_dataset(CAMERAS), short, ours, "--format", "v2.1")
-    assert run.returncode == 0, run.stderr
-    info = json.loads((ours / "meta/info.json").read_text())
-    features = {k: {**v, "shape": tuple(v["shape"])} for k, v in info["features"].items()
-                if k not in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
-    for ft in features.values():
-        ft.pop("info", None)
+def test_files_match_lerobots_own_recorder(tmp_path, loader_episodes):
+    ours, features, short = fx.recorder_case(tmp_path / "ours", loader_episodes, "v2.1")
     ref = LeRobotDataset.create("knowdemo/ref", fps=fx.FPS, features=features, root=tmp_path / "ref",
                                 robot_type="panda")
     for episode in short:
-        for t in range(12):
-            frame = {k: (np.array([v[t]]) if v.ndim == 1 else v[t]) for k, v in episode.items() if k != "task"}
+        for frame in fx.recorder_frames(episode):
             ref.add_frame(frame, task=episode["task"])
         ref.save_episode()
     mine = json.loads((ours / "meta/info.json").read_text())

@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 import pytest  # noqa: E402
+from PIL import Image  # noqa: E402
 
 import export_fixtures as fx  # noqa: E402
 
@@ -27,44 +28,30 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.datasets.utils import flatten_dict  # noqa: E402
 from lerobot.datasets.v30.convert_dataset_v21_to_v30 import convert_dataset  # noqa: E402
 
-CAMERAS = ("front", "wrist")
-CHUNK = 6
-
-
-@pytest.fixture(scope="module")
-def episodes():
-    return fx.lerobot_episodes(cameras=CAMERAS)
-
-
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory, episodes):
-    tmp = tmp_path_factory.mktemp("v30")
-    run = fx.export_with_cli(tmp, "lerobot", fx.lerobot_dataset(CAMERAS), episodes, tmp / "ds", "--format", "v3.0")
-    assert run.returncode == 0, run.stderr
-    return tmp / "ds"
+CAMERAS = fx.LOADER_CAMERAS
+# The format the ``loader_export`` fixture (conftest.py) writes.
+FORMAT = "v3.0"
 
 
 @pytest.mark.parametrize("backend", ["torchcodec", "pyav"])
-def test_lerobot_reads_every_frame_back(exported, episodes, backend):
-    ds = LeRobotDataset("knowdemo/synthetic", root=exported, video_backend=backend,
-                        delta_timestamps={"action": [k / fx.FPS for k in range(CHUNK)]})
+def test_lerobot_reads_every_frame_back(loader_export, loader_episodes, backend):
+    ds = LeRobotDataset("knowdemo/synthetic", root=loader_export, video_backend=backend,
+                        delta_timestamps=fx.action_chunk())
     assert ds.meta.info["codebase_version"] == "v3.0"
-    fx.check_loaded(ds, episodes, CHUNK, CAMERAS, subtasks=True)
+    fx.check_loaded(ds, loader_episodes, fx.ACTION_CHUNK, CAMERAS, subtasks=True)
 
 
-def test_statistics_match_lerobots_own(exported, episodes, tmp_path):
-    ds = LeRobotDataset("knowdemo/synthetic", root=exported)
-    rows = pq.read_table(exported / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+def test_statistics_match_lerobots_own(loader_export, loader_episodes, tmp_path):
+    ds = LeRobotDataset("knowdemo/synthetic", root=loader_export)
+    rows = pq.read_table(loader_export / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
     ours_per_episode = []
-    for e, episode in enumerate(episodes):
+    for e, episode in enumerate(loader_episodes):
         buffer = {k: v for k, v in episode.items() if k != "task"}
         length = buffer["observation.state"].shape[0]
         for key in fx.lerobot_dataset(CAMERAS)["cameras"]:
             paths = []
             for t, frame in enumerate(episode[f"observation.images.{key}"]):
                 path = tmp_path / f"{e}_{key}_{t:04d}.png"
-                from PIL import Image
-
                 Image.fromarray(frame).save(path)
                 paths.append(str(path))
             buffer[f"observation.images.{key}"] = paths
@@ -102,21 +89,12 @@ def schema(path):
     return [(f.name, str(f.type)) for f in s if f.name != "__index_level_0__"], meta.get("huggingface")
 
 
-def test_files_match_lerobots_own_recorder(tmp_path, episodes):
-    short = [{k: (v if k == "task" else v[:12]) for k, v in e.items()} for e in episodes[:2]]
-    ours = tmp_path / "ours"
-    run = fx.export_with_cli(tmp_path, "lerobot", fx.lerobot_dataset(CAMERAS), short, ours, "--format", "v3.0")
-    assert run.returncode == 0, run.stderr
-    info = json.loads((ours / "meta/info.json").read_text())
-    features = {k: {**v, "shape": tuple(v["shape"])} for k, v in info["features"].items()
-                if k not in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
-    for ft in features.values():
-        ft.pop("info", None)
+def test_files_match_lerobots_own_recorder(tmp_path, loader_episodes):
+    ours, features, short = fx.recorder_case(tmp_path / "ours", loader_episodes, "v3.0")
     ref = LeRobotDataset.create("knowdemo/ref", fps=fx.FPS, features=features, root=tmp_path / "ref",
                                 robot_type="panda", vcodec="h264")
     for episode in short:
-        for t in range(12):
-            frame = {k: (np.array([v[t]]) if v.ndim == 1 else v[t]) for k, v in episode.items() if k != "task"}
+        for frame in fx.recorder_frames(episode):
             ref.add_frame({**frame, "task": episode["task"]})
         ref.save_episode()
     ref.finalize()
@@ -137,13 +115,13 @@ def test_files_match_lerobots_own_recorder(tmp_path, episodes):
     assert flatten_dict(our_stats).keys() == flatten_dict(ref_stats).keys()
 
 
-def test_lerobots_converter_takes_the_v21_export(tmp_path, episodes):
+def test_lerobots_converter_takes_the_v21_export(tmp_path, loader_episodes):
     root = tmp_path / "knowdemo" / "synthetic"
-    run = fx.export_with_cli(tmp_path, "lerobot", fx.lerobot_dataset(CAMERAS), episodes, root, "--format", "v2.1")
+    run = fx.export_with_cli(tmp_path, "lerobot", fx.lerobot_dataset(CAMERAS), loader_episodes, root, "--format", "v2.1")
     assert run.returncode == 0, run.stderr
     convert_dataset("knowdemo/synthetic", root=tmp_path, push_to_hub=False)
     ds = LeRobotDataset("knowdemo/synthetic", root=root, video_backend="torchcodec",
-                        delta_timestamps={"action": [k / fx.FPS for k in range(CHUNK)]})
+                        delta_timestamps=fx.action_chunk())
     assert ds.meta.info["codebase_version"] == "v3.0"
-    fx.check_loaded(ds, episodes, CHUNK, CAMERAS)
+    fx.check_loaded(ds, loader_episodes, fx.ACTION_CHUNK, CAMERAS)
     shutil.rmtree(tmp_path / "knowdemo")

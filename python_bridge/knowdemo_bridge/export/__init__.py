@@ -9,24 +9,29 @@ episode and key, and leaves nothing behind.
 
 Streaming use (one episode in memory at a time)::
 
-    writer = LeRobotV30Writer(out_dir, dataset)      # or LeRobotV21Writer, RobomimicWriter(out_file, ...)
-    for episode in episodes: writer.add_episode(episode)
-    writer.finish()                                   # writer.abort() drops everything
+    writer = lerobot_writer(out_dir, dataset, version="v3.0")   # or "v2.1"; RobomimicWriter(out_file, dataset)
+    for episode in episodes:
+        writer.add_episode(episode)     # -> episode index (LeRobot) or demo name "demo_N" (robomimic)
+    writer.finish()                     # -> the destination Path; writer.abort() drops everything
 
-or at once: ``write_lerobot(out_dir, dataset, episodes, version="v3.0")``, ``write_robomimic(...)``.
+or at once: ``write_lerobot(out_dir, dataset, episodes, version="v3.0")``, ``write_robomimic(out_file,
+dataset, episodes)``. Any error, in ``add_episode`` or ``finish``, aborts the whole export before it is
+raised.
 
 LeRobot input (both versions)
 -----------------------------
 ``dataset`` (JSON-like dict)::
 
-    fps            int > 0, frames per second of every episode (frame i is at i / fps seconds)
+    fps            int > 0, frames per second of every episode (frame i is at i / fps seconds: the caller
+                   resamples to this rate; the writer stores no other timestamps)
     robot_type     str, e.g. "panda"
     state_names    [str] * S, names of observation.state's entries (e.g. 7 joints + "gripper_width")
     action_names   [str] * A, names of action's entries (8 for joint positions + gripper, 7 for eef_delta)
     cameras        [str], optional: camera names; camera C gives the feature observation.images.C
     labels         [str], optional: extra per-frame columns (e.g. subtask_index, mode_index, verified);
                    no "observation." or "action" prefix, no "/", not a default column
-    subtasks       [str], optional: the names subtask_index indexes (v3.0: meta/subtasks.parquet)
+    subtasks       [str], optional: the names subtask_index indexes (v3.0 writes meta/subtasks.parquet,
+                   which lerobot 0.4 turns into item["subtask"]; v2.1 keeps only the indices)
     video          {codec, pix_fmt, crf, gop, preset}, optional: see ``video.VideoSettings``
 
 ``episode`` (dict), T frames (T >= 1)::

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from .errors import DestinationNotEmpty
@@ -87,6 +87,56 @@ class StagedFile:
         """Removes the temporary file."""
         self.path.unlink(missing_ok=True)
 
+
+
+class StagedWriter:
+    """An all-or-nothing writer: episodes go into a staged destination that ``finish`` commits and any
+    error or ``abort`` removes. Subclasses write (``_write_episode``), complete (``_complete``) and close
+    their open files (``_release``)."""
+
+    def __init__(self, stage: StagedDir | StagedFile) -> None:
+        self._stage = stage
+        self._done = False
+
+    def _write_episode(self, episode: Mapping):
+        raise NotImplementedError
+
+    def _complete(self) -> None:
+        raise NotImplementedError
+
+    def _release(self) -> None:
+        """Closes open files before the staged output is removed."""
+
+    def add_episode(self, episode: Mapping):
+        """Checks and writes one episode (layout in the package docstring); any error aborts the export."""
+        if self._done:
+            raise RuntimeError("the export is finished")
+        try:
+            return self._write_episode(episode)
+        except BaseException:
+            self.abort()
+            raise
+
+    def finish(self) -> Path:
+        """Completes the files and moves them to the destination; returns the destination."""
+        if self._done:
+            raise RuntimeError("the export is finished")
+        try:
+            self._complete()
+            self._done = True
+            return self._stage.commit()
+        except BaseException:
+            self.abort()
+            raise
+
+    def abort(self) -> None:
+        """Drops everything written so far; the destination stays as it was."""
+        self._done = True
+        try:
+            self._release()
+        except Exception:  # noqa: BLE001 - the staged output is removed whatever the closing says
+            pass
+        self._stage.abort()
 
 def feed(writer, episodes: Iterable) -> Path:
     """Gives every episode to ``writer`` (``add_episode``) and commits it (``finish``); aborts on any error."""

@@ -65,7 +65,7 @@ class LeRobotV21Writer(LeRobotWriterBase):
     def _video_infos(self) -> dict[str, dict] | None:
         return {key: video_info(path) for key, path in self._first_video.items()}
 
-    def _finish(self, info_features: dict[str, dict]) -> None:
+    def _write_meta(self, info_features: dict[str, dict]) -> None:
         meta = self.root / "meta"
         for task in self.task_list():
             _append_jsonl(meta / "tasks.jsonl", {"task_index": self.tasks[task], "task": task})
@@ -74,18 +74,6 @@ class LeRobotV21Writer(LeRobotWriterBase):
         for index, ep_stats in enumerate(self.episode_stats):
             _append_jsonl(meta / "episodes_stats.jsonl", {"episode_index": index, "stats": stats.to_json(ep_stats)})
         episodes = len(self.episode_lengths)
-        info = self.base_info(info_features)
-        info.update(
-            {
-                "total_videos": episodes * len(self.spec.cameras),
-                "total_chunks": (episodes + CHUNKS_SIZE - 1) // CHUNKS_SIZE,
-                "chunks_size": CHUNKS_SIZE,
-                "fps": self.spec.fps,
-                "splits": {"train": f"0:{episodes}"},
-                "data_path": DATA_PATH,
-                "video_path": VIDEO_PATH if self.spec.cameras else None,
-                "features": info_features,
-            }
-        )
-        write_json(info, meta / "info.json")
-
+        own = {"total_videos": episodes * len(self.spec.cameras),
+               "total_chunks": (episodes + CHUNKS_SIZE - 1) // CHUNKS_SIZE, "chunks_size": CHUNKS_SIZE}
+        write_json(self.info(info_features, own, DATA_PATH, VIDEO_PATH), meta / "info.json")

@@ -138,14 +138,10 @@ class LeRobotV30Writer(LeRobotWriterBase):
         self._close_files()
         return {key: video_info(path) for key, path in self._first_video.items()}
 
-    def abort(self) -> None:
-        try:
-            self._close_files()
-        except Exception:  # noqa: BLE001 - the folder is removed whatever the encoder says
-            pass
-        super().abort()
+    def _release(self) -> None:
+        self._close_files()
 
-    def _finish(self, info_features: dict[str, dict]) -> None:
+    def _write_meta(self, info_features: dict[str, dict]) -> None:
         self._close_files()
         self._write_episodes()
         tasks = self.task_list()
@@ -160,20 +156,9 @@ class LeRobotV30Writer(LeRobotWriterBase):
                 self._path("meta/subtasks.parquet"),
             )
         write_json(stats.to_json(stats.aggregate(self.episode_stats)), self.root / "meta/stats.json")
-        info = self.base_info(info_features)
-        info.update(
-            {
-                "chunks_size": CHUNKS_SIZE,
-                "data_files_size_in_mb": DATA_FILE_SIZE_MB,
-                "video_files_size_in_mb": VIDEO_FILE_SIZE_MB,
-                "fps": self.spec.fps,
-                "splits": {"train": f"0:{len(self.episode_lengths)}"},
-                "data_path": DATA_PATH,
-                "video_path": VIDEO_PATH if self.spec.cameras else None,
-                "features": info_features,
-            }
-        )
-        write_json(info, self.root / "meta/info.json")
+        own = {"chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": DATA_FILE_SIZE_MB,
+               "video_files_size_in_mb": VIDEO_FILE_SIZE_MB}
+        write_json(self.info(info_features, own, DATA_PATH, VIDEO_PATH), self.root / "meta/info.json")
 
     def _path(self, relative: str) -> Path:
         path = self.root / relative

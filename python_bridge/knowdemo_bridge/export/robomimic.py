@@ -29,7 +29,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .atomic import StagedFile, feed
+from .atomic import StagedFile, StagedWriter, feed
 from .errors import InputError
 
 SPLITS = ("train", "valid")
@@ -129,86 +129,68 @@ def _check_episode(episode: Mapping, where: str) -> dict:
     return out
 
 
-class RobomimicWriter:
+class RobomimicWriter(StagedWriter):
     """Writes one robomimic HDF5 file, one ``add_episode`` at a time, then ``finish``."""
 
     def __init__(self, out_file: str | os.PathLike, dataset: Mapping) -> None:
         self.dataset = _check_dataset(dataset)
-        self._stage = StagedFile(out_file)
-        self._file = h5py.File(self._stage.path, "w")
+        super().__init__(StagedFile(out_file))
+        try:
+            self._file = h5py.File(self._stage.path, "w")
+        except BaseException:
+            self._stage.abort()
+            raise
         self._data = self._file.create_group("data")
         self.splits: dict[str, list[str]] = {split: [] for split in SPLITS}
         self.total = 0
         self._obs_shapes: dict[str, tuple] | None = None
-        self._done = False
 
-    def add_episode(self, episode: Mapping) -> str:
-        """Checks and writes one demo (layout in the package docstring); returns its name ``demo_N``."""
-        if self._done:
-            raise RuntimeError("the export is finished")
-        name = f"demo_{sum(len(v) for v in self.splits.values())}"
-        try:
-            ep = _check_episode(episode, f"episodes[{name.removeprefix('demo_')}]")
-            shapes = {key: (value.dtype, value.shape[1:]) for key, value in ep["obs"].items()}
-            if self._obs_shapes is None:
-                self._obs_shapes = shapes
-            elif shapes != self._obs_shapes:
-                raise InputError(f"{name}.obs", f"keys/shapes {shapes} differ from demo_0's {self._obs_shapes}")
-            group = self._data.create_group(name)
-            for key in ("actions", "states", "rewards", "dones"):
-                group.create_dataset(key, data=ep[key])
-            obs_groups = ["obs", "next_obs"] if self.dataset.get("next_obs", False) else ["obs"]
-            for obs_group in obs_groups:
-                for key, value in ep["obs"].items():
-                    data = value if obs_group == "obs" else np.concatenate([value[1:], value[-1:]])
-                    group.create_dataset(f"{obs_group}/{key}", data=data, compression="gzip",
-                                         compression_opts=OBS_GZIP_LEVEL)
-            info = ep.get("datagen_info")
-            if info is not None:
-                for key in (*POSE_KEYS, "gripper_action"):
-                    group.create_dataset(f"datagen_info/{key}", data=info[key])
-                for sub in ("object_poses", "subtask_term_signals"):
-                    for key, value in info[sub].items():
-                        group.create_dataset(f"datagen_info/{sub}/{key}", data=value)
-                for attr in ("env_interface_name", "env_interface_type"):
-                    if attr in self.dataset:
-                        group["datagen_info"].attrs[attr] = self.dataset[attr]
-            length = int(ep["actions"].shape[0])
-            group.attrs["num_samples"] = length
-        except BaseException:
-            self.abort()
-            raise
+    def _write_episode(self, episode: Mapping) -> str:
+        """Writes one demo; returns its name ``demo_N``."""
+        number = sum(len(v) for v in self.splits.values())
+        name = f"demo_{number}"
+        ep = _check_episode(episode, f"episodes[{number}]")
+        shapes = {key: (value.dtype, value.shape[1:]) for key, value in ep["obs"].items()}
+        if self._obs_shapes is None:
+            self._obs_shapes = shapes
+        elif shapes != self._obs_shapes:
+            raise InputError(f"{name}.obs", f"keys/shapes {shapes} differ from demo_0's {self._obs_shapes}")
+        group = self._data.create_group(name)
+        for key in ("actions", "states", "rewards", "dones"):
+            group.create_dataset(key, data=ep[key])
+        obs_groups = ["obs", "next_obs"] if self.dataset.get("next_obs", False) else ["obs"]
+        for obs_group in obs_groups:
+            for key, value in ep["obs"].items():
+                data = value if obs_group == "obs" else np.concatenate([value[1:], value[-1:]])
+                group.create_dataset(f"{obs_group}/{key}", data=data, compression="gzip",
+                                     compression_opts=OBS_GZIP_LEVEL)
+        info = ep.get("datagen_info")
+        if info is not None:
+            for key in (*POSE_KEYS, "gripper_action"):
+                group.create_dataset(f"datagen_info/{key}", data=info[key])
+            for sub in ("object_poses", "subtask_term_signals"):
+                for key, value in info[sub].items():
+                    group.create_dataset(f"datagen_info/{sub}/{key}", data=value)
+            for attr in ("env_interface_name", "env_interface_type"):
+                if attr in self.dataset:
+                    group["datagen_info"].attrs[attr] = self.dataset[attr]
+        length = int(ep["actions"].shape[0])
+        group.attrs["num_samples"] = length
         self.total += length
         self.splits[ep["split"]].append(name)
         return name
 
-    def finish(self) -> Path:
-        """Writes the attributes and masks and moves the file to its destination; returns the destination."""
-        if self._done:
-            raise RuntimeError("the export is finished")
-        try:
-            if self.total == 0:
-                raise InputError("episodes", "no episode was given")
-            self._data.attrs["total"] = self.total
-            self._data.attrs["env_args"] = json.dumps(self.dataset["env_args"], indent=4)
-            for split, names in self.splits.items():
-                self._file.create_dataset(f"mask/{split}", data=np.array(names, dtype="S"))
-            self._file.close()
-            self._done = True
-            return self._stage.commit()
-        except BaseException:
-            self.abort()
-            raise
+    def _complete(self) -> None:
+        if self.total == 0:
+            raise InputError("episodes", "no episode was given")
+        self._data.attrs["total"] = self.total
+        self._data.attrs["env_args"] = json.dumps(self.dataset["env_args"], indent=4)
+        for split, names in self.splits.items():
+            self._file.create_dataset(f"mask/{split}", data=np.array(names, dtype="S"))
+        self._file.close()
 
-    def abort(self) -> None:
-        """Drops the file; the destination stays as it was."""
-        self._done = True
-        try:
-            self._file.close()
-        except Exception:  # noqa: BLE001 - the file is removed whatever h5py says
-            pass
-        self._stage.abort()
-
+    def _release(self) -> None:
+        self._file.close()
 
 
 def write_robomimic(out_file: str | os.PathLike, dataset: Mapping, episodes: Iterable[Mapping]) -> Path:
