@@ -126,14 +126,24 @@ fn generate_records_verified_episodes_and_a_consistent_summary() {
     assert!(select.status.success());
     assert!(String::from_utf8_lossy(&select.stdout).contains(&first_file));
 
-    // a second run into the same dataset is refused without --append (nothing written)
+    // a second run of the same run into the dataset is refused without --resume/--append, one of
+    // another run (another seed) with the differing setting named (nothing written either way)
     let again = knowdemo()
-        .args(["generate", TASK, "--budget", "1", "--out"])
+        .args(["generate", TASK, "--budget", "1", "--seed", "3", "--out"])
         .arg(out.path())
         .output()
         .unwrap();
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("--append"));
+    let other = knowdemo()
+        .args(["generate", TASK, "--budget", "1", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert_eq!(other.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&other.stderr).contains("another --seed (3; this invocation: 0)")
+    );
     assert_eq!(episode_files(out.path()).len() as u64, verified);
 }
 
