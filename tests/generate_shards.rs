@@ -161,12 +161,8 @@ fn a_run_killed_at_random_moments_and_resumed_equals_the_uninterrupted_run() {
         .args(["--binary", env!("CARGO_BIN_EXE_knowdemo")])
         .output()
         .unwrap();
+    let run = ok(run);
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(
-        run.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     assert!(stdout.contains("kills survived: 2/2"), "{stdout}");
     assert!(stdout.contains("final dataset identical"), "{stdout}");
 }
