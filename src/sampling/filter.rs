@@ -6,10 +6,10 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3};
 
-use super::antipodal::Grasp;
 use super::bvh::TriangleBvh;
 use super::collide::Obb;
 use super::cone::ApproachCone;
+use super::grasp::Grasp;
 use super::gripper::GripperModel;
 use super::{RejectReason, SamplingStats};
 use crate::geometry::{Aabb, TriMesh};

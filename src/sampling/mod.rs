@@ -24,6 +24,7 @@
 //! - [`placement`]: [`PlacementSampler`] samples `world_from_object` poses whose footprint lies inside a
 //!   destination rectangle (with a margin), resting on its support surface, upright with a free or bounded
 //!   yaw, clear of obstacle boxes.
+//! - [`grasp`]: the [`Grasp`] value both produce and test.
 //! - [`collide`]: [`Obb`] with exact box-box and box-triangle tests; [`bvh`]: the triangle hierarchy;
 //!   [`shapes`]: procedural box and cup meshes for tests and benchmarks.
 //!
@@ -34,18 +35,20 @@ pub mod bvh;
 pub mod collide;
 pub mod cone;
 pub mod filter;
+pub mod grasp;
 pub mod gripper;
 pub mod placement;
 pub mod shapes;
 
 use std::collections::BTreeMap;
 
-pub use antipodal::{AntipodalParams, AntipodalSampler, Grasp, SamplerError};
+pub use antipodal::{AntipodalParams, AntipodalSampler, SamplerError};
 pub use collide::Obb;
 pub use cone::{ApproachCone, ApproachRule, ConeError};
 pub use filter::{
     filter_grasps, ContactConstraint, ContactRegion, GraspFilter, MeshObstacle, Obstacle,
 };
+pub use grasp::Grasp;
 pub use gripper::GripperModel;
 pub use placement::{
     Footprint, OrientationRule, Placement, PlacementError, PlacementRegion, PlacementSampler,
