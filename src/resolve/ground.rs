@@ -173,24 +173,40 @@ fn property_text(v: &PropertyValue) -> String {
     }
 }
 
+/// Why an entity fails a property of its designator.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+enum PropertyMismatch {
+    #[error("articulated={want} but it has {movable} movable joints")]
+    Articulated { want: bool, movable: usize },
+    #[error("handleless={want} but handle part present={has}")]
+    Handleless { want: bool, has: bool },
+    #[error("drawers={want} but it has {count} prismatic joints")]
+    Drawers { want: f64, count: usize },
+}
+
 /// Whether the entity satisfies a property the index can check: `Some(Ok)` holds, `Some(Err(why))` fails,
 /// `None` cannot be checked from the index.
-fn check_property(e: &Entity, name: &str, value: &PropertyValue) -> Option<Result<(), String>> {
+fn check_property(
+    e: &Entity,
+    name: &str,
+    value: &PropertyValue,
+) -> Option<Result<(), PropertyMismatch>> {
     let movable = e.asset.movable_joints().count();
     match (name, value) {
         ("articulated", PropertyValue::Flag(want)) => Some(if (movable > 0) == *want {
             Ok(())
         } else {
-            Err(format!(
-                "articulated={want} but it has {movable} movable joints"
-            ))
+            Err(PropertyMismatch::Articulated {
+                want: *want,
+                movable,
+            })
         }),
         ("handleless", PropertyValue::Flag(want)) => {
             let has = e.asset.parts.contains_key("handle");
             Some(if has != *want {
                 Ok(())
             } else {
-                Err(format!("handleless={want} but handle part present={has}"))
+                Err(PropertyMismatch::Handleless { want: *want, has })
             })
         }
         ("drawers", PropertyValue::Number(n)) => {
@@ -202,7 +218,7 @@ fn check_property(e: &Entity, name: &str, value: &PropertyValue) -> Option<Resul
             Some(if (count as f64 - n).abs() < 0.5 {
                 Ok(())
             } else {
-                Err(format!("drawers={n} but it has {count} prismatic joints"))
+                Err(PropertyMismatch::Drawers { want: *n, count })
             })
         }
         _ => None,
@@ -274,7 +290,7 @@ pub fn match_object(
         }
         for (k, v) in &d.properties {
             if let Some(Err(why)) = check_property(e, k, v) {
-                rejected.insert(e.id.clone(), why);
+                rejected.insert(e.id.clone(), why.to_string());
                 continue 'entities;
             }
         }

@@ -33,7 +33,7 @@ use crate::knowledge::{
     SpatialRelation,
 };
 use crate::sampling::{ApproachRule, GripperModel};
-use crate::scene::{RegionKind, SceneIndex, Shape};
+use crate::scene::{QueryError, RegionKind, SceneIndex, Shape};
 
 use super::ground::{Binding, Grounding};
 use super::world::{top_down_reach_m, WorldGeometry};
@@ -448,7 +448,7 @@ pub fn placement_conditions(
                         subtask: s.id.clone(),
                         role: dest.reference.clone(),
                         binding: rg.binding.label(),
-                        reason,
+                        reason: reason.to_string(),
                     });
                     continue;
                 }
@@ -521,6 +521,26 @@ fn support_height(index: &SceneIndex, entity: &str, part: &str) -> Option<f64> {
         .map(|p| p.translation.z)
 }
 
+/// Why a destination has no support part.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+enum SupportError {
+    #[error(transparent)]
+    Query(#[from] QueryError),
+    #[error("{entity} has no support region")]
+    NoSupportRegion { entity: String },
+    #[error("{entity} has several support regions ({}); name one", .supports.join(", "))]
+    SeveralSupportRegions {
+        entity: String,
+        supports: Vec<String>,
+    },
+    #[error("{entity}/{part} has no region")]
+    NoRegion { entity: String, part: String },
+    #[error("no support region under the containment volume {entity}/{part}")]
+    NothingUnderVolume { entity: String, part: String },
+    #[error("{entity}/{part} is a contact patch, not a destination")]
+    ContactPatch { entity: String, part: String },
+}
+
 /// The support part of a destination: the part itself if it is a support region; for a containment
 /// volume, the support region on the same link below it (the drawer bottom under the interior); for a
 /// whole entity, its only support region. Returns `(support, volume, height limit)`.
@@ -528,8 +548,8 @@ fn support_of(
     index: &SceneIndex,
     entity: &str,
     part: Option<&str>,
-) -> Result<(String, Option<String>, Option<f64>), String> {
-    let parts = index.parts(entity).map_err(|e| e.to_string())?;
+) -> Result<(String, Option<String>, Option<f64>), SupportError> {
+    let parts = index.parts(entity)?;
     let region_parts: BTreeMap<&str, _> = parts
         .iter()
         .filter_map(|p| p.region().map(|r| (p.part.name.as_str(), (p, r))))
@@ -543,16 +563,21 @@ fn support_of(
                 .collect();
             match supports.as_slice() {
                 [one] => Ok(((*one).to_string(), None, None)),
-                [] => Err(format!("{entity} has no support region")),
-                many => Err(format!(
-                    "{entity} has several support regions ({}); name one",
-                    many.join(", ")
-                )),
+                [] => Err(SupportError::NoSupportRegion {
+                    entity: entity.to_string(),
+                }),
+                many => Err(SupportError::SeveralSupportRegions {
+                    entity: entity.to_string(),
+                    supports: many.iter().map(|n| (*n).to_string()).collect(),
+                }),
             }
         }
         Some(p) => {
             let Some((pref, region)) = region_parts.get(p) else {
-                return Err(format!("{entity}/{p} has no region"));
+                return Err(SupportError::NoRegion {
+                    entity: entity.to_string(),
+                    part: p.to_string(),
+                });
             };
             match region.kind {
                 RegionKind::SupportRegion => Ok((p.to_string(), None, None)),
@@ -575,14 +600,16 @@ fn support_of(
                     });
                     match below {
                         Some((n, _)) => Ok(((*n).to_string(), Some(p.to_string()), height)),
-                        None => Err(format!(
-                            "no support region under the containment volume {entity}/{p}"
-                        )),
+                        None => Err(SupportError::NothingUnderVolume {
+                            entity: entity.to_string(),
+                            part: p.to_string(),
+                        }),
                     }
                 }
-                RegionKind::ContactPatch => Err(format!(
-                    "{entity}/{p} is a contact patch, not a destination"
-                )),
+                RegionKind::ContactPatch => Err(SupportError::ContactPatch {
+                    entity: entity.to_string(),
+                    part: p.to_string(),
+                }),
             }
         }
     }
