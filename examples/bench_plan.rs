@@ -8,12 +8,13 @@
 use std::path::Path;
 use std::time::Instant;
 
+use knowdemo::attempt::{generate_candidates, run_items, CandidateConfig};
 use knowdemo::backend::planning::DrakeTaskBackend;
 use knowdemo::knowledge::{Knowledge, KNOWLEDGE_FILE};
 use knowdemo::plan::limits::JointLimits;
-use knowdemo::plan::run::{plan_run, run_items, RunSettings};
+use knowdemo::plan::run::{plan_run, RunSettings};
 use knowdemo::plan::task::TaskPlanOptions;
-use knowdemo::resolve::{generate_candidates, CandidateConfig};
+
 use knowdemo::scene::SceneIndex;
 
 const TASKS: [&str; 5] = [

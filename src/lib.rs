@@ -4,6 +4,7 @@
 //! diverse, verified Franka Panda demonstrations for a target workspace. Each stage takes plain data and
 //! returns plain data; only [`backend`] talks to the embedded Python bridge (`knowdemo-ffi`).
 
+pub mod attempt;
 pub mod backend;
 pub mod cli;
 pub mod dataset;

@@ -7,15 +7,15 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use knowdemo::attempt::report::resolution_text;
+use knowdemo::attempt::{generate_candidates, CandidateConfig, CandidateRun};
 use knowdemo::knowledge::{InteractionMode, Knowledge};
 use knowdemo::operators::{
     final_goals, initial_state, operators_for, screen_order, waypoints::WaypointSource,
 };
 use knowdemo::plan::request::{approach_axis, ArticulationMode, PlanRequest, Step};
-use knowdemo::resolve::report::resolution_text;
 use knowdemo::resolve::{
-    generate_candidates, ground, placement_conditions, select, Alternative, CandidateConfig,
-    CandidateRun, ResolveError, SelectOptions,
+    ground, placement_conditions, select, Alternative, ResolveError, SelectOptions,
 };
 use knowdemo::scene::SceneIndex;
 
@@ -383,7 +383,9 @@ fn orders_are_screened_by_symbolic_propagation() {
     let bad: Vec<String> = ["insert_banana", "open_drawer", "close_drawer"]
         .map(String::from)
         .to_vec();
-    let err = screen_order(&initial, &bad, &ops, &goals).unwrap_err();
+    let err = screen_order(&initial, &bad, &ops, &goals)
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains("insert_banana") && err.contains("joint_open"),
         "{err}"

@@ -3,9 +3,9 @@
 
 use std::path::PathBuf;
 
+use knowdemo::attempt::{generate_candidates, CandidateConfig, CandidateRun};
 use knowdemo::knowledge::Knowledge;
 use knowdemo::plan::request::PlanRequest;
-use knowdemo::resolve::{generate_candidates, CandidateConfig, CandidateRun};
 use knowdemo::scene::SceneIndex;
 use knowdemo::validate::{goals_for_request, labels_for_request, Goal};
 

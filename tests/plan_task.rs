@@ -67,7 +67,7 @@ fn cup_in_drawer_top_down_plan_is_complete_and_within_limits() {
 /// Plans the first candidates (run seed 1) of a bundled task until one plans completely; returns that
 /// plan, or every failure when none did.
 fn first_complete_plan(task: &str, budget: usize) -> knowdemo::plan::task::TaskPlan {
-    use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
+    use knowdemo::attempt::{generate_candidates, CandidateConfig, Outcome};
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("models/tasks")
         .join(task);
@@ -158,9 +158,9 @@ fn two_fruit_placement_plans_both_transports_within_limits() {
 /// the transfer's edges and at every sample of the timed transfer.
 #[test]
 fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
+    use knowdemo::attempt::{generate_candidates, CandidateConfig, Outcome};
     use knowdemo::plan::freespace::interpolate;
     use knowdemo::plan::task::{TaskBackend, HAND_TO_TCP_M};
-    use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
     use nalgebra::{Isometry3, Vector3};
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_to_cabinet");
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
@@ -290,8 +290,8 @@ fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
 /// independent checker.
 #[test]
 fn cup_in_drawer_narrow_release_and_toppra_fallback_plan() {
+    use knowdemo::attempt::{generate_candidates, CandidateConfig, Outcome};
     use knowdemo::plan::trajectory::GripperCommand;
-    use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_in_drawer");
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
     let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();

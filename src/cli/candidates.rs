@@ -8,10 +8,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
+use crate::attempt::report::{attempts_text, resolution_text};
+use crate::attempt::{generate_candidates, CandidateConfig};
 use crate::cli::InputError;
 use crate::knowledge::{Knowledge, KNOWLEDGE_FILE};
-use crate::resolve::report::{attempts_text, resolution_text};
-use crate::resolve::{generate_candidates, CandidateConfig};
 use crate::scene::SceneIndex;
 
 /// Arguments of `knowdemo candidates`.
@@ -40,7 +40,7 @@ pub struct Args {
 pub(crate) fn load_run(
     task: &std::path::Path,
     config: &CandidateConfig,
-) -> anyhow::Result<crate::resolve::CandidateRun> {
+) -> anyhow::Result<crate::attempt::CandidateRun> {
     load_task_run(task, config).map(|(_, _, run)| run)
 }
 
@@ -49,7 +49,7 @@ pub(crate) fn load_run(
 pub(crate) fn load_task_run(
     task: &std::path::Path,
     config: &CandidateConfig,
-) -> anyhow::Result<(Knowledge, SceneIndex, crate::resolve::CandidateRun)> {
+) -> anyhow::Result<(Knowledge, SceneIndex, crate::attempt::CandidateRun)> {
     let kfile = task.join(KNOWLEDGE_FILE);
     let knowledge =
         Knowledge::load(&kfile).map_err(|e| anyhow::Error::new(InputError(e.to_string())))?;

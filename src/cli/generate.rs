@@ -12,11 +12,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use crate::attempt::CandidateConfig;
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
 use crate::dataset::DatasetWriter;
 use crate::generate::{generate, GenerateSettings, GenerateSummary, Progress, TaskContext};
-use crate::resolve::CandidateConfig;
 use crate::validate::{ContactModel, SimulationOptions};
 
 use super::InputError;
@@ -230,7 +230,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let (knowledge, index, run) = super::candidates::load_task_run(&args.task, &config)?;
     let sampling_s = t.elapsed().as_secs_f64();
-    let items = crate::plan::run::run_items(&run);
+    let items = crate::attempt::run_items(&run);
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let mut dataset = DatasetWriter::open(&args.out)
         .with_context(|| format!("opening the dataset {}", args.out.display()))?;

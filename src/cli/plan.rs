@@ -9,10 +9,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use crate::attempt::{run_items, CandidateConfig};
 use crate::backend::planning::DrakeTaskBackend;
 use crate::plan::limits::JointLimits;
-use crate::plan::run::{plan_run, run_items, PlanSummary};
-use crate::resolve::CandidateConfig;
+use crate::plan::run::{plan_run, PlanSummary};
 
 /// Arguments of `knowdemo plan`.
 #[derive(Debug, clap::Args)]

@@ -13,10 +13,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use crate::attempt::CandidateConfig;
 use crate::backend::planning::DrakeTaskBackend;
 use crate::plan::limits::JointLimits;
 use crate::plan::run::RunSettings;
-use crate::resolve::CandidateConfig;
 use crate::study::grasp::{self, GraspConfig, GraspStudy};
 
 /// Arguments of `knowdemo study`.
@@ -113,7 +113,7 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
     };
     for (task, pair) in &runs {
         for (config, run) in pair {
-            let items = crate::plan::run::run_items(run);
+            let items = crate::attempt::run_items(run);
             let (row, metrics) = grasp::plan_config(
                 &mut backend,
                 task,

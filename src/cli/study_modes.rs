@@ -13,11 +13,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use crate::attempt::CandidateConfig;
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
 use crate::dataset::DatasetWriter;
 use crate::generate::{generate, GenerateSettings, TaskContext};
-use crate::resolve::CandidateConfig;
 use crate::study::modes::{
     contact_spread, modes_csv, modes_markdown, run_dir, ContactSpread, ModesRow, CONFIGS,
     MODE_TASKS,
@@ -96,7 +96,7 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
         if dir.exists() {
             std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
         }
-        let items = crate::plan::run::run_items(run);
+        let items = crate::attempt::run_items(run);
         let mut dataset = DatasetWriter::open(&dir)
             .with_context(|| format!("opening the dataset {}", dir.display()))?;
         let settings = GenerateSettings {

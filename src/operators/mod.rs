@@ -94,8 +94,28 @@ pub enum OperatorError {
     },
 }
 
-/// Closed tolerance of a prismatic joint (m) and a revolute joint (rad): below it the joint is closed.
+/// Why a subtask order fails symbolic propagation ([`screen_order`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ScreenError {
+    #[error("{subtask}: no operators")]
+    NoOperators { subtask: String },
+    #[error("{subtask}: {} needs an empty gripper", .operator.name())]
+    HandNotEmpty {
+        subtask: String,
+        operator: OperatorKind,
+    },
+    #[error("{subtask}: precondition {precondition} fails")]
+    Precondition {
+        subtask: String,
+        precondition: Literal,
+    },
+    #[error("final goal {goal} does not hold after the order")]
+    FinalGoal { goal: Literal },
+}
+
+/// Below this distance from its lower limit a prismatic joint is closed (m).
 pub const PRISMATIC_CLOSED_M: f64 = 0.005;
+/// Below this angle from its lower limit a revolute joint is closed (rad).
 pub const REVOLUTE_CLOSED_RAD: f64 = 0.02;
 
 /// The joint moved by an articulation subtask (`entity`, joint name) from its acted-on role.
@@ -455,30 +475,38 @@ pub fn final_goals(knowledge: &Knowledge, grounding: &Grounding) -> Vec<Literal>
 
 /// Propagates a subtask order through its operators from `initial`: every precondition must hold when its
 /// operator starts, effects are applied in turn, and at the end every final goal must hold. Returns the
-/// final state, or the first failure as a reason (`close_drawer: precondition joint_open(...) fails`).
+/// final state, or the first failure (`close_drawer: precondition joint_open(...) fails`).
 pub fn screen_order(
     initial: &State,
     order: &[String],
     operators: &BTreeMap<String, Vec<Operator>>,
     final_goals: &[Literal],
-) -> Result<State, String> {
+) -> Result<State, ScreenError> {
     let mut state = initial.clone();
     for id in order {
         let Some(ops) = operators.get(id) else {
-            return Err(format!("{id}: no operators"));
+            return Err(ScreenError::NoOperators {
+                subtask: id.clone(),
+            });
         };
         for op in ops {
             if op.requires_empty_hand && state.holding_any() {
-                return Err(format!("{id}: {} needs an empty gripper", op.kind.name()));
+                return Err(ScreenError::HandNotEmpty {
+                    subtask: id.clone(),
+                    operator: op.kind,
+                });
             }
             if let Some(p) = op.preconditions.iter().find(|p| !p.holds_in(&state)) {
-                return Err(format!("{id}: precondition {p} fails"));
+                return Err(ScreenError::Precondition {
+                    subtask: id.clone(),
+                    precondition: p.clone(),
+                });
             }
             state.apply(&op.effects);
         }
     }
     if let Some(g) = final_goals.iter().find(|g| !g.holds_in(&state)) {
-        return Err(format!("final goal {g} does not hold after the order"));
+        return Err(ScreenError::FinalGoal { goal: g.clone() });
     }
     Ok(state)
 }

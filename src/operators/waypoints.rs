@@ -15,7 +15,7 @@
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::motion::{interpolate, MotionClip};
+use crate::motion::{interpolate, MotionClip, MotionError};
 use crate::scene::{Layout, QueryError, SceneIndex};
 
 /// Where a transport's object waypoints came from.
@@ -28,7 +28,17 @@ pub enum WaypointSource {
     Straight { reason: String },
 }
 
-/// Object waypoints at most this many (interior samples of the clip are thinned to fit).
+/// Why a motion reference could not be turned into transport waypoints.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WaypointError {
+    /// The clip could not be retargeted to the target reference's extent.
+    #[error(transparent)]
+    Retarget(#[from] MotionError),
+    #[error("the clip has no samples")]
+    NoSamples,
+}
+
+/// Most object waypoints of a transport (count; interior samples of the clip are thinned to fit).
 pub const MAX_OBJECT_WAYPOINTS: usize = 8;
 
 /// The object waypoints of a transport, from after the lift to the pre-place pose (the last, `lift_m`
@@ -42,7 +52,7 @@ pub fn transport_waypoints(
     start: &Isometry3<f64>,
     goal: &Isometry3<f64>,
     lift_m: f64,
-) -> Result<Vec<Isometry3<f64>>, String> {
+) -> Result<Vec<Isometry3<f64>>, WaypointError> {
     let pre_place = Translation3::new(0.0, 0.0, lift_m) * goal;
     let floor = start.translation.z.min(goal.translation.z) + lift_m;
     let Some((clip, world_from_reference, target_extent)) = clip else {
@@ -53,15 +63,14 @@ pub fn transport_waypoints(
     };
     let series = clip
         .reference_from_object
-        .retargeted(&clip.reference_extent_m, target_extent)
-        .map_err(|e| e.to_string())?;
+        .retargeted(&clip.reference_extent_m, target_extent)?;
     let world: Vec<Isometry3<f64>> = series
         .samples()
         .iter()
         .map(|s| world_from_reference * s.pose)
         .collect();
     let (Some(first), Some(last)) = (world.first(), world.last()) else {
-        return Err("the clip has no samples".into());
+        return Err(WaypointError::NoSamples);
     };
     // Translation offsets and rotation corrections, blended along the clip (rotations are corrected about
     // the object's own origin, so a yaw difference does not swing the path about the world origin).

@@ -64,23 +64,6 @@ pub enum RunItem {
     Rejected(PrePlanRejection),
 }
 
-/// The run's items: a plan request per candidate, a counted rejection (`stage:code`) per attempt that
-/// gave none.
-pub fn run_items(run: &crate::resolve::CandidateRun) -> Vec<RunItem> {
-    use crate::resolve::Outcome;
-    run.attempts
-        .iter()
-        .map(|a| match &a.outcome {
-            Outcome::Candidate(c) => RunItem::Plan(Box::new(c.request.clone())),
-            Outcome::Rejected(r) => RunItem::Rejected(PrePlanRejection {
-                candidate: a.index,
-                key: format!("{}:{}", r.stage.name(), r.code),
-                detail: r.detail.clone(),
-            }),
-        })
-        .collect()
-}
-
 /// A complete plan and what it was planned for.
 #[derive(Debug, Clone)]
 pub struct PlannedCandidate {

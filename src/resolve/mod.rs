@@ -1,26 +1,18 @@
-//! Grounding and execution selection (paper, "Knowledge-Guided Execution Generation", Algorithm 1 lines
-//! 1-7), without planning.
+//! Grounding and execution selection (paper, "Knowledge-Guided Execution Generation", Algorithm 1 line
+//! 1), before any sampling.
 //!
 //! - [`ground`]: designators matched against the [`SceneIndex`]; every role reference bound to
 //!   `beta(r) = (entity, region)` and verified; the documented ambiguity rule.
 //! - [`select`]: alternatives `xi = (p, m, h)` with approach rules (task guidance, its ablation, the
 //!   reference-only baseline); location designators as placement sampling conditions.
 //! - [`world`]: the grounded geometry of a scene state (overhangs, openings, obstacles).
-//! - [`candidates`]: the round-robin loop over (alternative combination x admissible order) within the
-//!   attempt budget, sampling x0, grasps and placements per attempt and building the operators' steps
-//!   into [`crate::plan::request::PlanRequest`]s ([`generate_candidates`]).
-//! - [`report`]: the text form of a run (the `knowdemo candidates` output and the golden files).
+//!
+//! The attempts that sample x0, grasps and placements on a resolution form the next stage (`attempt`).
 
-pub mod candidates;
 pub mod ground;
-pub mod report;
 pub mod select;
 pub mod world;
 
-pub use candidates::{
-    generate_candidates, generate_candidates_with_clips, Attempt, CandidateConfig, CandidateRun,
-    Combination, Outcome, Rejection, Stage,
-};
 pub use ground::{describe_designator, ground, Binding, Grounding, ObjectGrounding, RoleGrounding};
 pub use select::{
     placement_conditions, select, Alternative, ApproachChoice, ChoicePoint, PlacementCondition,

@@ -137,6 +137,11 @@ impl ApproachRule {
         }
     }
 
+    /// Whether both rules are of the same kind (the same name), whatever their directions and angles.
+    pub fn same_kind(&self, other: &ApproachRule) -> bool {
+        std::mem::discriminant(self) == std::mem::discriminant(other)
+    }
+
     /// The cone this rule gives for a target at `world_from_target`.
     pub fn resolve(&self, world_from_target: &Isometry3<f64>) -> Result<ApproachCone, ConeError> {
         match *self {

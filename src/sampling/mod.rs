@@ -86,8 +86,8 @@ pub enum RejectReason {
 }
 
 impl RejectReason {
-    /// The snake_case name used in reports.
-    pub fn name(self) -> &'static str {
+    /// The snake_case key counted in reports (`no_opposing_contact`, ...).
+    pub fn key(self) -> &'static str {
         match self {
             RejectReason::NoOpposingContact => "no_opposing_contact",
             RejectReason::Aperture => "aperture",
@@ -143,7 +143,7 @@ impl std::fmt::Display for SamplingStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "samples {} accepted {}", self.samples, self.accepted)?;
         for (reason, n) in &self.rejected {
-            write!(f, " {} {}", reason.name(), n)?;
+            write!(f, " {} {}", reason.key(), n)?;
         }
         Ok(())
     }

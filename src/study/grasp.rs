@@ -14,9 +14,9 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::metrics::{plan_metrics, PlanMetrics};
+use crate::attempt::{CandidateRun, Outcome};
 use crate::plan::run::{plan_run, RunItem, RunSettings};
 use crate::plan::task::TaskBackend;
-use crate::resolve::{CandidateRun, Outcome};
 
 /// The tasks of the ablation (bundled task folder names).
 pub const TASKS: [&str; 2] = ["cup_in_drawer", "cup_to_cabinet"];
@@ -142,7 +142,7 @@ pub fn check_paired(a: &CandidateRun, b: &CandidateRun) -> Result<(), StudyError
     Ok(())
 }
 
-/// Plans one configuration's run items (from [`crate::resolve::generate_candidates`]) and computes the
+/// Plans one configuration's run items (from [`crate::attempt::generate_candidates`]) and computes the
 /// metrics of every complete plan; `progress(done, total, complete)` after each candidate.
 pub fn plan_config<B: TaskBackend>(
     backend: &mut B,
@@ -596,8 +596,8 @@ mod tests {
 
     #[test]
     fn guidance_does_not_change_the_initial_states() {
+        use crate::attempt::{generate_candidates, CandidateConfig};
         use crate::knowledge::{Knowledge, KNOWLEDGE_FILE};
-        use crate::resolve::{generate_candidates, CandidateConfig};
         use crate::scene::SceneIndex;
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/tasks");
         for task in TASKS {

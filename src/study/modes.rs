@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::attempt::{CandidateRun, Outcome};
 use crate::generate::GenerateSummary;
-use crate::resolve::{CandidateRun, Outcome};
 
 /// The tasks of Table 1, in the paper's order.
 pub const MODE_TASKS: [&str; 3] = ["drawer_storage", "two_fruit_placement", "close_microwave"];

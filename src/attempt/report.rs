@@ -7,7 +7,8 @@ use std::fmt::Write as _;
 
 use nalgebra::Isometry3;
 
-use super::candidates::{CandidateRun, Outcome};
+use super::run::{CandidateRun, Outcome};
+use crate::operators::waypoints::WaypointSource;
 use crate::sampling::ApproachRule;
 
 fn pose(p: &Isometry3<f64>) -> String {
@@ -202,13 +203,13 @@ pub fn attempts_text(run: &CandidateRun) -> String {
                 let _ = writeln!(
                     s,
                     "rejected at {} ({}){}: {}",
-                    r.stage.name(),
-                    r.code,
+                    r.stage().name(),
+                    r.code(),
                     r.subtask
                         .as_ref()
                         .map(|t| format!(" in {t}"))
                         .unwrap_or_default(),
-                    r.detail
+                    r.reason
                 );
             }
             Outcome::Candidate(c) => {
@@ -222,12 +223,10 @@ pub fn attempts_text(run: &CandidateRun) -> String {
                         st.approach,
                         st.waypoints,
                         match &st.waypoint_source {
-                            Some(crate::operators::waypoints::WaypointSource::Reference {
-                                motion,
-                            }) => format!(" (reference {motion})"),
-                            Some(crate::operators::waypoints::WaypointSource::Straight {
-                                reason,
-                            }) => format!(" (straight: {reason})"),
+                            Some(WaypointSource::Reference { motion }) =>
+                                format!(" (reference {motion})"),
+                            Some(WaypointSource::Straight { reason }) =>
+                                format!(" (straight: {reason})"),
                             None => String::new(),
                         }
                     );
