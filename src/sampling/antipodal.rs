@@ -48,9 +48,9 @@ pub struct AntipodalParams {
     pub friction_coefficient: f64,
     /// Half angle of the cone about the inward normal from which grasp axes are drawn, radians.
     pub axis_perturbation_rad: f64,
-    /// Axes drawn per surface point.
+    /// Axes drawn per surface point (count).
     pub directions_per_sample: u32,
-    /// Gripper poses per contact pair, evenly spaced about the axis from a random start angle.
+    /// Gripper poses per contact pair (count), evenly spaced about the axis from a random start angle.
     pub rotations: u32,
     /// Drop poses whose gripper boxes cut the object itself (at the grasp or along the pre-grasp retreat).
     pub check_object_collision: bool,

@@ -17,33 +17,33 @@ use super::collide::Obb;
 pub struct GripperModel {
     /// Largest finger opening, metres (Panda: 0.08).
     pub max_aperture_m: f64,
-    /// Kept free of the largest opening: grasp widths must be `<= max_aperture_m - aperture_margin_m`.
+    /// Kept free of the largest opening (m): grasp widths must be `<= max_aperture_m - aperture_margin_m`.
     pub aperture_margin_m: f64,
     /// Smallest accepted grasp width, metres.
     pub min_width_m: f64,
-    /// Centre of the hand body in the TCP frame (Panda: 0.083 m behind the TCP, along -z).
+    /// Centre of the hand body in the TCP frame, metres (Panda: 0.083 m behind the TCP, along -z).
     pub hand_center_tcp: Vector3<f64>,
-    /// Half extents of the hand body along TCP x (across the fingers), y (closing) and z (approach).
+    /// Half extents of the hand body along TCP x (across the fingers), y (closing) and z (approach), metres.
     pub hand_half_extents: Vector3<f64>,
-    /// Finger length along z; the fingers span `z = tip - length ..= tip` with `tip` below.
+    /// Finger length along z, metres; the fingers span `z = tip - length ..= tip` with `tip` below.
     pub finger_length_m: f64,
-    /// How far the fingertips reach beyond the TCP along +z (Panda: 0.0088).
+    /// How far the fingertips reach beyond the TCP along +z, metres (Panda: 0.0088).
     pub finger_tip_beyond_tcp_m: f64,
-    /// Finger size along x (the pad's width).
+    /// Finger size along x (the pad's width), metres.
     pub finger_width_m: f64,
-    /// Finger thickness along y, measured outward from the contact.
+    /// Finger thickness along y outward from the contact, metres.
     pub finger_thickness_m: f64,
-    /// The fingers' collision boxes start this far outside the contacts, so that a pad resting on a
+    /// The fingers' collision boxes start this far outside the contacts (metres), so that a pad resting on a
     /// slightly curved or tilted surface is not counted as cutting it.
     pub contact_clearance_m: f64,
-    /// How far behind the TCP (along -z) the pad centres lie; the TCP is placed this far beyond the
+    /// How far behind the TCP (along -z) the pad centres lie, metres; the TCP is placed this far beyond the
     /// contacts' midpoint so the pads are centred on the contacts (Panda: 0, the TCP is the pads' centre).
     pub pad_center_depth_m: f64,
     /// Pre-grasp retreat along -z, metres.
     pub pregrasp_distance_m: f64,
-    /// Extra opening at the pre-grasp (capped at `max_aperture_m`).
+    /// Extra opening at the pre-grasp, metres (capped at `max_aperture_m`).
     pub pregrasp_extra_opening_m: f64,
-    /// Poses checked along the retreat, evenly spaced, the last at the full pre-grasp distance.
+    /// Poses checked along the retreat (count), evenly spaced, the last at the full pre-grasp distance.
     pub pregrasp_checks: u32,
 }
 

@@ -44,9 +44,9 @@ pub struct PlacementRegion {
     pub half_extents_m: Vector2<f64>,
     /// The footprint must stay this far inside the rectangle's edges, metres.
     pub margin_m: f64,
-    /// If set, the object's top must lie at most this high above the surface (a drawer's interior).
+    /// If set, the object's top must lie at most this high above the surface, metres (a drawer's interior).
     pub max_height_m: Option<f64>,
-    /// The object's lowest point is put this far above the surface (0 = resting on it).
+    /// The object's lowest point is put this far above the surface, metres (0 = resting on it).
     pub clearance_above_support_m: f64,
 }
 
