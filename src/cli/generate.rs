@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use crate::attempt::CandidateConfig;
 use crate::backend::planning::DrakeTaskBackend;
 use crate::backend::workers::Simulator;
 use crate::dataset::journal::{Journal, JournalLine, RunIdentity, JOURNAL_FILE};
@@ -23,7 +24,6 @@ use crate::dataset::DatasetWriter;
 use crate::generate::{
     generate, AttemptRecord, GenerateSettings, GenerateSummary, Progress, TaskContext,
 };
-use crate::resolve::CandidateConfig;
 use crate::validate::{ContactModel, SimulationOptions};
 
 use super::InputError;
@@ -283,7 +283,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     let (knowledge, index, run) = super::candidates::load_task_run(&args.task, &config)?;
     let sampling_s = t.elapsed().as_secs_f64();
-    let items: Vec<_> = crate::plan::run::run_items(&run)
+    let items: Vec<_> = crate::attempt::run_items(&run)
         .into_iter()
         .filter(|item| {
             let a = item.candidate() as u64;
