@@ -15,6 +15,7 @@ mod doctor;
 mod generate;
 mod plan;
 mod progress;
+mod run_state;
 mod scene;
 mod schema;
 mod study;
