@@ -103,6 +103,48 @@ fn nan_pose_is_exit_2_at_the_number() {
 }
 
 #[test]
+fn an_unknown_field_is_exit_2_at_the_field() {
+    assert_bad(
+        "unknown_field.json",
+        "entities[3].colour",
+        "unknown field `colour`, expected one of `id`, `asset`",
+    );
+    let (_, _, stderr) = run(&data("unknown_field.json"), &[]);
+    assert!(!stderr.contains("did you mean"), "nothing near: {stderr}");
+}
+
+#[test]
+fn a_near_miss_is_named_with_the_field_it_means() {
+    assert_bad("near_miss.json", "varation", "unknown field `varation`");
+    assert_bad("near_miss.json", "varation", "did you mean `variation`?");
+}
+
+#[test]
+fn a_duplicate_key_is_exit_2_at_the_key() {
+    assert_bad("duplicate_key.json", "entities[1].pose", "duplicate key");
+}
+
+#[test]
+fn sidecar_fields_are_checked_the_same_way() {
+    for (name, field, words) in [
+        (
+            "sidecar_typo",
+            "parts.floor.regoin",
+            "unknown field `regoin`, expected one of `link`, `parent`, `collision`, `region`; did you mean `region`?",
+        ),
+        ("sidecar_duplicate", "parts.floor", "duplicate key"),
+    ] {
+        let scene = format!("{name}.json");
+        assert_bad(&scene, "entities[1].asset", words);
+        let (_, _, stderr) = run(&data(&scene), &[]);
+        assert!(
+            stderr.contains(&format!("{name}.parts.json: 1 problem(s):\n    {field}: ")),
+            "{name}: names the sidecar and the field: {stderr}"
+        );
+    }
+}
+
+#[test]
 fn every_problem_is_reported_at_once() {
     let (code, _, stderr) = run(&data("many_problems.json"), &[]);
     assert_eq!(code, 2);

@@ -1,12 +1,18 @@
 //! A source map for JSON text: the byte span of every value by its JSON path (`$.subtasks[2].roles.target`),
 //! so that errors found on the typed value can name a line and column, and serde errors (which carry a line and
-//! column) can name the JSON path.
+//! column) can name the JSON path. [`deserialize_at`] reads one record of a document as a serde type and
+//! places its error (path, position, a "did you mean" for a near miss of a known name); the knowledge and
+//! scene readers both read their records through it.
+
+use serde::de::DeserializeOwned;
 
 /// Spans of the values of one JSON document, in document order.
 #[derive(Debug, Clone, Default)]
 pub struct SourceMap {
     /// (JSON path, byte start, byte end exclusive) of every value.
     spans: Vec<(String, usize, usize)>,
+    /// The JSON paths of keys given a second time in the same object, in document order.
+    duplicates: Vec<String>,
     /// Byte offsets at which lines start.
     line_starts: Vec<usize>,
 }
@@ -25,14 +31,22 @@ impl SourceMap {
             bytes: text.as_bytes(),
             pos: 0,
             spans: Vec::new(),
+            duplicates: Vec::new(),
         };
         let mut path = String::from("$");
         // A failed scan leaves the spans found so far, which is all a partial map needs.
         let _ = scanner.value(&mut path);
         SourceMap {
             spans: scanner.spans,
+            duplicates: scanner.duplicates,
             line_starts,
         }
+    }
+
+    /// The JSON paths of keys given twice in the same object (`$.entities[0].pose`), in document order.
+    /// serde_json keeps the last of two equal keys in a map without a word, so readers reject them here.
+    pub fn duplicates(&self) -> &[String] {
+        &self.duplicates
     }
 
     /// The byte span of the value at `path`.
@@ -83,6 +97,7 @@ struct Scanner<'a> {
     bytes: &'a [u8],
     pos: usize,
     spans: Vec<(String, usize, usize)>,
+    duplicates: Vec<String>,
 }
 
 impl Scanner<'_> {
@@ -106,6 +121,7 @@ impl Scanner<'_> {
                 if self.peek()? == b'}' {
                     self.pos += 1;
                 } else {
+                    let mut keys = std::collections::BTreeSet::new();
                     loop {
                         self.skip_ws();
                         let key = self.string()?;
@@ -116,6 +132,9 @@ impl Scanner<'_> {
                         self.pos += 1;
                         let len = path.len();
                         push_key(path, &key);
+                        if !keys.insert(key) {
+                            self.duplicates.push(path.clone());
+                        }
                         self.value(path)?;
                         path.truncate(len);
                         self.skip_ws();
@@ -192,6 +211,113 @@ impl Scanner<'_> {
     }
 }
 
+/// A serde error placed in its document.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PlacedError {
+    /// The JSON path of the innermost value at the error's position; for an unknown or duplicate field,
+    /// the field itself (`$.entities[2].poze`).
+    pub path: String,
+    /// 1-based line and column in the document.
+    pub position: (usize, usize),
+    /// serde's message without its position, with `; did you mean `name`?` for a near miss of a known name.
+    pub message: String,
+}
+
+/// Reads the value at `path` of `text` (whose map is `map`) as a `T`: `Ok(None)` when there is no value at
+/// `path`, the placed error when it is not a `T`.
+pub fn deserialize_at<T: DeserializeOwned>(
+    text: &str,
+    map: &SourceMap,
+    path: &str,
+) -> Result<Option<T>, PlacedError> {
+    let Some((start, end)) = map.span(path) else {
+        return Ok(None);
+    };
+    let Some(slice) = text.get(start..end) else {
+        return Ok(None);
+    };
+    serde_json::from_str::<T>(slice).map(Some).map_err(|e| {
+        place(
+            map,
+            &e,
+            start + offset_in(slice, e.line(), e.column()),
+            path,
+        )
+    })
+}
+
+/// Places a serde error found at byte `offset` of the document; `fallback` is the path when no value
+/// contains the offset.
+pub fn place(map: &SourceMap, e: &serde_json::Error, offset: usize, fallback: &str) -> PlacedError {
+    let position = map.line_col(offset);
+    let mut path = map
+        .path_at(position.0, position.1)
+        .unwrap_or(fallback)
+        .to_string();
+    let mut message = strip_position(&e.to_string());
+    let named = |prefix: &str| {
+        message
+            .strip_prefix(prefix)
+            .and_then(|rest| rest.split('`').next())
+            .map(str::to_string)
+    };
+    // serde reports an unknown or repeated field at its key, which is no value: name the field.
+    if let Some(field) = named("unknown field `").or_else(|| named("duplicate field `")) {
+        push_key(&mut path, &field);
+    }
+    if let Some(suggestion) = did_you_mean(&message) {
+        message.push_str(&format!("; did you mean `{suggestion}`?"));
+    }
+    PlacedError {
+        path,
+        position,
+        message,
+    }
+}
+
+/// For serde's "unknown field `x`, expected one of `a`, `b`" (or "unknown variant ..."), the known name
+/// nearest to `x` when it is a near miss ([`closest`]).
+pub fn did_you_mean(message: &str) -> Option<&str> {
+    let rest = message
+        .strip_prefix("unknown field `")
+        .or_else(|| message.strip_prefix("unknown variant `"))?;
+    let (name, expected) = rest.split_once('`')?;
+    let known = expected.split('`').skip(1).step_by(2);
+    closest(name, known)
+}
+
+/// The candidate nearest to `name` (edit distance) when it is a near miss: at most a third of the longer
+/// name's characters differ (at least one). `None` for an exact match or nothing near.
+pub fn closest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    candidates
+        .into_iter()
+        .filter(|c| *c != name)
+        .map(|c| (strsim::levenshtein(name, c), c))
+        .filter(|(d, c)| *d <= (name.chars().count().max(c.chars().count()) / 3).max(1))
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, c)| c)
+}
+
+/// Byte offset of a 1-based line/column inside `text`.
+pub fn offset_in(text: &str, line: usize, column: usize) -> usize {
+    let mut offset = 0;
+    for (i, l) in text.split_inclusive('\n').enumerate() {
+        if i + 1 == line {
+            return (offset + column.saturating_sub(1)).min(text.len());
+        }
+        offset += l.len();
+    }
+    text.len()
+}
+
+/// serde_json appends " at line L column C"; the error carries the position separately.
+pub fn strip_position(message: &str) -> String {
+    match message.rfind(" at line ") {
+        Some(i) => message.get(..i).unwrap_or(message).to_string(),
+        None => message.to_string(),
+    }
+}
+
 /// Appends `.key` (or `["key"]` for keys that are not plain identifiers) to a JSON path.
 pub fn push_key(path: &mut String, key: &str) {
     let plain = !key.is_empty()
@@ -221,6 +347,69 @@ mod tests {
         // A missing field is reported at its parent object.
         assert_eq!(map.position("$.a[1].missing"), Some((2, 12)));
         assert_eq!(map.position("$"), Some((1, 1)));
+    }
+
+    #[test]
+    fn offsets_inside_slices() {
+        assert_eq!(offset_in("ab\ncd", 2, 2), 4);
+        assert_eq!(offset_in("ab", 1, 1), 0);
+        assert_eq!(strip_position("bad at line 3 column 4"), "bad");
+    }
+
+    #[test]
+    fn duplicate_keys_are_listed_at_their_second_place() {
+        let map = SourceMap::new(r#"{"a": {"b": 1, "c": 2, "b": 3}, "a": [], "d": {"b": 4}}"#);
+        assert_eq!(map.duplicates(), ["$.a.b", "$.a"]);
+        assert!(SourceMap::new(TEXT).duplicates().is_empty());
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Pose {
+        xyz: [f64; 3],
+        #[serde(default)]
+        rpy: Option<[f64; 3]>,
+    }
+
+    #[test]
+    fn records_are_read_in_place_and_near_misses_named() {
+        let text = "{\"p\": [{\"xyz\": [0, 0, 0]},\n {\"xyz\": [0, 0, 0], \"rpz\": [1, 2, 3]}]}";
+        let map = SourceMap::new(text);
+        assert!(deserialize_at::<Pose>(text, &map, "$.p[0]")
+            .unwrap()
+            .is_some());
+        assert!(deserialize_at::<Pose>(text, &map, "$.q").unwrap().is_none());
+        let e = deserialize_at::<Pose>(text, &map, "$.p[1]").unwrap_err();
+        assert_eq!(e.path, "$.p[1].rpz");
+        assert_eq!(e.position.0, 2);
+        assert!(
+            e.message
+                .starts_with("unknown field `rpz`, expected `xyz` or `rpy`"),
+            "{}",
+            e.message
+        );
+        assert!(
+            e.message.ends_with("; did you mean `rpy`?"),
+            "{}",
+            e.message
+        );
+        let e = deserialize_at::<Pose>(text, &map, "$.p").unwrap_err();
+        assert_eq!(e.path, "$.p");
+    }
+
+    #[test]
+    fn only_near_misses_are_suggested() {
+        let known = ["variation", "entities", "camera"];
+        assert_eq!(closest("varation", known), Some("variation"));
+        assert_eq!(closest("camra", known), Some("camera"));
+        assert_eq!(closest("colour", known), None);
+        assert_eq!(closest("camera", known), None);
+        assert_eq!(
+            did_you_mean("unknown variant `disk`, expected one of `box`, `disc`, `sphere`"),
+            Some("disc")
+        );
+        assert_eq!(did_you_mean("missing field `xyz`"), None);
     }
 
     #[test]

@@ -19,7 +19,7 @@ mod types;
 use std::path::Path;
 
 pub use error::{KnowledgeError, KnowledgeErrors, Problem};
-pub use locate::SourceMap;
+pub use locate::{closest, deserialize_at, push_key, PlacedError, SourceMap};
 pub use query::{describe_binding, relation_name, Precedence, ResolvedArg, RoleRef, StateKey};
 pub use summary::summary;
 pub use types::*;

@@ -7,7 +7,7 @@ use serde::de::DeserializeOwned;
 use serde_json::Value;
 
 use super::error::{KnowledgeError, Problem};
-use super::locate::{push_key, SourceMap};
+use super::locate::{deserialize_at, place, push_key, strip_position, SourceMap};
 use super::types::{
     Condition, ContactReference, ContactVariation, EntityChoice, Knowledge, MotionReference,
     ObjectRecord, ObservedOrder, OrderFreedom, SourceVideo, Subtask, TrackRecord,
@@ -234,12 +234,12 @@ pub fn parse(text: &str, file: &Path) -> (Option<Knowledge>, SourceMap, Vec<Know
     match serde_json::from_str::<Knowledge>(text) {
         Ok(k) => (Some(k), map, errors),
         Err(e) => {
-            let (line, column) = (e.line(), e.column());
-            let path = map.path_at(line, column).unwrap_or("$").to_string();
+            let offset = super::locate::offset_in(text, e.line(), e.column());
+            let placed = place(&map, &e, offset, "$");
             errors.push(err(
-                path,
-                Some((line, column)),
-                Problem::Shape(strip_position(&e.to_string())),
+                placed.path,
+                Some(placed.position),
+                Problem::Shape(placed.message),
             ));
             (None, map, errors)
         }
@@ -255,28 +255,16 @@ struct ShapeCheck<'a> {
 
 impl ShapeCheck<'_> {
     fn one<T: DeserializeOwned>(&mut self, path: &str) {
-        let Some((start, end)) = self.map.span(path) else {
-            return;
-        };
-        let Some(slice) = self.text.get(start..end) else {
-            return;
-        };
-        if slice == "null" {
+        let slice = self.map.span(path).and_then(|(s, e)| self.text.get(s..e));
+        if slice == Some("null") {
             return;
         }
-        if let Err(e) = serde_json::from_str::<T>(slice) {
-            let offset = start + offset_in(slice, e.line(), e.column());
-            let position = self.map.line_col(offset);
-            let path = self
-                .map
-                .path_at(position.0, position.1)
-                .unwrap_or(path)
-                .to_string();
+        if let Err(e) = deserialize_at::<T>(self.text, self.map, path) {
             self.errors.push(KnowledgeError {
                 file: self.file.to_path_buf(),
-                position: Some(position),
-                path,
-                problem: Problem::Shape(strip_position(&e.to_string())),
+                position: Some(e.position),
+                path: e.path,
+                problem: Problem::Shape(e.message),
             });
         }
     }
@@ -297,26 +285,6 @@ impl ShapeCheck<'_> {
                 problem: Problem::Shape("expected an array".into()),
             }),
         }
-    }
-}
-
-/// Byte offset of a 1-based line/column inside `text`.
-fn offset_in(text: &str, line: usize, column: usize) -> usize {
-    let mut offset = 0;
-    for (i, l) in text.split_inclusive('\n').enumerate() {
-        if i + 1 == line {
-            return (offset + column.saturating_sub(1)).min(text.len());
-        }
-        offset += l.len();
-    }
-    text.len()
-}
-
-/// serde_json appends " at line L column C"; the error carries the position separately.
-fn strip_position(message: &str) -> String {
-    match message.rfind(" at line ") {
-        Some(i) => message.get(..i).unwrap_or(message).to_string(),
-        None => message.to_string(),
     }
 }
 
@@ -472,12 +440,5 @@ mod tests {
                 );
             }
         }
-    }
-
-    #[test]
-    fn offsets_inside_slices() {
-        assert_eq!(offset_in("ab\ncd", 2, 2), 4);
-        assert_eq!(offset_in("ab", 1, 1), 0);
-        assert_eq!(strip_position("bad at line 3 column 4"), "bad");
     }
 }

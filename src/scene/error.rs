@@ -102,6 +102,23 @@ pub enum QueryError {
         part: String,
         kind: String,
     },
+    /// The link cannot be placed: its asset's joints do not lead from it to the root.
+    #[error("entity {entity:?}: {source}")]
+    Tree { entity: String, source: TreeError },
+}
+
+/// Errors walking an asset's joints from a link up to its root link.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TreeError {
+    #[error("no link {link:?}")]
+    UnknownLink { link: String },
+    #[error("link {link:?} is not connected to the root")]
+    Disconnected { link: String },
+    #[error("the joints above link {link:?} form a cycle")]
+    Cycle { link: String },
+    /// A movable joint on the way has no position.
+    #[error("no position for joint {joint:?}")]
+    MissingJoint { joint: String },
 }
 
 /// Errors sampling a layout (an initial state x0) from a scene's variation.

@@ -1,13 +1,20 @@
-//! Reading JSON input with JSON paths in every error: a lenient parse that turns the non-JSON tokens `NaN`
-//! and `Infinity` into markers (so a NaN is reported at its field, not as a syntax error), and typed field
-//! readers that record [`Issue`]s instead of stopping at the first problem.
+//! Reading a JSON input file (a scene file or a parts sidecar) into serde records: a lenient parse that turns
+//! the non-JSON tokens `NaN` and `Infinity` into markers (so that a NaN is reported at its field, not as a
+//! syntax error), duplicate keys rejected, and every record read on its own through the knowledge reader's
+//! placement ([`crate::knowledge::deserialize_at`]: the field's JSON path, a "did you mean" for a near miss)
+//! so that one bad record does not hide the problems of the others. Issue paths are JSON paths without the
+//! leading `$.` (`entities[2].pose.xyz[1]`).
 
-use std::path::Path;
+use std::fmt;
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use serde_json::Value;
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use serde::de::{DeserializeOwned, IgnoredAny};
+use serde::{Deserialize, Deserializer};
 
 use super::error::{Issue, SceneError};
+use crate::knowledge::{deserialize_at, SourceMap};
 
 /// The parsed marker of a non-finite token (a NUL cannot appear unescaped in JSON text, so no real string
 /// collides with it by accident).
@@ -15,26 +22,110 @@ const NONFINITE: &str = "\u{0}nonfinite:";
 /// The same marker as written into the patched JSON text.
 const NONFINITE_ESCAPED: &str = "\\u0000nonfinite:";
 
-/// Parses JSON text; `NaN`, `Infinity` and `-Infinity` outside strings become marker strings that
-/// [`number`] reports as "not a finite number" at their JSON path.
-pub(crate) fn parse(file: &Path, text: &str) -> Result<Value, SceneError> {
-    match serde_json::from_str(text) {
-        Ok(v) => Ok(v),
-        Err(first) => {
-            let patched = mark_nonfinite(text);
-            if patched != text {
-                if let Ok(v) = serde_json::from_str(&patched) {
-                    return Ok(v);
+/// One JSON input file: its text (non-finite tokens marked) and the text's source map.
+pub(crate) struct Document {
+    file: PathBuf,
+    text: String,
+    map: SourceMap,
+}
+
+impl Document {
+    /// Reads and parses `file`.
+    ///
+    /// Errors: [`SceneError::Io`], [`SceneError::Syntax`] (also for nesting deeper than serde_json's limit),
+    /// [`SceneError::Invalid`] listing every duplicate key.
+    pub(crate) fn open(file: &Path) -> Result<Document, SceneError> {
+        let text = std::fs::read_to_string(file).map_err(|source| SceneError::Io {
+            file: file.to_path_buf(),
+            source,
+        })?;
+        Document::parse(file, text)
+    }
+
+    /// Parses the text of `file` (see [`Document::open`]).
+    pub(crate) fn parse(file: &Path, text: String) -> Result<Document, SceneError> {
+        let text = match serde_json::from_str::<IgnoredAny>(&text) {
+            Ok(_) => text,
+            Err(first) => {
+                let patched = mark_nonfinite(&text);
+                if patched == text || serde_json::from_str::<IgnoredAny>(&patched).is_err() {
+                    return Err(SceneError::Syntax {
+                        file: file.to_path_buf(),
+                        line: first.line(),
+                        column: first.column(),
+                        message: first.to_string(),
+                    });
                 }
+                patched
             }
-            Err(SceneError::Syntax {
+        };
+        let map = SourceMap::new(&text);
+        if !map.duplicates().is_empty() {
+            let issues = map
+                .duplicates()
+                .iter()
+                .map(|p| {
+                    Issue::new(
+                        issue_path(p),
+                        "duplicate key (given more than once in the same object)",
+                    )
+                })
+                .collect();
+            return Err(SceneError::Invalid {
                 file: file.to_path_buf(),
-                line: first.line(),
-                column: first.column(),
-                message: first.to_string(),
-            })
+                issues,
+            });
+        }
+        Ok(Document {
+            file: file.to_path_buf(),
+            text,
+            map,
+        })
+    }
+
+    /// The file read.
+    pub(crate) fn file(&self) -> &Path {
+        &self.file
+    }
+
+    /// The value at `path` (a JSON path from `$`) as a `T`: `None` when there is none, or when it is not a
+    /// `T` (then an issue at the innermost field).
+    pub(crate) fn read<T: DeserializeOwned>(
+        &self,
+        path: &str,
+        issues: &mut Vec<Issue>,
+    ) -> Option<T> {
+        match deserialize_at::<T>(&self.text, &self.map, path) {
+            Ok(v) => v,
+            Err(e) => {
+                issues.push(Issue::new(issue_path(&e.path), e.message));
+                None
+            }
         }
     }
+
+    /// [`Document::read`] of a record of the file's schema, at its place `path`.
+    pub(crate) fn record<T: DeserializeOwned>(
+        &self,
+        _: &Record<T>,
+        path: &str,
+        issues: &mut Vec<Issue>,
+    ) -> Option<T> {
+        self.read(path, issues)
+    }
+
+    /// [`Document::read`] without an issue (for values whose problems are reported otherwise).
+    pub(crate) fn peek<T: DeserializeOwned>(&self, path: &str) -> Option<T> {
+        deserialize_at::<T>(&self.text, &self.map, path)
+            .ok()
+            .flatten()
+    }
+}
+
+/// A JSON path from `$` as issues name it (`$.entities[2].pose` -> `entities[2].pose`).
+pub(crate) fn issue_path(path: &str) -> String {
+    let p = path.strip_prefix('$').unwrap_or(path);
+    p.strip_prefix('.').unwrap_or(p).to_string()
 }
 
 fn mark_nonfinite(text: &str) -> String {
@@ -80,190 +171,83 @@ fn mark_nonfinite(text: &str) -> String {
     out
 }
 
-/// Joins a JSON path and a key (`entities[2]` + `pose` = `entities[2].pose`).
-pub(crate) fn key(path: &str, k: &str) -> String {
-    if path.is_empty() {
-        k.to_string()
-    } else {
-        format!("{path}.{k}")
+/// A record read on its own, after the object that holds it ([`Document::read`] at its path): in the
+/// holder it only stands for "a value is here".
+pub(crate) struct Record<T>(PhantomData<T>);
+
+impl<'de, T> Deserialize<'de> for Record<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        IgnoredAny::deserialize(d)?;
+        Ok(Record(PhantomData))
     }
 }
 
-/// Joins a JSON path and an index.
-pub(crate) fn index(path: &str, i: usize) -> String {
-    format!("{path}[{i}]")
-}
+/// A finite number; `NaN`, `Infinity` and `-Infinity` are errors at their field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Finite(pub f64);
 
-/// A finite number at `path`, or an issue.
-pub(crate) fn number(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<f64> {
-    match v {
-        Value::Number(n) => match n.as_f64() {
-            Some(x) if x.is_finite() => Some(x),
-            _ => {
-                issues.push(Issue::new(path, format!("{n} is not a finite number")));
-                None
+impl<'de> Deserialize<'de> for Finite {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = Finite;
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a number")
             }
-        },
-        Value::String(s) if s.starts_with(NONFINITE) => {
-            let token = s.trim_start_matches(NONFINITE);
-            issues.push(Issue::new(path, format!("{token} is not a finite number")));
-            None
+
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Finite, E> {
+                if v.is_finite() {
+                    Ok(Finite(v))
+                } else {
+                    Err(E::custom(format!("{v} is not a finite number")))
+                }
+            }
+
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Finite, E> {
+                Ok(Finite(v as f64))
+            }
+
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Finite, E> {
+                Ok(Finite(v as f64))
+            }
+
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Finite, E> {
+                match v.strip_prefix(NONFINITE) {
+                    Some(token) => Err(E::custom(format!("{token} is not a finite number"))),
+                    None => Err(E::invalid_type(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
         }
-        other => {
-            issues.push(Issue::new(
-                path,
-                format!("expected a number, found {}", kind(other)),
-            ));
-            None
-        }
+        d.deserialize_any(Visitor)
     }
 }
 
-/// A short name of a JSON value's kind, for messages.
-pub(crate) fn kind(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(s) if s.starts_with(NONFINITE) => "a non-finite number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
-/// A required field of an object; records an issue when missing.
-pub(crate) fn field<'a>(
-    obj: &'a Value,
-    path: &str,
-    name: &str,
-    issues: &mut Vec<Issue>,
-) -> Option<&'a Value> {
-    match obj.get(name) {
-        Some(v) => Some(v),
-        None => {
-            issues.push(Issue::new(key(path, name), "missing"));
-            None
-        }
-    }
-}
-
-/// A required string field.
-pub(crate) fn string(
-    obj: &Value,
-    path: &str,
-    name: &str,
-    issues: &mut Vec<Issue>,
-) -> Option<String> {
-    let v = field(obj, path, name, issues)?;
-    match v.as_str() {
-        Some(s) if !s.is_empty() => Some(s.to_string()),
-        Some(_) => {
-            issues.push(Issue::new(key(path, name), "must not be empty"));
-            None
-        }
-        None => {
-            issues.push(Issue::new(
-                key(path, name),
-                format!("expected a string, found {}", kind(v)),
-            ));
-            None
-        }
-    }
-}
-
-/// An optional boolean field (default when absent).
-pub(crate) fn boolean(
-    obj: &Value,
-    path: &str,
-    name: &str,
-    default: bool,
-    issues: &mut Vec<Issue>,
-) -> bool {
-    match obj.get(name) {
-        None => default,
-        Some(Value::Bool(b)) => *b,
-        Some(v) => {
-            issues.push(Issue::new(
-                key(path, name),
-                format!("expected true or false, found {}", kind(v)),
-            ));
-            default
-        }
-    }
-}
-
-/// A fixed-length array of finite numbers.
-pub(crate) fn numbers<const N: usize>(
-    v: &Value,
-    path: &str,
-    issues: &mut Vec<Issue>,
-) -> Option<[f64; N]> {
-    let Some(items) = v.as_array() else {
-        issues.push(Issue::new(
-            path,
-            format!("expected an array of {N} numbers, found {}", kind(v)),
-        ));
-        return None;
-    };
-    if items.len() != N {
-        issues.push(Issue::new(
-            path,
-            format!("expected {N} numbers, found {}", items.len()),
-        ));
-        return None;
-    }
-    let mut out = [0.0; N];
-    let mut ok = true;
-    for (i, (slot, item)) in out.iter_mut().zip(items).enumerate() {
-        match number(item, &index(path, i), issues) {
-            Some(x) => *slot = x,
-            None => ok = false,
-        }
-    }
-    ok.then_some(out)
-}
-
-/// A `[lo, hi]` range with `lo <= hi`.
-pub(crate) fn range(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<(f64, f64)> {
-    let [lo, hi] = numbers::<2>(v, path, issues)?;
-    if lo > hi {
-        issues.push(Issue::new(
-            path,
-            format!("the range [{lo}, {hi}] is empty (lower > upper)"),
-        ));
-        return None;
-    }
-    Some((lo, hi))
+/// The numbers of an array of [`Finite`]s.
+pub(crate) fn values<const N: usize>(v: [Finite; N]) -> [f64; N] {
+    v.map(|x| x.0)
 }
 
 /// A pose `{"xyz": [x, y, z], "rpy": [roll, pitch, yaw]}` (metres, radians; URDF's fixed-axis convention,
 /// rotation = Rz(yaw) Ry(pitch) Rx(roll)). Both fields default to zero.
-pub(crate) fn pose(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<Isometry3<f64>> {
-    if !v.is_object() {
-        issues.push(Issue::new(
-            path,
-            format!("expected a pose {{\"xyz\", \"rpy\"}}, found {}", kind(v)),
-        ));
-        return None;
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "a pose {\"xyz\": [x, y, z], \"rpy\": [roll, pitch, yaw]}"
+)]
+pub(crate) struct PoseBlock {
+    xyz: Option<[Finite; 3]>,
+    rpy: Option<[Finite; 3]>,
+}
+
+impl PoseBlock {
+    /// The pose.
+    pub(crate) fn isometry(&self) -> Isometry3<f64> {
+        pose_from(
+            self.xyz.map(values).unwrap_or_default(),
+            self.rpy.map(values).unwrap_or_default(),
+        )
     }
-    let xyz = match v.get("xyz") {
-        Some(x) => numbers::<3>(x, &key(path, "xyz"), issues),
-        None => Some([0.0; 3]),
-    };
-    let rpy = match v.get("rpy") {
-        Some(x) => numbers::<3>(x, &key(path, "rpy"), issues),
-        None => Some([0.0; 3]),
-    };
-    if let Some(obj) = v.as_object() {
-        for k in obj.keys().filter(|k| *k != "xyz" && *k != "rpy") {
-            issues.push(Issue::new(
-                key(path, k),
-                "unknown pose field (expected xyz and rpy)",
-            ));
-        }
-    }
-    Some(pose_from(xyz?, rpy?))
 }
 
 /// The pose of a translation and URDF roll-pitch-yaw angles.
@@ -274,49 +258,101 @@ pub(crate) fn pose_from(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
     )
 }
 
-/// A unit vector (normalised; an issue when zero).
+/// A `[lo, hi]` range with `lo <= hi` and a finite width; an issue at `path` otherwise.
+pub(crate) fn range(v: [Finite; 2], path: &str, issues: &mut Vec<Issue>) -> Option<(f64, f64)> {
+    let [lo, hi] = values(v);
+    if lo > hi {
+        issues.push(Issue::new(
+            path,
+            format!("the range [{lo}, {hi}] is empty (lower > upper)"),
+        ));
+        return None;
+    }
+    if !(hi - lo).is_finite() {
+        issues.push(Issue::new(
+            path,
+            format!("the range [{lo}, {hi}] is too wide (its width is not a finite number)"),
+        ));
+        return None;
+    }
+    Some((lo, hi))
+}
+
+/// A unit vector (normalised; an issue at `path` when zero).
 pub(crate) fn direction(
-    v: &Value,
+    v: [Finite; 3],
     path: &str,
     issues: &mut Vec<Issue>,
-) -> Option<nalgebra::Unit<Vector3<f64>>> {
-    let [x, y, z] = numbers::<3>(v, path, issues)?;
-    let d = Vector3::new(x, y, z);
-    match nalgebra::Unit::try_new(d, 1e-9) {
-        Some(u) => Some(u),
-        None => {
-            issues.push(Issue::new(path, "a direction must not be zero"));
-            None
-        }
+) -> Option<Unit<Vector3<f64>>> {
+    let u = Unit::try_new(Vector3::from(values(v)), 1e-9);
+    if u.is_none() {
+        issues.push(Issue::new(path, "a direction must not be zero"));
     }
+    u
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn doc(text: &str) -> Result<Document, SceneError> {
+        Document::parse(Path::new("s.json"), text.to_string())
+    }
+
     #[test]
     fn nan_is_reported_at_its_field() {
-        let v = parse(
-            Path::new("s.json"),
-            r#"{"a": {"xyz": [0, NaN, 1]}, "s": "NaN"}"#,
-        )
-        .unwrap();
+        let d = doc(r#"{"a": {"xyz": [0, NaN, 1]}, "s": "NaN"}"#).unwrap();
         let mut issues = Vec::new();
-        assert!(pose(&v["a"], "a", &mut issues).is_none());
+        assert!(d.read::<PoseBlock>("$.a", &mut issues).is_none());
         assert_eq!(
             issues,
             vec![Issue::new("a.xyz[1]", "NaN is not a finite number")]
         );
-        assert_eq!(v["s"], "NaN");
+        assert_eq!(d.peek::<String>("$.s").as_deref(), Some("NaN"));
+        let d = doc(r#"{"a": {"rpy": [-Infinity, 0, 0]}}"#).unwrap();
+        let mut issues = Vec::new();
+        assert!(d.read::<PoseBlock>("$.a", &mut issues).is_none());
+        assert_eq!(issues[0].message, "-Infinity is not a finite number");
     }
 
     #[test]
     fn syntax_errors_name_line_and_column() {
-        let err = parse(Path::new("s.json"), "{\n  \"a\": [1,\n}")
-            .unwrap_err()
-            .to_string();
+        let err = doc("{\n  \"a\": [1,\n}").err().unwrap().to_string();
         assert!(err.starts_with("s.json:3:"), "{err}");
+    }
+
+    #[test]
+    fn duplicate_keys_are_each_an_issue() {
+        let err = doc(r#"{"a": {"xyz": [0, 0, 0], "xyz": [1, 0, 0]}, "b": 1, "b": 2}"#)
+            .err()
+            .unwrap();
+        let paths: Vec<&str> = err.issues().iter().map(|i| i.path.as_str()).collect();
+        assert_eq!(paths, ["a.xyz", "b"]);
+    }
+
+    #[test]
+    fn unknown_fields_name_the_field_and_the_near_miss() {
+        let d = doc(r#"{"a": {"xyz": [0, 0, 0], "rpz": [0, 0, 0]}}"#).unwrap();
+        let mut issues = Vec::new();
+        assert!(d.read::<PoseBlock>("$.a", &mut issues).is_none());
+        assert_eq!(issues[0].path, "a.rpz");
+        assert!(
+            issues[0].message.ends_with("did you mean `rpy`?"),
+            "{}",
+            issues[0].message
+        );
+    }
+
+    #[test]
+    fn ranges_must_be_ordered_and_of_finite_width() {
+        let mut issues = Vec::new();
+        assert_eq!(
+            range([Finite(-1.0), Finite(1.0)], "r", &mut issues),
+            Some((-1.0, 1.0))
+        );
+        assert!(range([Finite(1.0), Finite(-1.0)], "r", &mut issues).is_none());
+        assert!(range([Finite(-1e308), Finite(1e308)], "r", &mut issues).is_none());
+        assert_eq!(issues.len(), 2);
     }
 
     #[test]

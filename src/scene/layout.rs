@@ -5,6 +5,12 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::error::LayoutError;
+use super::index::SceneIndex;
 
 /// Variation of one entity's pose: offsets added to the nominal position (metres, world frame) and a yaw
 /// about the world z axis through the entity's origin (radians). Each range is `(lower, upper)`.
@@ -112,16 +118,85 @@ pub fn pose_from_row_major(v: &[f64]) -> Option<Isometry3<f64>> {
 
 /// Applies a sampled pose offset: translate in the world frame, then yaw about the world z axis through
 /// the entity's origin.
-pub(crate) fn offset_pose(
-    nominal: &Isometry3<f64>,
-    dx: f64,
-    dy: f64,
-    dz: f64,
-    dyaw: f64,
-) -> Isometry3<f64> {
+fn offset_pose(nominal: &Isometry3<f64>, dx: f64, dy: f64, dz: f64, dyaw: f64) -> Isometry3<f64> {
     let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dyaw) * nominal.rotation;
     let translation = nominal.translation.vector + Vector3::new(dx, dy, dz);
     Isometry3::from_parts(Translation3::from(translation), rotation)
+}
+
+impl SceneIndex {
+    /// Samples a layout x0 from the scene's variation: presence per group, pose offsets and joint positions
+    /// uniformly in their ranges, rejecting layouts with overlapping entities. Deterministic: the same seed
+    /// gives the same layout (ChaCha8, seeded explicitly).
+    ///
+    /// Errors: [`LayoutError::Exhausted`] when every attempt overlaps.
+    pub fn sample_layout(&self, seed: u64) -> Result<Layout, LayoutError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut last = String::new();
+        let attempts = self.variation.max_attempts.max(1);
+        for _ in 0..attempts {
+            let layout = self.draw(&mut rng, seed);
+            match self.overlaps(&layout).into_iter().next() {
+                None => return Ok(layout),
+                Some((a, b, what)) => last = format!("{a} and {b}: {what}"),
+            }
+        }
+        Err(LayoutError::Exhausted {
+            seed,
+            attempts,
+            last_overlap: last,
+        })
+    }
+
+    fn draw(&self, rng: &mut ChaCha8Rng, seed: u64) -> Layout {
+        let mut absent: BTreeSet<&str> = BTreeSet::new();
+        for group in &self.variation.presence {
+            let (lo, hi) = group.count;
+            let n = rng.random_range(lo..=hi);
+            let mut names: Vec<&str> = group.entities.iter().map(String::as_str).collect();
+            names.shuffle(rng);
+            absent.extend(names.iter().skip(n).copied());
+        }
+        let mut sample = |(lo, hi): (f64, f64)| {
+            if lo < hi {
+                rng.random_range(lo..=hi)
+            } else {
+                lo
+            }
+        };
+        let mut world_from_entity = BTreeMap::new();
+        let mut joint_positions = BTreeMap::new();
+        for e in &self.entities {
+            // Draw for every entity (present or not) so that one entity's presence does not shift the
+            // others' draws.
+            let pose = match self.variation.poses.get(&e.id) {
+                Some(v) => {
+                    let (dx, dy, dz, dyaw) =
+                        (sample(v.dx), sample(v.dy), sample(v.dz), sample(v.dyaw));
+                    offset_pose(&e.nominal_pose, dx, dy, dz, dyaw)
+                }
+                None => e.nominal_pose,
+            };
+            let mut q = e.nominal_joints.clone();
+            if let Some(ranges) = self.variation.joints.get(&e.id) {
+                for (name, r) in ranges {
+                    q.insert(name.clone(), sample(*r));
+                }
+            }
+            if absent.contains(e.id.as_str()) {
+                continue;
+            }
+            world_from_entity.insert(e.id.clone(), pose);
+            if !q.is_empty() {
+                joint_positions.insert(e.id.clone(), q);
+            }
+        }
+        Layout {
+            seed: Some(seed),
+            world_from_entity,
+            joint_positions,
+        }
+    }
 }
 
 #[cfg(test)]

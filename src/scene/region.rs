@@ -3,10 +3,10 @@
 //! function says otherwise.
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
-use serde_json::Value;
+use serde::Deserialize;
 
 use super::error::Issue;
-use super::json;
+use super::json::{self, values, Finite, PoseBlock};
 use crate::geometry::Aabb;
 
 /// What a region is for.
@@ -30,15 +30,6 @@ impl RegionKind {
             RegionKind::ContactPatch => "contact_patch",
             RegionKind::ContainmentVolume => "containment_volume",
             RegionKind::SupportRegion => "support_region",
-        }
-    }
-
-    fn parse(s: &str) -> Option<RegionKind> {
-        match s {
-            "contact_patch" => Some(RegionKind::ContactPatch),
-            "containment_volume" => Some(RegionKind::ContainmentVolume),
-            "support_region" => Some(RegionKind::SupportRegion),
-            _ => None,
         }
     }
 }
@@ -200,167 +191,177 @@ impl Region {
     }
 }
 
-fn positive(v: &Value, path: &str, name: &str, issues: &mut Vec<Issue>) -> Option<f64> {
-    let x = json::number(
-        json::field(v, path, name, issues)?,
-        &json::key(path, name),
-        issues,
-    )?;
-    if x > 0.0 {
-        Some(x)
+/// A region's shape as the sidecar writes it: `{"box": {"size": [..]}}`, `{"rectangle": {"size": [x, y]}}`, ...
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub(crate) enum ShapeBlock {
+    Box {
+        size: [Finite; 3],
+    },
+    Cylinder {
+        radius: Finite,
+        height: Finite,
+    },
+    Sphere {
+        radius: Finite,
+    },
+    Rectangle {
+        size: [Finite; 2],
+    },
+    Disc {
+        radius: Finite,
+    },
+    Annulus {
+        inner_radius: Finite,
+        outer_radius: Finite,
+    },
+    CylinderSide {
+        radius: Finite,
+        height: Finite,
+    },
+}
+
+/// `parts.<name>.region` of a parts sidecar.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RegionBlock {
+    kind: RegionKind,
+    frame: Option<PoseBlock>,
+    shape: ShapeBlock,
+    axis: Option<[Finite; 3]>,
+    normal: Option<[Finite; 3]>,
+}
+
+fn positive(x: Finite, path: &str, name: &str, issues: &mut Vec<Issue>) -> Option<f64> {
+    if x.0 > 0.0 {
+        Some(x.0)
     } else {
         issues.push(Issue::new(
-            json::key(path, name),
-            format!("must be positive, found {x}"),
+            format!("{path}.{name}"),
+            format!("must be positive, found {}", x.0),
         ));
         None
     }
 }
 
-fn parse_shape(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<Shape> {
-    let Some(obj) = v.as_object() else {
-        issues.push(Issue::new(
-            path,
-            format!(
-                "expected an object such as {{\"box\": {{...}}}}, found {}",
-                json::kind(v)
-            ),
-        ));
-        return None;
-    };
-    let mut entries = obj.iter();
-    let (Some((name, body)), None) = (entries.next(), entries.next()) else {
-        issues.push(Issue::new(path, "a shape has exactly one key: box, cylinder, sphere, rectangle, disc, annulus or cylinder_side"));
-        return None;
-    };
-    let p = json::key(path, name);
-    match name.as_str() {
-        "box" => {
-            let size = json::numbers::<3>(
-                json::field(body, &p, "size", issues)?,
-                &json::key(&p, "size"),
-                issues,
-            )?;
-            if size.iter().any(|s| *s < 0.0) {
-                issues.push(Issue::new(
-                    json::key(&p, "size"),
-                    "sizes must not be negative",
-                ));
-                return None;
+impl ShapeBlock {
+    /// The shape, its sizes checked (an issue at `path.<shape>` otherwise).
+    fn shape(self, path: &str, issues: &mut Vec<Issue>) -> Option<Shape> {
+        let name = match self {
+            ShapeBlock::Box { .. } => "box",
+            ShapeBlock::Cylinder { .. } => "cylinder",
+            ShapeBlock::Sphere { .. } => "sphere",
+            ShapeBlock::Rectangle { .. } => "rectangle",
+            ShapeBlock::Disc { .. } => "disc",
+            ShapeBlock::Annulus { .. } => "annulus",
+            ShapeBlock::CylinderSide { .. } => "cylinder_side",
+        };
+        let p = format!("{path}.{name}");
+        match self {
+            ShapeBlock::Box { size } => {
+                let size = values(size);
+                if size.iter().any(|s| *s < 0.0) {
+                    issues.push(Issue::new(
+                        format!("{p}.size"),
+                        "sizes must not be negative",
+                    ));
+                    return None;
+                }
+                Some(Shape::Box {
+                    size: Vector3::from(size),
+                })
             }
-            Some(Shape::Box {
-                size: Vector3::from(size),
-            })
-        }
-        "cylinder" | "cylinder_side" => {
-            let radius = positive(body, &p, "radius", issues);
-            let height = positive(body, &p, "height", issues);
-            let (radius, height) = (radius?, height?);
-            Some(if name == "cylinder" {
-                Shape::Cylinder { radius, height }
-            } else {
-                Shape::CylinderSide { radius, height }
-            })
-        }
-        "sphere" => Some(Shape::Sphere {
-            radius: positive(body, &p, "radius", issues)?,
-        }),
-        "rectangle" => {
-            let [size_x, size_y] = json::numbers::<2>(
-                json::field(body, &p, "size", issues)?,
-                &json::key(&p, "size"),
-                issues,
-            )?;
-            if size_x <= 0.0 || size_y <= 0.0 {
-                issues.push(Issue::new(json::key(&p, "size"), "sizes must be positive"));
-                return None;
+            ShapeBlock::Cylinder { radius, height }
+            | ShapeBlock::CylinderSide { radius, height } => {
+                let radius = positive(radius, &p, "radius", issues);
+                let height = positive(height, &p, "height", issues);
+                let (radius, height) = (radius?, height?);
+                Some(if name == "cylinder" {
+                    Shape::Cylinder { radius, height }
+                } else {
+                    Shape::CylinderSide { radius, height }
+                })
             }
-            Some(Shape::Rectangle { size_x, size_y })
-        }
-        "disc" => Some(Shape::Disc {
-            radius: positive(body, &p, "radius", issues)?,
-        }),
-        "annulus" => {
-            let inner = positive(body, &p, "inner_radius", issues);
-            let outer = positive(body, &p, "outer_radius", issues);
-            let (inner_radius, outer_radius) = (inner?, outer?);
-            if inner_radius >= outer_radius {
-                issues.push(Issue::new(
-                    p,
-                    "inner_radius must be smaller than outer_radius",
-                ));
-                return None;
+            ShapeBlock::Sphere { radius } => Some(Shape::Sphere {
+                radius: positive(radius, &p, "radius", issues)?,
+            }),
+            ShapeBlock::Rectangle { size } => {
+                let [size_x, size_y] = values(size);
+                if size_x <= 0.0 || size_y <= 0.0 {
+                    issues.push(Issue::new(format!("{p}.size"), "sizes must be positive"));
+                    return None;
+                }
+                Some(Shape::Rectangle { size_x, size_y })
             }
-            Some(Shape::Annulus {
+            ShapeBlock::Disc { radius } => Some(Shape::Disc {
+                radius: positive(radius, &p, "radius", issues)?,
+            }),
+            ShapeBlock::Annulus {
                 inner_radius,
                 outer_radius,
-            })
-        }
-        other => {
-            issues.push(Issue::new(
-                p,
-                format!("unknown shape {other:?} (box, cylinder, sphere, rectangle, disc, annulus, cylinder_side)"),
-            ));
-            None
+            } => {
+                let inner = positive(inner_radius, &p, "inner_radius", issues);
+                let outer = positive(outer_radius, &p, "outer_radius", issues);
+                let (inner_radius, outer_radius) = (inner?, outer?);
+                if inner_radius >= outer_radius {
+                    issues.push(Issue::new(
+                        p,
+                        "inner_radius must be smaller than outer_radius",
+                    ));
+                    return None;
+                }
+                Some(Shape::Annulus {
+                    inner_radius,
+                    outer_radius,
+                })
+            }
         }
     }
 }
 
-/// Reads a region object of a parts sidecar (`parts.<name>.region`).
-pub(crate) fn parse_region(v: &Value, path: &str, issues: &mut Vec<Issue>) -> Option<Region> {
-    let kind_name = json::string(v, path, "kind", issues);
-    let kind = kind_name.as_deref().and_then(|k| {
-        let parsed = RegionKind::parse(k);
-        if parsed.is_none() {
+impl RegionBlock {
+    /// The region of a sidecar's part, checked (issues under `path`, e.g. `parts.<name>.region`).
+    pub(crate) fn region(&self, path: &str, issues: &mut Vec<Issue>) -> Option<Region> {
+        let shape = self.shape.shape(&format!("{path}.shape"), issues);
+        let axis = self
+            .axis
+            .map(|a| json::direction(a, &format!("{path}.axis"), issues));
+        let normal = self
+            .normal
+            .map(|a| json::direction(a, &format!("{path}.normal"), issues));
+        let shape = shape?;
+        let kind = self.kind;
+        if kind == RegionKind::ContainmentVolume && !shape.is_volume() {
             issues.push(Issue::new(
-                json::key(path, "kind"),
+                format!("{path}.shape"),
                 format!(
-                    "unknown region kind {k:?} (contact_patch, containment_volume, support_region)"
+                    "a containment volume needs a box, cylinder or sphere, not a {}",
+                    shape.name()
                 ),
             ));
+            return None;
         }
-        parsed
-    });
-    let link_from_region = match v.get("frame") {
-        Some(f) => json::pose(f, &json::key(path, "frame"), issues),
-        None => Some(Isometry3::identity()),
-    };
-    let shape = json::field(v, path, "shape", issues)
-        .and_then(|s| parse_shape(s, &json::key(path, "shape"), issues));
-    let axis = v
-        .get("axis")
-        .map(|a| json::direction(a, &json::key(path, "axis"), issues));
-    let normal = v
-        .get("normal")
-        .map(|a| json::direction(a, &json::key(path, "normal"), issues));
-    let (kind, link_from_region, shape) = (kind?, link_from_region?, shape?);
-    if kind == RegionKind::ContainmentVolume && !shape.is_volume() {
-        issues.push(Issue::new(
-            json::key(path, "shape"),
-            format!(
-                "a containment volume needs a box, cylinder or sphere, not a {}",
-                shape.name()
-            ),
-        ));
-        return None;
+        if kind == RegionKind::SupportRegion && !shape.is_planar() {
+            issues.push(Issue::new(
+                format!("{path}.shape"),
+                format!(
+                    "a support region needs a rectangle, disc or annulus, not a {}",
+                    shape.name()
+                ),
+            ));
+            return None;
+        }
+        Some(Region {
+            kind,
+            link_from_region: self
+                .frame
+                .map(|f| f.isometry())
+                .unwrap_or_else(Isometry3::identity),
+            shape,
+            axis: axis.flatten(),
+            normal: normal.flatten(),
+        })
     }
-    if kind == RegionKind::SupportRegion && !shape.is_planar() {
-        issues.push(Issue::new(
-            json::key(path, "shape"),
-            format!(
-                "a support region needs a rectangle, disc or annulus, not a {}",
-                shape.name()
-            ),
-        ));
-        return None;
-    }
-    Some(Region {
-        kind,
-        link_from_region,
-        shape,
-        axis: axis.flatten(),
-        normal: normal.flatten(),
-    })
 }
 
 #[cfg(test)]
@@ -411,19 +412,34 @@ mod tests {
             r#"{"annulus": {"inner_radius": 0.1, "outer_radius": 0.2}}"#,
             r#"{"cylinder_side": {"radius": 0.1, "height": 0.2}}"#,
         ] {
-            let v: Value = serde_json::from_str(text).unwrap();
+            let v: serde_json::Value = serde_json::from_str(text).unwrap();
+            let block: ShapeBlock = serde_json::from_str(text).unwrap();
             let mut issues = Vec::new();
-            let shape = parse_shape(&v, "shape", &mut issues).unwrap();
+            let shape = block.shape("shape", &mut issues).unwrap();
             assert_eq!(shape.to_json(), v);
         }
     }
 
     #[test]
     fn containment_needs_a_volume() {
-        let v: Value = serde_json::json!({"kind": "containment_volume", "shape": {"rectangle": {"size": [1, 1]}}});
+        let block: RegionBlock = serde_json::from_str(
+            r#"{"kind": "containment_volume", "shape": {"rectangle": {"size": [1, 1]}}}"#,
+        )
+        .unwrap();
         let mut issues = Vec::new();
-        assert!(parse_region(&v, "parts.x.region", &mut issues).is_none());
+        assert!(block.region("parts.x.region", &mut issues).is_none());
         assert_eq!(issues.len(), 1);
         assert_eq!(issues[0].path, "parts.x.region.shape");
+    }
+
+    #[test]
+    fn a_shape_has_one_known_key() {
+        for text in [
+            r#"{"disk": {"radius": 0.1}}"#,
+            r#"{"disc": {"radius": 0.1}, "box": {"size": [1, 1, 1]}}"#,
+            r#"{"disc": {"radius": 0.1, "height": 1}}"#,
+        ] {
+            assert!(serde_json::from_str::<ShapeBlock>(text).is_err(), "{text}");
+        }
     }
 }
