@@ -173,6 +173,7 @@ fn sim_reason(e: &SimulationBackendError) -> String {
     match e {
         SimulationBackendError::Bridge(b) => b.reason(),
         SimulationBackendError::Reply(_) => "reply".into(),
+        SimulationBackendError::Scene(_) => "scene".into(),
         SimulationBackendError::EmptyTrajectory => "empty_trajectory".into(),
         SimulationBackendError::BadOption { field, .. } => format!("bad_option:{field}"),
         SimulationBackendError::Worker { reason, .. } => reason.clone(),

@@ -1,6 +1,6 @@
-//! The Rust scene index and Drake's plant, built from the same scene files, agree; every bundled initial
-//! state is collision-free and at rest in Drake. Needs the Python bridge (the project's venv); the robot is
-//! added when the prepared Panda exists (scripts/setup).
+//! The Rust scene index and Drake's plant, built from the scene Rust sends the bridge, agree; every bundled
+//! initial state is collision-free and at rest in Drake. Needs the Python bridge (the project's venv); the
+//! robot is added when the prepared Panda exists (scripts/setup).
 
 use std::path::{Path, PathBuf};
 

@@ -396,3 +396,54 @@ fn overlap_detection_separates_near_misses_and_catches_real_overlaps() {
         found[0].2
     );
 }
+
+#[test]
+fn the_bridge_tests_build_from_what_rust_sends() {
+    // The scenes Rust sends the bridge for the bundled tasks and the default settings of the scene calls
+    // and the simulation are the data python_bridge/tests builds from (python_bridge/tests/data/bridge/,
+    // paths relative to the project), so that the bridge's tests cannot drift from what Rust sends.
+    use knowdemo::backend::scene::{bridge_scene, SceneCallSettings};
+    use knowdemo::backend::simulation::options_json;
+    use knowdemo::validate::SimulationOptions;
+
+    let root = std::fs::canonicalize(env!("CARGO_MANIFEST_DIR")).unwrap();
+    let absolute = format!("\"{}/", root.display());
+    let mut files: Vec<(String, String)> = TASKS
+        .iter()
+        .map(|task| {
+            let scene = serde_json::to_string_pretty(&bridge_scene(&load(task))).unwrap();
+            (format!("{task}.json"), scene.replace(&absolute, "\""))
+        })
+        .collect();
+    let settings = serde_json::json!({
+        "scene": SceneCallSettings::default().to_json(),
+        "simulate": options_json(&SimulationOptions::default()),
+    });
+    files.push((
+        "settings.json".into(),
+        serde_json::to_string_pretty(&settings).unwrap(),
+    ));
+    let dir = root.join("python_bridge/tests/data/bridge");
+    let update = std::env::var("KNOWDEMO_UPDATE_GOLDEN").is_ok_and(|v| v == "1");
+    let mut stale = Vec::new();
+    for (name, mut text) in files {
+        text.push('\n');
+        let path = dir.join(&name);
+        assert!(
+            !text.contains(&absolute),
+            "{name}: every path is inside the project"
+        );
+        if update {
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(&path, &text).unwrap();
+        } else if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+            stale.push(name);
+        }
+    }
+    assert!(
+        stale.is_empty(),
+        "{stale:?} in {} differ from what Rust sends; regenerate with KNOWDEMO_UPDATE_GOLDEN=1 \
+         cargo test --test scene_index (scripts/update-golden)",
+        dir.display()
+    );
+}

@@ -1,4 +1,5 @@
-"""The planning world: Drake's SceneGraphCollisionChecker over the Panda and a scene file's entities.
+"""The planning world: Drake's SceneGraphCollisionChecker over the Panda and a scene's entities (the scene as
+Rust resolved it: ``knowdemo_bridge.scene.scene_spec``).
 
 A world is the robot welded at the origin plus every present entity of a layout (fixed ones welded, movable
 ones free bodies, articulated joints from their URDFs). Configurations crossing from Rust are the 7 arm
@@ -93,15 +94,15 @@ def _pose7(values):
 
 
 def open_world(request: dict) -> dict:
-    """Builds (or reuses) the planning world of ``request["scene"]`` and sets ``request["layout"]`` (the
-    Rust ``Layout`` JSON; the scene's nominal state when absent). Every entity is a floating body in the
+    """Builds (or reuses, by scene file) the planning world of ``request["scene"]`` (Rust's resolved scene)
+    and sets ``request["layout"]`` (the Rust ``Layout`` JSON; the scene's nominal state when absent). Every entity is a floating body in the
     planning plant, so a new layout only changes positions, never the plant; entities absent from the
     layout are parked far below the world. Returns ``{"world": id, "positions": n, "entities": [...],
     "joints": [...]}``."""
     from . import scene as scene_mod
 
-    spec = scene_mod.load_scene(request["scene"])
-    key = (str(spec.path), float(request.get("edge_step", 0.01)))
+    spec = scene_mod.scene_spec(request["scene"])
+    key = (spec.file, float(request.get("edge_step", 0.01)))
     wid = _BY_SCENE.get(key)
     if wid is None:
         wid = _build_world(spec, key[1])

@@ -1,23 +1,33 @@
-"""The digital twin in Drake: a MultibodyPlant + SceneGraph of the robot and a scene file's entities.
+"""The digital twin in Drake: a MultibodyPlant + SceneGraph of the robot and a scene's entities.
 
-The same scene file (``models/tasks/<task>/scene.json``, docs/scene-format.md) that the Rust ``SceneIndex``
-reads is parsed here: every entity's asset URDF goes through Drake's ``Parser`` (model instance named after the
-entity id), fixed entities are welded at their poses, movable objects are free bodies, articulated joints come
-from the URDF; each part with a region gets a ``FixedOffsetFrame`` named ``part:<name>`` on its link. A layout
-(the Rust ``Layout::to_json`` format: ``world_from_entity`` as row-major 4x4 lists, ``joint_positions`` by
-entity) sets the state; without one the scene file's nominal state is used.
+The scene comes from Rust as data, the ``scene`` of every request (``knowdemo::backend::scene::BridgeScene``):
+``file`` (an identity, never opened), ``entities`` (``id``, ``urdf`` an absolute path, ``fixed``,
+``world_from_entity`` the nominal pose as a row-major 4x4 list, ``joints`` the nominal joint positions,
+``parts`` with their ``link`` and ``link_from_region`` 4x4 or null), ``camera`` (the request camera format)
+and ``robot`` (``urdf``, ``base_link``, ``home``, ``fingers``) or null. This module reads no scene file:
+every entity's asset URDF goes through Drake's ``Parser`` (model instance named after the entity id), fixed
+entities are welded at their poses, movable objects are free bodies, articulated joints come from the URDF;
+each part with a region gets a ``FixedOffsetFrame`` named ``part:<name>`` on its link. A layout (the Rust
+``Layout::to_json`` format: ``world_from_entity`` as row-major 4x4 lists, ``joint_positions`` by entity)
+sets the state; without one the scene's nominal state is used.
+
+The numeric settings come with the request too (Rust's ``SceneCallSettings`` and ``PlantSettings``; this
+module has none of its own): ``time_step``, ``contact_model``, ``sap_near_rigid_threshold`` and ``plant``
+(``penetration_allowance_m``, ``hydroelastic_modulus_pa``, ``hydroelastic_resolution_hint_m``,
+``clip_near_m``, ``clip_far_m``); the rest check's ``duration_s``, ``penetration_report_m`` and
+``sample_period_s``.
 
 Calls offered to Rust through the JSON API (``knowdemo_ffi::json::call``): :func:`part_poses`,
-:func:`check_rest`, :func:`render`. Poses cross as row-major 4x4 lists in the world frame (the robot base).
+:func:`check_rest`, :func:`render`, :func:`describe`. Poses cross as row-major 4x4 lists in the world frame
+(the robot base).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import struct
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,26 +37,9 @@ PROJECT_ROOT = Path(__file__).resolve().parents[2]
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 
-#: Penetrations shallower than this (m) are resting contact, not reported.
-PENETRATION_REPORT_M = 1e-4
-
-#: Point-contact stiffness is set so that resting objects sink about this much (m); Drake's default, 1 mm,
-#: lets a box settle 1 mm into the table.
-PENETRATION_ALLOWANCE_M = 1e-4
-
-
-class SceneFileError(ValueError):
-    """A scene file the bridge cannot use (the Rust index reports these with JSON paths first)."""
-
 
 # ---------------------------------------------------------------------------------------------------------
-# reading the scene file
-
-
-def _pose(p: dict):
-    from pydrake.math import RigidTransform, RollPitchYaw
-
-    return RigidTransform(RollPitchYaw(*p.get("rpy", [0.0, 0.0, 0.0])), p.get("xyz", [0.0, 0.0, 0.0]))
+# the scene as Rust sends it
 
 
 def _matrix(values) -> "RigidTransform":  # noqa: F821
@@ -63,92 +56,60 @@ def _to_list(X) -> list[float]:
     return [float(x) for x in X.GetAsMatrix4().reshape(-1)]
 
 
-def look_at(eye, target, up=(0.0, 0.0, 1.0)):
-    """The camera pose (Drake convention: +x right, +y down, +z forward) looking from eye at target."""
-    from pydrake.math import RigidTransform, RotationMatrix
-
-    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return RigidTransform(RotationMatrix(np.column_stack([x, y, z])), eye)
+@dataclass
+class PartSpec:
+    name: str
+    link: str
+    link_from_region: list | None  # row-major 4x4, or None: the part is its link's frame
 
 
 @dataclass
 class EntitySpec:
     id: str
     urdf: Path
-    parts_file: Path
     fixed: bool
-    pose: object  # RigidTransform
+    world_from_entity: list  # row-major 4x4 at the nominal state
     joints: dict
+    parts: list
 
 
 @dataclass
 class SceneSpec:
-    path: Path
+    file: str
     entities: list
     camera: dict
     robot: dict | None
-    raw: dict = field(repr=False, default_factory=dict)
 
     def entity(self, id: str) -> EntitySpec:
         for e in self.entities:
             if e.id == id:
                 return e
-        raise SceneFileError(f"{self.path}: no entity {id!r}")
+        raise KeyError(f"{self.file}: no entity {id!r}")
 
 
-def load_scene(path) -> SceneSpec:
-    """Reads a scene file (the Rust index validates it; this reads what Drake needs)."""
-    path = Path(path).resolve()
-    raw = json.loads(path.read_text())
-    entities = []
-    for i, e in enumerate(raw.get("entities", [])):
-        urdf = (path.parent / e["asset"]).resolve()
-        if not urdf.is_file():
-            raise SceneFileError(f"{path}: entities[{i}].asset: unknown asset: no file {urdf}")
-        entities.append(
-            EntitySpec(
-                id=e["id"],
-                urdf=urdf,
-                parts_file=urdf.with_name(urdf.stem + ".parts.json"),
-                fixed=bool(e.get("fixed", False)),
-                pose=_pose(e.get("pose", {})),
-                joints=dict(e.get("joints", {})),
-            )
+def scene_spec(data: dict) -> SceneSpec:
+    """The scene of a request (Rust's ``BridgeScene``)."""
+    entities = [
+        EntitySpec(
+            id=e["id"],
+            urdf=Path(e["urdf"]),
+            fixed=bool(e["fixed"]),
+            world_from_entity=list(e["world_from_entity"]),
+            joints=dict(e["joints"]),
+            parts=[PartSpec(p["name"], p["link"], p["link_from_region"]) for p in e["parts"]],
         )
-    robot = raw.get("robot")
-    if robot is not None:
-        robot = dict(robot)
-        robot["urdf"] = str((path.parent / robot["urdf"]).resolve())
-    return SceneSpec(path=path, entities=entities, camera=raw.get("camera", {}), robot=robot, raw=raw)
+        for e in data["entities"]
+    ]
+    return SceneSpec(file=str(data["file"]), entities=entities, camera=dict(data["camera"]), robot=data.get("robot"))
 
 
 def nominal_layout(spec: SceneSpec) -> dict:
-    """The scene file's own state, in the Rust ``Layout::to_json`` format (every entity present)."""
+    """The scene's own state, in the Rust ``Layout::to_json`` format (every entity present)."""
     return {
         "seed": None,
-        "world_from_entity": {e.id: _to_list(e.pose) for e in spec.entities},
+        "world_from_entity": {e.id: list(e.world_from_entity) for e in spec.entities},
         "joint_positions": {e.id: dict(e.joints) for e in spec.entities if e.joints},
     }
-
-
-def camera_from_spec(spec: SceneSpec) -> dict:
-    """The scene file's camera in the request format (``world_from_camera`` as a row-major 4x4 list)."""
-    c = spec.camera
-    intr = c["intrinsics"]
-    if "world_from_camera" in c:
-        X = _pose(c["world_from_camera"])
-    else:
-        la = c["look_at"]
-        X = look_at(la["eye"], la["target"], la.get("up", (0.0, 0.0, 1.0)))
-    out = {k: intr[k] for k in ("width", "height", "fx", "fy", "cx", "cy")}
-    out["name"] = c.get("name", "task_camera")
-    out["world_from_camera"] = _to_list(X)
-    return out
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -156,7 +117,7 @@ def camera_from_spec(spec: SceneSpec) -> dict:
 
 
 def robot_urdf(spec: SceneSpec | None = None) -> Path:
-    """The prepared Panda: ``knowdemo_bridge.paths`` when present, else the scene file's ``robot.urdf``, else
+    """The prepared Panda: ``knowdemo_bridge.paths`` when present, else the scene's ``robot.urdf``, else
     ``models/prepared/panda/panda.urdf``."""
     try:
         from . import paths  # the lead's module (scripts/setup)
@@ -197,14 +158,11 @@ def root_body(plant, instance):
     return root
 
 
-#: Hydroelastic modulus (Pa) given to free-body geometry whose asset declares none.
-DEFAULT_MODULUS_PA = 1e7
-
-
-def _default_hydroelastic(plant, scene_graph, instance, compliant: bool) -> int:
+def _default_hydroelastic(plant, scene_graph, instance, compliant: bool, settings: dict) -> int:
     """Gives every collision geometry of the instance that has no hydroelastic properties compliant (free
-    objects) or rigid (furniture) ones, so that a user's asset without Drake extensions rests on flat faces
-    instead of rocking on one contact point. Returns how many geometries were changed."""
+    objects, modulus ``hydroelastic_modulus_pa``) or rigid (furniture) ones, so that a user's asset without
+    Drake extensions rests on flat faces instead of rocking on one contact point. Returns how many
+    geometries were changed."""
     from pydrake.geometry import (
         AddCompliantHydroelasticProperties,
         AddRigidHydroelasticProperties,
@@ -220,10 +178,11 @@ def _default_hydroelastic(plant, scene_graph, instance, compliant: bool) -> int:
             if old is not None and old.HasProperty("hydroelastic", "compliance_type"):
                 continue
             props = ProximityProperties(old) if old is not None else ProximityProperties()
+            hint = float(settings["hydroelastic_resolution_hint_m"])
             if compliant:
-                AddCompliantHydroelasticProperties(0.01, DEFAULT_MODULUS_PA, props)
+                AddCompliantHydroelasticProperties(hint, float(settings["hydroelastic_modulus_pa"]), props)
             else:
-                AddRigidHydroelasticProperties(0.01, props)
+                AddRigidHydroelasticProperties(hint, props)
             scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
             changed += 1
     return changed
@@ -242,6 +201,7 @@ class Built:
     part_frames: dict  # "entity/part" -> Frame
     robot: object | None  # ModelInstanceIndex
     layout: dict
+    settings: dict  # the request's ``plant`` settings
 
     def query_object(self):
         sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
@@ -249,18 +209,22 @@ class Built:
 
 
 def build(
-    scene_path,
+    scene: dict,
     layout: dict | None = None,
-    robot: bool = False,
-    renderer: bool = False,
-    time_step: float = 1e-3,
-    plant_config: dict | None = None,
+    *,
+    robot: bool,
+    renderer: bool,
+    time_step: float,
+    contact_model: str,
+    sap_near_rigid_threshold: float,
+    plant: dict,
     before_finalize=None,
 ) -> Built:
-    """The diagram of the scene (present entities of ``layout``; all entities for the nominal layout), with
-    the Panda welded at the origin when ``robot``; a VTK renderer named ``vtk`` when ``renderer``.
+    """The diagram of ``scene`` (Rust's ``BridgeScene``; the present entities of ``layout``, all entities for
+    the nominal layout), with the Panda welded at the origin when ``robot``; a VTK renderer named ``vtk``
+    when ``renderer``. A discrete SAP plant of step ``time_step`` (s) with ``contact_model``,
+    ``sap_near_rigid_threshold`` and the ``plant`` settings (see the module docstring).
 
-    ``plant_config`` overrides fields of the ``MultibodyPlantConfig`` (e.g. ``sap_near_rigid_threshold``);
     ``before_finalize(plant, scene_graph, robot_instance, instances)`` runs just before ``plant.Finalize()``
     (actuator gains, gravity per model instance, joint damping: what the contact simulation sets)."""
     from pydrake.math import RigidTransform
@@ -269,16 +233,18 @@ def build(
     from pydrake.multibody.tree import FixedOffsetFrame
     from pydrake.systems.framework import DiagramBuilder
 
-    spec = load_scene(scene_path)
+    spec = scene_spec(scene)
     layout = layout or nominal_layout(spec)
     poses = layout.get("world_from_entity", {})
     builder = DiagramBuilder()
     config = MultibodyPlantConfig(
-        time_step=time_step, discrete_contact_approximation="sap", contact_model="hydroelastic_with_fallback", penetration_allowance=PENETRATION_ALLOWANCE_M
+        time_step=float(time_step),
+        discrete_contact_approximation="sap",
+        contact_model=str(contact_model),
+        penetration_allowance=float(plant["penetration_allowance_m"]),
+        sap_near_rigid_threshold=float(sap_near_rigid_threshold),
     )
-    for key, value in (plant_config or {}).items():
-        setattr(config, key, value)
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    mbp, scene_graph = AddMultibodyPlant(config, builder)
     if renderer:
         from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
 
@@ -287,29 +253,27 @@ def build(
     for e in spec.entities:
         if e.id not in poses:
             continue
-        (inst,) = Parser(plant, e.id).AddModels(str(e.urdf))
-        root = root_body(plant, inst)
+        (inst,) = Parser(mbp, e.id).AddModels(str(e.urdf))
+        root = root_body(mbp, inst)
         if e.fixed:
-            plant.WeldFrames(plant.world_frame(), root.body_frame(), _matrix(poses[e.id]))
+            mbp.WeldFrames(mbp.world_frame(), root.body_frame(), _matrix(poses[e.id]))
         instances[e.id], roots[e.id] = inst, root
-        _default_hydroelastic(plant, scene_graph, inst, compliant=not e.fixed)
-        sidecar = json.loads(e.parts_file.read_text())
-        for name, part in sorted(sidecar.get("parts", {}).items()):
-            link_frame = plant.GetBodyByName(part["link"], inst).body_frame()
-            region = part.get("region")
-            if region is None:
-                frames[f"{e.id}/{name}"] = link_frame
+        _default_hydroelastic(mbp, scene_graph, inst, not e.fixed, plant)
+        for part in e.parts:
+            link_frame = mbp.GetBodyByName(part.link, inst).body_frame()
+            if part.link_from_region is None:
+                frames[f"{e.id}/{part.name}"] = link_frame
                 continue
-            X_LR = _pose(region.get("frame", {})) if region.get("frame") else RigidTransform()
-            frames[f"{e.id}/{name}"] = plant.AddFrame(FixedOffsetFrame(f"part:{name}", link_frame, X_LR))
-    robot_instance = _add_robot(plant, scene_graph, spec) if robot else None
+            X_LR = _matrix(part.link_from_region)
+            frames[f"{e.id}/{part.name}"] = mbp.AddFrame(FixedOffsetFrame(f"part:{part.name}", link_frame, X_LR))
+    robot_instance = _add_robot(mbp, scene_graph, spec) if robot else None
     if before_finalize is not None:
-        before_finalize(plant, scene_graph, robot_instance, instances)
-    plant.Finalize()
+        before_finalize(mbp, scene_graph, robot_instance, instances)
+    mbp.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    built = Built(spec, diagram, plant, scene_graph, context, plant_context, instances, roots, frames, robot_instance, layout)
+    plant_context = mbp.GetMyMutableContextFromRoot(context)
+    built = Built(spec, diagram, mbp, scene_graph, context, plant_context, instances, roots, frames, robot_instance, layout, dict(plant))
     set_layout(built, layout)
     return built
 
@@ -351,11 +315,11 @@ def _geometry_label(built: Built, gid) -> str:
     return f"{model}/{body.name()}/{inspector.GetName(gid).split('::')[-1]}"
 
 
-def penetrations(built: Built) -> list[dict]:
-    """Contact pairs penetrating deeper than :data:`PENETRATION_REPORT_M`, deepest first."""
+def penetrations(built: Built, report_m: float) -> list[dict]:
+    """Contact pairs penetrating deeper than ``report_m`` (m), deepest first."""
     out = []
     for p in built.query_object().ComputePointPairPenetration():
-        if p.depth > PENETRATION_REPORT_M:
+        if p.depth > report_m:
             out.append({"a": _geometry_label(built, p.id_A), "b": _geometry_label(built, p.id_B), "depth_m": float(p.depth)})
     return sorted(out, key=lambda d: -d["depth_m"])
 
@@ -365,7 +329,16 @@ def penetrations(built: Built) -> list[dict]:
 
 
 def _built_from(request: dict, renderer: bool = False) -> Built:
-    return build(request["scene"], request.get("layout"), bool(request.get("robot", False)), renderer)
+    return build(
+        request["scene"],
+        request.get("layout"),
+        robot=bool(request["robot"]),
+        renderer=renderer,
+        time_step=request["time_step"],
+        contact_model=request["contact_model"],
+        sap_near_rigid_threshold=request["sap_near_rigid_threshold"],
+        plant=request["plant"],
+    )
 
 
 def part_poses(request: dict) -> dict:
@@ -407,15 +380,16 @@ def _body_corners(built: Built, body) -> np.ndarray:
 
 
 def check_rest(request: dict) -> dict:
-    """Penetrations at t = 0 and, over ``duration_s`` (default 1 s) of simulation with nothing commanded
-    (the robot locked at home), the largest displacement of each entity's bodies (bounding-box corners, m)
-    and the largest change of each articulated joint."""
+    """Penetrations deeper than ``penetration_report_m`` at t = 0 and, over ``duration_s`` of simulation
+    with nothing commanded (the robot locked at home), sampled every ``sample_period_s``, the largest
+    displacement of each entity's bodies (bounding-box corners, m) and the largest change of each
+    articulated joint."""
     from pydrake.systems.analysis import Simulator
 
     built = _built_from(request)
     plant, ctx = built.plant, built.plant_context
-    duration = float(request.get("duration_s", 1.0))
-    pen = penetrations(built)
+    duration = float(request["duration_s"])
+    pen = penetrations(built, float(request["penetration_report_m"]))
     if built.robot is not None:
         for j in plant.GetJointIndices(built.robot):
             joint = plant.get_joint(j)
@@ -438,7 +412,7 @@ def check_rest(request: dict) -> dict:
     motion = {name: 0.0 for name, _, _ in joints}
     simulator = Simulator(built.diagram, built.context)
     simulator.Initialize()
-    steps = max(1, int(round(duration / 0.02)))
+    steps = max(1, int(round(duration / float(request["sample_period_s"]))))
     for k in range(1, steps + 1):
         simulator.AdvanceTo(duration * k / steps)
         for eid, body, corners, start in tracked:
@@ -477,7 +451,8 @@ def render_rgb(built: Built, camera: dict) -> np.ndarray:
     from pydrake.systems.sensors import CameraInfo
 
     info = CameraInfo(int(camera["width"]), int(camera["height"]), float(camera["fx"]), float(camera["fy"]), float(camera["cx"]), float(camera["cy"]))
-    core = RenderCameraCore("vtk", info, ClippingRange(0.01, 10.0), RigidTransform())
+    clip = ClippingRange(float(built.settings["clip_near_m"]), float(built.settings["clip_far_m"]))
+    core = RenderCameraCore("vtk", info, clip, RigidTransform())
     cam = ColorRenderCamera(core, False)
     X_WC = _matrix(camera["world_from_camera"])
     image = built.query_object().RenderColorImage(cam, built.scene_graph.world_frame_id(), X_WC)
@@ -485,10 +460,10 @@ def render_rgb(built: Built, camera: dict) -> np.ndarray:
 
 
 def render(request: dict) -> dict:
-    """Renders the layout from ``camera`` (default: the scene file's) to the PNG ``output``."""
+    """Renders the layout from ``camera`` (default: the scene's) to the PNG ``output``."""
     built = _built_from(request, renderer=True)
     try:
-        camera = request.get("camera") or camera_from_spec(built.spec)
+        camera = request.get("camera") or built.spec.camera
         rgb = render_rgb(built, camera)
         robot = built.robot is not None
     finally:

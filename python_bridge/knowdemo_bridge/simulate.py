@@ -1,30 +1,36 @@
 """Contact simulation of one timed plan in Drake (the paper's "Simulation Validation", Drake for Isaac Sim).
 
-The scene is :func:`knowdemo_bridge.scene.build` with the Panda (discrete SAP plant, hydroelastic with point
-fallback). The Panda is driven as a real Franka is: joint-space PD through the plant's built-in PD controllers
-(implicit in SAP) with gravity compensated (gravity disabled on the robot's model instance), tracking the
-trajectory's q/qd samples (linearly interpolated at the control period). The gripper follows its command:
-a width puts both fingers at ``width / 2`` with stiff gains; ``close`` starts a force grasp that squeezes
+The scene is :func:`knowdemo_bridge.scene.build` of the request's ``scene`` (Rust's resolved scene) with the
+Panda (discrete SAP plant). The Panda is driven as a real Franka is: joint-space PD through the plant's
+built-in PD controllers (implicit in SAP; gains ``arm_kp``/``arm_kd``, ``finger_kp``/``finger_kd``) with
+gravity compensated (gravity disabled on the robot's model instance), tracking the trajectory's q/qd samples
+(linearly interpolated at the control period ``control_dt``). The gripper follows its command: a width puts
+both fingers at ``width / 2``, moving at ``finger_speed_m_s``; ``close`` starts a force grasp that squeezes
 with a bounded force (``grasp_force_n`` per finger, the desired position kept ``F / kp`` inside the
 measured one, so the PD pushes with ``F`` whatever the object's width). As on a Franka, the grasp lasts
 through later width commands narrower than the fingers' opening (the planner's "hold at grasp width") and
-ends with a wider one (release); each frame records whether the grasp is on (``grasping``).
-Articulated joints of the assets are free with damping
-(``joint_damping`` unless the asset sets more); objects are dynamic. Each call starts from ``x0``: the
-request's layout, the robot at the trajectory's first configuration.
+ends with one wider by more than ``grasp_release_margin_m`` (release); each frame records whether the grasp
+is on (``grasping``). Articulated joints of the assets are free with damping (``joint_damping`` unless the
+asset sets more); objects are dynamic. ``finger_pads`` (or null) are the compliant fingertip pads
+(:func:`add_finger_pads`). Each call starts from ``x0``: the request's layout, the robot at the
+trajectory's first configuration.
 
-Recorded at ``rate_hz`` (default 10 Hz): time, arm q and qd, finger positions, ``world_from_tcp``, every
-entity's root pose and articulated joint positions, and the contacts since the previous frame aggregated per
-pair of geometries labelled ``model/body/geometry`` (``robot/...`` for the Panda; max normal force), optionally RGB images from a camera (base64 rgb8). After the trajectory
-the arm holds its last configuration for ``settle_s`` (default 1 s).
+Recorded at ``rate_hz``: time, arm q and qd, finger positions, ``world_from_tcp``, every entity's root pose
+and articulated joint positions, and the contacts since the previous frame aggregated per pair of
+geometries labelled ``model/body/geometry`` (``robot/...`` for the Panda; max normal force), optionally RGB
+images from a camera (base64 rgb8). After the trajectory the arm holds its last configuration for
+``settle_s``.
 
-A diverging simulation (NaN, a body flying off, a Drake exception) is ``status: "diverged"`` with its
-``reason``; the frames recorded so far are returned.
+A diverging simulation (NaN, a speed above ``max_speed``, a point penetration deeper than
+``max_penetration_m``, a Drake exception) is ``status: "diverged"`` with its ``reason``; the frames recorded
+so far are returned.
 
-Request keys besides the trajectory: ``scene``, ``layout``, ``rate_hz``, ``render``, ``camera``,
-``time_step`` (2e-3), ``control_dt`` (4e-3), ``settle_s``, ``grasp_force_n``, ``sap_near_rigid_threshold``
-(0), ``joint_damping``, ``finger_pads`` (true: the compliant fingertip pads, :func:`add_finger_pads`), ``contact_model`` (the scene builder's ``hydroelastic_with_fallback`` unless given,
-e.g. ``point``).
+Every setting is a request key from Rust's ``SimulationOptions`` (this module has no values of its own):
+``time_step``, ``control_dt``, ``settle_s``, ``grasp_force_n``, ``contact_model``,
+``sap_near_rigid_threshold``, ``max_speed``, ``max_penetration_m``, ``grasp_release_margin_m``,
+``finger_speed_m_s``, ``joint_damping``, the gains, ``finger_pads`` and ``plant`` (see
+:mod:`knowdemo_bridge.scene`); besides them ``scene``, ``layout``, ``trajectory``, ``rate_hz``, ``render``
+and ``camera`` (optional: the scene's camera).
 
 JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``). With the environment variable
 ``KNOWDEMO_DUMP_ROLLOUTS=DIR`` every request is also written to ``DIR/rollout_<pid>_<n>.json`` (to replay it:
@@ -36,7 +42,6 @@ from __future__ import annotations
 import base64
 import itertools
 import json
-import math
 import os
 import time
 
@@ -44,51 +49,30 @@ import numpy as np
 
 from . import scene as scene_mod
 
-ARM_KP = [4000.0, 4000.0, 4000.0, 3000.0, 1500.0, 1000.0, 600.0]
-ARM_KD = [160.0, 160.0, 140.0, 110.0, 50.0, 35.0, 20.0]
-FINGER_KP = 4e4
-FINGER_KD = 150.0
-#: Damping (N s/m or N m s/rad) given to articulated asset joints with less.
-JOINT_DAMPING = 2.0
-#: Speeds above this (m/s or rad/s) mean the simulation blew up.
-MAX_SPEED = 50.0
-#: Point-contact penetrations deeper than this (m) mean the simulation blew up.
-MAX_PENETRATION_M = 0.03
 TCP_FRAME = "panda_hand_tcp"
-#: Speed of each finger under position commands, m/s (0.1 m/s of width: the Franka Hand's maximum).
-FINGER_SPEED_M_S = 0.05
-#: A width command wider than the fingers' opening by more than this (m) ends a force grasp.
-GRASP_RELEASE_MARGIN_M = 1e-3
 #: Effort limits (N m, N) of actuators this module adds (the Panda's datasheet values).
 EFFORT_LIMITS = {**{f"panda_joint{i}": 87.0 for i in range(1, 5)}, **{f"panda_joint{i}": 12.0 for i in range(5, 8)}}
 EFFORT_LIMITS.update({"panda_finger_joint1": 100.0, "panda_finger_joint2": 100.0})
-#: The fingertip pads' compliant layer (the Franka Hand's rubber pads): a grid of spheres on each
-#: fingertip's inner face, protruding this far (m) beyond the rigid collision box...
-PAD_PROTRUSION_M = 1e-3
-#: ... of this radius (m), ...
-PAD_SPHERE_RADIUS_M = 2e-3
-#: ... in a grid of this many columns (across the finger) and rows (along it), inset from the face's edges ...
-PAD_GRID = (3, 3)
-PAD_INSET_M = 2.5e-3
-#: ... each a point contact of this stiffness (N/m). At a 25 N squeeze several pads touch a curved object
-#: and sink about a tenth of a millimetre, so the pinch resists twisting (torsional friction), which one
-#: point contact per finger (the rigid box alone) cannot: an orange rolled out of the pinch and a banana
-#: swung 0.5 rad in it. Softer pads (2e4) let a rim-pinched cup swing out (docs/generate.md).
-PAD_STIFFNESS_N_M = 5e4
-#: Coulomb friction (static = dynamic) of the pads.
-PAD_FRICTION = 1.0
 
-def _configure(joint_damping: float, finger_pads: bool):
+
+def _configure(request: dict):
+    """What the simulation sets on the plant before it is finalised: no gravity on the robot, the finger
+    pads, the PD gains, the assets' joint damping (all from the request)."""
+    joint_damping = float(request["joint_damping"])
+    pads = request["finger_pads"]
+
     def configure(plant, scene_graph, robot, instances):
         from pydrake.multibody.tree import PdControllerGains
 
         plant.set_gravity_enabled(robot, False)
-        if finger_pads:
-            add_finger_pads(plant, scene_graph, robot)
+        if pads is not None:
+            add_finger_pads(plant, scene_graph, robot, pads)
+        kp, kd = request["arm_kp"], request["arm_kd"]
         for i, name in enumerate(scene_mod.ARM_JOINTS):
-            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
+            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=float(kp[i]), d=float(kd[i])))
+        finger = PdControllerGains(p=float(request["finger_kp"]), d=float(request["finger_kd"]))
         for name in scene_mod.FINGER_JOINTS:
-            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=FINGER_KP, d=FINGER_KD))
+            _actuator_of(plant, robot, name).set_controller_gains(finger)
         for inst in instances.values():
             for j in plant.GetJointIndices(inst):
                 joint = plant.get_joint(j)
@@ -99,14 +83,14 @@ def _configure(joint_damping: float, finger_pads: bool):
     return configure
 
 
-def add_finger_pads(plant, scene_graph, robot) -> int:
+def add_finger_pads(plant, scene_graph, robot, pads: dict) -> int:
     """:func:`add_finger_pad` on both fingers, the pads filtered against the hand and both fingers (shut
     fingers would otherwise press their pads into each other). Returns how many spheres were added."""
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 
     hand = [plant.GetBodyByName(n, robot) for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger")]
     before = {int(g.get_value()) for b in hand for g in plant.GetCollisionGeometriesForBody(b)}
-    added = sum(add_finger_pad(plant, scene_graph, b) for b in hand[1:])
+    added = sum(add_finger_pad(plant, scene_graph, b, pads) for b in hand[1:])
     geoms = [g for b in hand for g in plant.GetCollisionGeometriesForBody(b)]
     pads = [g for g in geoms if int(g.get_value()) not in before]
     scene_graph.collision_filter_manager().Apply(
@@ -115,11 +99,13 @@ def add_finger_pads(plant, scene_graph, robot) -> int:
     return added
 
 
-def add_finger_pad(plant, scene_graph, finger) -> int:
-    """Registers the compliant pad spheres (``PAD_*``) on the inner face of the finger's fingertip box: its
-    collision box farthest along the finger (z), the face nearest the hand's centre plane (y = 0 of the
-    finger frame, where the closed fingers meet). Returns how many spheres were added (0 when the finger
-    has no box)."""
+def add_finger_pad(plant, scene_graph, finger, pads: dict) -> int:
+    """Registers the compliant pad spheres on the inner face of the finger's fingertip box: its collision
+    box farthest along the finger (z), the face nearest the hand's centre plane (y = 0 of the finger frame,
+    where the closed fingers meet). ``pads`` is Rust's ``FingerPads``: ``columns`` (across the finger) x
+    ``rows`` (along it) spheres of ``sphere_radius_m``, protruding ``protrusion_m`` beyond the box, inset
+    ``inset_m`` from the face's edges, each a point contact of ``stiffness_n_m`` and Coulomb ``friction``.
+    Returns how many spheres were added (0 when the finger has no box)."""
     from pydrake.geometry import Box, ProximityProperties, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import CoulombFriction
@@ -136,17 +122,19 @@ def add_finger_pad(plant, scene_graph, finger) -> int:
     center = inspector.GetPoseInFrame(gid).translation()
     inward = -1.0 if center[1] > 0 else 1.0  # towards the other finger
     face_y = center[1] + inward * box.depth() / 2
-    y = face_y - inward * (PAD_SPHERE_RADIUS_M - PAD_PROTRUSION_M)
-    cols, rows = PAD_GRID
-    xs = np.linspace(center[0] - box.width() / 2 + PAD_INSET_M, center[0] + box.width() / 2 - PAD_INSET_M, cols)
-    zs = np.linspace(center[2] - box.height() / 2 + PAD_INSET_M, center[2] + box.height() / 2 - PAD_INSET_M, rows)
+    radius, inset = float(pads["sphere_radius_m"]), float(pads["inset_m"])
+    friction, stiffness = float(pads["friction"]), float(pads["stiffness_n_m"])
+    y = face_y - inward * (radius - float(pads["protrusion_m"]))
+    cols, rows = int(pads["columns"]), int(pads["rows"])
+    xs = np.linspace(center[0] - box.width() / 2 + inset, center[0] + box.width() / 2 - inset, cols)
+    zs = np.linspace(center[2] - box.height() / 2 + inset, center[2] + box.height() / 2 - inset, rows)
     added = 0
     for i, x in enumerate(xs):
         for k, z in enumerate(zs):
             props = ProximityProperties()
-            props.AddProperty("material", "coulomb_friction", CoulombFriction(float(PAD_FRICTION), float(PAD_FRICTION)))
-            props.AddProperty("material", "point_contact_stiffness", float(PAD_STIFFNESS_N_M))
-            plant.RegisterCollisionGeometry(finger, RigidTransform([float(x), float(y), float(z)]), Sphere(PAD_SPHERE_RADIUS_M), f"pad_{i}{k}", props)
+            props.AddProperty("material", "coulomb_friction", CoulombFriction(friction, friction))
+            props.AddProperty("material", "point_contact_stiffness", stiffness)
+            plant.RegisterCollisionGeometry(finger, RigidTransform([float(x), float(y), float(z)]), Sphere(radius), f"pad_{i}{k}", props)
             added += 1
     return added
 
@@ -168,18 +156,17 @@ class _Sim:
     """The plant of one rollout (scene, present entities, renderer and step of the request)."""
 
     def __init__(self, request: dict):
-        time_step = float(request.get("time_step", 2e-3))
-        plant_config = {"sap_near_rigid_threshold": float(request.get("sap_near_rigid_threshold", 0.0))}
-        if request.get("contact_model"):
-            plant_config["contact_model"] = str(request["contact_model"])
+        time_step = float(request["time_step"])
         self.built = scene_mod.build(
             request["scene"],
             request.get("layout"),
             robot=True,
-            renderer=bool(request.get("render", False)),
+            renderer=bool(request["render"]),
             time_step=time_step,
-            plant_config=plant_config,
-            before_finalize=_configure(float(request.get("joint_damping", JOINT_DAMPING)), bool(request.get("finger_pads", True))),
+            contact_model=request["contact_model"],
+            sap_near_rigid_threshold=request["sap_near_rigid_threshold"],
+            plant=request["plant"],
+            before_finalize=_configure(request),
         )
         b = self.built
         plant = b.plant
@@ -388,10 +375,13 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     qds = np.asarray(traj["qd"], float).reshape(-1, 7)
     widths = np.asarray(traj["gripper_width_m"], float)
     closes = [bool(c) for c in traj["gripper_close"]]
-    rate = float(request.get("rate_hz", 10.0))
-    settle = float(request.get("settle_s", 1.0))
-    force = float(request.get("grasp_force_n", 50.0))
-    control_dt = float(request.get("control_dt", 4e-3))
+    rate = float(request["rate_hz"])
+    settle = float(request["settle_s"])
+    force = float(request["grasp_force_n"])
+    control_dt = float(request["control_dt"])
+    max_speed = float(request["max_speed"])
+    max_penetration = float(request["max_penetration_m"])
+    release_margin = float(request["grasp_release_margin_m"])
     b = sim.built
     plant = b.plant
     # x0: the newly built plant's context at the layout, the robot at the trajectory's start
@@ -403,8 +393,8 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     for j in sim.fingers:
         j.set_translation(ctx, w0 / 2)
     camera = None
-    if request.get("render"):
-        camera = request.get("camera") or scene_mod.camera_from_spec(b.spec)
+    if request["render"]:
+        camera = request.get("camera") or b.spec.camera
     out = {k: [] for k in ("time_s", "q", "qd", "fingers_m", "world_from_tcp", "contacts", "images", "grasping")}
     out["entities"], out["joints"] = {}, {}
     port = plant.get_desired_state_input_port(b.robot)
@@ -424,8 +414,8 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     # arithmetic per element as interpolating step by step (the results are bit for bit the same).
     control_ts = _control_times(end, control_dt)
     arm_q, arm_qd, sample = _desired_arm(times, qs, qds, control_ts)
-    force_offset = force / FINGER_KP
-    max_step = FINGER_SPEED_M_S * control_dt
+    force_offset = force / float(request["finger_kp"])
+    max_step = float(request["finger_speed_m_s"]) * control_dt
     arm_vslot = [n_act + s for s in arm_slot]
 
     def set_desired(i: int, qpos) -> None:
@@ -440,7 +430,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
         # the fingers' opening (the object is in the way) and ends with a wider command (open, release).
         if closes[k]:
             grip["grasping"] = True
-        elif grip["grasping"] and target > measured + GRASP_RELEASE_MARGIN_M:
+        elif grip["grasping"] and target > measured + release_margin:
             grip["grasping"] = False
         for f, s in enumerate(finger_slot):
             if grip["grasping"]:
@@ -482,11 +472,11 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
                 status, reason = "diverged", f"non-finite state at t = {t:.3f} s"
                 break
             vmax = float(np.abs(x[nq:]).max()) if len(x) > nq else 0.0
-            if vmax > MAX_SPEED:
-                status, reason = "diverged", f"speed {vmax:.1f} exceeds {MAX_SPEED} at t = {t:.3f} s"
+            if vmax > max_speed:
+                status, reason = "diverged", f"speed {vmax:.1f} exceeds {max_speed} at t = {t:.3f} s"
                 break
             deepest = _contacts(sim, contact_port.Eval(ctx), acc)
-            if deepest > MAX_PENETRATION_M:
+            if deepest > max_penetration:
                 status, reason = "diverged", f"penetration {deepest * 1000:.1f} mm at t = {t:.3f} s"
                 break
     except RuntimeError as e:  # Drake's solver or geometry failures

@@ -14,9 +14,10 @@ ROOT = Path(__file__).resolve().parents[2]
 # This checkout's bridge, ahead of any other installed copy.
 sys.path.insert(0, str(ROOT / "python_bridge"))
 
+from bridge_data import bundled_scene  # noqa: E402
 from knowdemo_bridge import planning, scene  # noqa: E402
 
-SCENE = ROOT / "models" / "tasks" / "cup_to_cabinet" / "scene.json"
+SCENE = bundled_scene("cup_to_cabinet")
 #: The planner's sweep bounds (src/plan/freespace.rs SWEEP_RADII_M) and dense step.
 RADII = np.array([1.2, 1.2, 1.0, 0.85, 0.55, 0.45, 0.3])
 STEP = 0.005
@@ -29,7 +30,7 @@ NEAR_DRAWER = np.array([0.0, 0.4, 0.0, -2.0, 0.0, 2.4, 0.785])
 
 @pytest.fixture(scope="module")
 def world():
-    out = planning.open_world({"scene": str(SCENE)})
+    out = planning.open_world({"scene": SCENE})
     return out["world"]
 
 
@@ -369,7 +370,7 @@ def test_clearances_are_cached_per_state_only(world):
 def test_environment_pair_filters_change_no_robot_result():
     """The world built with SceneGraph's environment pairs filtered gives the same checks and clearances
     as one without, over random configurations, with and without a carried cup."""
-    spec = scene.load_scene(SCENE)
+    spec = scene.scene_spec(SCENE)
     layout = scene.nominal_layout(spec)
     ids = []
     for exclude in (True, False):

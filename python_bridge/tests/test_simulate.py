@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bridge_data import SIMULATE_SETTINGS, bundled_scene, simulate_request
 from knowdemo_bridge import scene, simulate
 
 
-SCENE = str(scene.PROJECT_ROOT / "models" / "tasks" / "cup_in_drawer" / "scene.json")
+SCENE = bundled_scene("cup_in_drawer")
 DATA = Path(__file__).resolve().parent / "data"
 HOME = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
 
@@ -33,7 +34,7 @@ pytestmark = pytest.mark.skipif(not scene.robot_available(), reason="the prepare
 
 
 def test_holding_home_records_frames_and_leaves_the_scene_at_rest():
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.3), "settle_s": 0.2, "rate_hz": 10})
+    out = simulate.simulate(simulate_request(SCENE, trajectory=hold(0.3), settle_s=0.2, rate_hz=10))
     assert out["status"] == "ok", out["reason"]
     assert len(out["time_s"]) == 6  # 0.0 .. 0.5 s at 10 Hz
     q = np.array(out["q"])
@@ -45,7 +46,7 @@ def test_holding_home_records_frames_and_leaves_the_scene_at_rest():
 
 
 def test_close_squeezes_the_fingers_shut_with_nothing_between():
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
+    out = simulate.simulate(simulate_request(SCENE, trajectory=hold(0.4, close_from=0.0), settle_s=0.2))
     assert out["status"] == "ok", out["reason"]
     assert out["grasping"][-1]
     assert max(out["fingers_m"][-1]) < 0.005
@@ -54,15 +55,15 @@ def test_close_squeezes_the_fingers_shut_with_nothing_between():
 def test_a_non_finite_command_is_a_divergence_status_not_an_exception():
     traj = hold(0.2)
     traj["q"] = [[float("nan")] * 7] * len(traj["time_s"])
-    out = simulate.simulate({"scene": SCENE, "trajectory": traj, "settle_s": 0.0})
+    out = simulate.simulate(simulate_request(SCENE, trajectory=traj, settle_s=0.0))
     assert out["status"] == "diverged"
     assert out["reason"]
 
 
 def test_images_cross_as_base64_rgb8_of_the_camera_size():
-    cam = scene.camera_from_spec(scene.load_scene(SCENE))
+    cam = dict(SCENE["camera"])
     cam.update(width=32, height=24, fx=30.0, fy=30.0, cx=16.0, cy=12.0)
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.1), "settle_s": 0.0, "render": True, "camera": cam})
+    out = simulate.simulate(simulate_request(SCENE, trajectory=hold(0.1), settle_s=0.0, render=True, camera=cam))
     assert out["status"] == "ok", out["reason"]
     assert (out["image_width"], out["image_height"]) == (32, 24)
     assert len(out["images"]) == len(out["time_s"])
@@ -72,11 +73,11 @@ def test_images_cross_as_base64_rgb8_of_the_camera_size():
 
 
 def test_shut_fingers_close_fully_their_pads_filtered_against_each_other():
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
+    out = simulate.simulate(simulate_request(SCENE, trajectory=hold(0.4, close_from=0.0), settle_s=0.2))
     assert out["status"] == "ok", out["reason"]
     # unfiltered, the two pads (1 mm proud each) met and held each finger 1 mm open
     assert max(out["fingers_m"][-1]) < 5e-4
-    sim = simulate._Sim({"scene": SCENE, "trajectory": hold(0.1)})
+    sim = simulate._Sim(simulate_request(SCENE, trajectory=hold(0.1)))
     inspector = sim.built.scene_graph.model_inspector()
     pads = [
         g
@@ -84,14 +85,14 @@ def test_shut_fingers_close_fully_their_pads_filtered_against_each_other():
         for g in sim.built.plant.GetCollisionGeometriesForBody(sim.built.plant.GetBodyByName(f, sim.built.robot))
         if inspector.GetName(g).split("::")[-1].startswith("pad_")
     ]
-    cols, rows = simulate.PAD_GRID
-    assert len(pads) == 2 * cols * rows
+    pad = SIMULATE_SETTINGS["finger_pads"]
+    assert len(pads) == 2 * pad["columns"] * pad["rows"]
     stiffness = inspector.GetProximityProperties(pads[0]).GetProperty("material", "point_contact_stiffness")
-    assert stiffness == simulate.PAD_STIFFNESS_N_M
+    assert stiffness == pad["stiffness_n_m"]
 
 
 def test_without_pads_the_fingers_keep_only_their_boxes():
-    sim = simulate._Sim({"scene": SCENE, "trajectory": hold(0.1), "finger_pads": False})
+    sim = simulate._Sim(simulate_request(SCENE, trajectory=hold(0.1), finger_pads=None))
     inspector = sim.built.scene_graph.model_inspector()
     finger = sim.built.plant.GetBodyByName("panda_leftfinger", sim.built.robot)
     names = [inspector.GetName(g) for g in sim.built.plant.GetCollisionGeometriesForBody(finger)]
@@ -100,11 +101,11 @@ def test_without_pads_the_fingers_keep_only_their_boxes():
 
 def _push_request(name: str) -> dict:
     # Two Close-Microwave pushes recorded from `knowdemo generate models/tasks/close_microwave --seed 7`
-    # (attempts 3 and 5), scene path made relative to the project.
+    # (attempts 3 and 5); the recording named its scene file, which is the bundled scene Rust sends now.
     with gzip.open(DATA / name, "rt") as f:
         request = json.load(f)
-    request["scene"] = str(scene.PROJECT_ROOT / request["scene"])
-    return request
+    del request["scene"]
+    return simulate_request(bundled_scene("close_microwave"), **request)
 
 
 def test_a_rollout_does_not_depend_on_the_rollouts_before_it():
@@ -194,7 +195,7 @@ def test_the_desired_arm_state_is_the_step_by_step_interpolation_bit_for_bit():
 
 def test_dumped_requests_replay_to_the_same_rollout(tmp_path, monkeypatch):
     monkeypatch.setenv("KNOWDEMO_DUMP_ROLLOUTS", str(tmp_path))
-    request = {"scene": SCENE, "trajectory": hold(0.2, close_from=0.1), "settle_s": 0.1}
+    request = simulate_request(SCENE, trajectory=hold(0.2, close_from=0.1), settle_s=0.1)
     first = simulate.simulate(request)
     (dump,) = tmp_path.glob("rollout_*.json")
     monkeypatch.delenv("KNOWDEMO_DUMP_ROLLOUTS")

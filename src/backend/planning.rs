@@ -85,11 +85,18 @@ impl TaskBackend for DrakeTaskBackend {
     type Error = BackendError;
 
     fn open(&mut self, request: &PlanRequest) -> Result<(), BackendError> {
+        const CALL: &str = "planning.open_world";
+        let scene = super::scene::bridge_scene_of(&request.scene).map_err(|e| BackendError {
+            source: knowdemo_ffi::BridgeError::Argument {
+                call: CALL.into(),
+                message: e.to_string(),
+            },
+        })?;
         let out = self.backend.call_json(
-            "planning.open_world",
+            CALL,
             "planning",
             "open_world",
-            &serde_json::json!({"scene": request.scene, "layout": request.layout}),
+            &serde_json::json!({"scene": scene, "layout": request.layout}),
         )?;
         self.world = out["world"].as_u64();
         self.world()?;

@@ -1,16 +1,182 @@
 //! The scene's Drake side through the bridge (`knowdemo_bridge.scene`): link and part poses of the plant
-//! built from the same scene file, a rest check (contact penetrations and how far things move in a short
-//! simulation with nothing commanded), and a render from the task camera. Requests and replies are JSON;
-//! poses cross as row-major 4x4 matrices in the world frame.
+//! built from the scene, a rest check (contact penetrations and how far things move in a short simulation
+//! with nothing commanded), and a render from the task camera. The bridge reads no scene file: every call
+//! carries the scene as Rust resolved it ([`BridgeScene`]) and the numeric settings
+//! ([`SceneCallSettings`]). Requests and replies are JSON; poses cross as row-major 4x4 matrices in the
+//! world frame.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 use knowdemo_ffi::{Bridge, BridgeError};
 use nalgebra::Isometry3;
 use serde_json::{json, Value};
 
-use crate::scene::{pose_from_row_major, Layout, SceneIndex};
+use crate::scene::{matrix_row_major, pose_from_row_major, Layout, SceneError, SceneIndex};
+use crate::validate::{ContactModel, PlantSettings};
+
+/// A scene as the bridge builds it: what Rust resolved from the scene file and its assets.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BridgeScene {
+    /// The scene file, as an identity (the bridge keys its planning worlds by it; it never reads it).
+    pub file: PathBuf,
+    /// The entities in file order.
+    pub entities: Vec<BridgeEntity>,
+    /// The task camera ([`crate::scene::Camera::to_json`]).
+    pub camera: Value,
+    /// The scene's robot block, when it has one.
+    pub robot: Option<BridgeRobot>,
+}
+
+/// An entity of a [`BridgeScene`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BridgeEntity {
+    pub id: String,
+    /// The asset's URDF, an absolute path.
+    pub urdf: PathBuf,
+    /// Welded to the world (furniture) rather than a free body.
+    pub fixed: bool,
+    /// World from the asset's root link at the nominal state, row-major 4x4.
+    pub world_from_entity: Vec<f64>,
+    /// Every movable joint's nominal position (m or rad).
+    pub joints: BTreeMap<String, f64>,
+    /// The asset's parts by name.
+    pub parts: Vec<BridgePart>,
+}
+
+/// A part of a [`BridgeEntity`]: the Drake frame `part:<name>` on its link.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BridgePart {
+    pub name: String,
+    /// The link that carries the part.
+    pub link: String,
+    /// The region frame in the link frame, row-major 4x4 (`None`: the part is the link frame).
+    pub link_from_region: Option<Vec<f64>>,
+}
+
+/// The robot block of a [`BridgeScene`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BridgeRobot {
+    /// The robot's URDF, an absolute path (the bridge prefers the prepared Panda when there is one).
+    pub urdf: PathBuf,
+    /// The base link, welded at the world origin.
+    pub base_link: String,
+    /// The arm's home configuration (rad; empty: the bridge's Panda home).
+    pub home: Vec<f64>,
+    /// The finger opening at home (m, each finger).
+    pub fingers: f64,
+}
+
+/// An absolute path without `.` and `..`: the file's canonical path when it exists.
+fn absolute(p: &Path) -> PathBuf {
+    if let Ok(c) = std::fs::canonicalize(p) {
+        return c;
+    }
+    let joined = match std::env::current_dir() {
+        Ok(cwd) if p.is_relative() => cwd.join(p),
+        _ => p.to_path_buf(),
+    };
+    let mut out = PathBuf::new();
+    for c in joined.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// The scene of `index` as the bridge builds it.
+pub fn bridge_scene(index: &SceneIndex) -> BridgeScene {
+    let entities = index
+        .entities()
+        .iter()
+        .map(|e| BridgeEntity {
+            id: e.id.clone(),
+            urdf: absolute(&e.asset_path),
+            fixed: e.fixed,
+            world_from_entity: matrix_row_major(&e.nominal_pose),
+            joints: e.nominal_joints.clone(),
+            parts: e
+                .asset
+                .parts
+                .values()
+                .map(|p| BridgePart {
+                    name: p.name.clone(),
+                    link: p.link.clone(),
+                    link_from_region: p
+                        .region
+                        .as_ref()
+                        .map(|r| matrix_row_major(&r.link_from_region)),
+                })
+                .collect(),
+        })
+        .collect();
+    BridgeScene {
+        file: absolute(&index.file),
+        entities,
+        camera: index.camera.to_json(),
+        robot: index.robot.as_ref().map(|r| BridgeRobot {
+            urdf: absolute(&r.urdf),
+            base_link: r.base_link.clone(),
+            home: r.home.clone(),
+            fingers: r.fingers,
+        }),
+    }
+}
+
+/// The bridge's scene of the scene file `file` (loaded here: the simulation and planning requests name
+/// their scene by its file).
+///
+/// Errors: the [`SceneError`] of loading the file.
+pub fn bridge_scene_of(file: &Path) -> Result<BridgeScene, SceneError> {
+    SceneIndex::load(file).map(|index| bridge_scene(&index))
+}
+
+/// The numeric settings of the scene calls (the bridge has none of its own).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneCallSettings {
+    /// The discrete plant's step, s (the rest check simulates with it).
+    pub time_step_s: f64,
+    pub contact_model: ContactModel,
+    /// SAP's near-rigid threshold (dimensionless).
+    pub sap_near_rigid_threshold: f64,
+    /// Penetrations shallower than this are resting contact, not reported by the rest check, m.
+    pub penetration_report_m: f64,
+    /// How often the rest check samples each body's displacement, s.
+    pub rest_sample_period_s: f64,
+    pub plant: PlantSettings,
+}
+
+impl SceneCallSettings {
+    /// The settings as the bridge reads them (request keys).
+    pub fn to_json(&self) -> Value {
+        json!({
+            "time_step": self.time_step_s,
+            "contact_model": self.contact_model.as_str(),
+            "sap_near_rigid_threshold": self.sap_near_rigid_threshold,
+            "plant": self.plant,
+            "penetration_report_m": self.penetration_report_m,
+            "sample_period_s": self.rest_sample_period_s,
+        })
+    }
+}
+
+impl Default for SceneCallSettings {
+    fn default() -> Self {
+        SceneCallSettings {
+            time_step_s: 1e-3,
+            contact_model: ContactModel::HydroelasticWithFallback,
+            sap_near_rigid_threshold: 1.0,
+            penetration_report_m: 1e-4,
+            rest_sample_period_s: 0.02,
+            plant: PlantSettings::default(),
+        }
+    }
+}
 
 /// Scene calls run one at a time: pydrake releases the GIL inside long calls (simulation, rendering), and
 /// a VTK render concurrent with another Drake call crashed the process (SIGSEGV) in tests.
@@ -129,12 +295,11 @@ pub struct RenderReport {
 }
 
 fn request(index: &SceneIndex, layout: &Layout, robot: bool) -> Value {
-    let file = std::fs::canonicalize(&index.file).unwrap_or_else(|_| index.file.clone());
-    json!({
-        "scene": file.to_string_lossy(),
-        "layout": layout.to_json(),
-        "robot": robot,
-    })
+    let mut req = SceneCallSettings::default().to_json();
+    req["scene"] = json!(bridge_scene(index));
+    req["layout"] = layout.to_json();
+    req["robot"] = json!(robot);
+    req
 }
 
 fn poses(

@@ -10,9 +10,9 @@ use serde_json::json;
 
 use crate::dataset::RgbImage;
 use crate::plan::trajectory::{GripperCommand, JointTrajectory, SegmentKind};
-use crate::scene::pose_from_row_major;
+use crate::scene::{pose_from_row_major, SceneError};
 use crate::validate::rollout::{
-    Contact, GeometryRef, Rollout, RolloutFrame, SimStatus, SimulationRequest,
+    Contact, GeometryRef, Rollout, RolloutFrame, SimStatus, SimulationOptions, SimulationRequest,
 };
 
 /// Errors of the simulation call: the bridge failed (bad request, Python fault) or the reply is malformed.
@@ -26,6 +26,9 @@ pub enum SimulationBackendError {
     EmptyTrajectory,
     #[error("simulate: {field} must be a positive finite number, got {value}")]
     BadOption { field: &'static str, value: f64 },
+    /// The request's scene file does not load.
+    #[error("simulate: {0}")]
+    Scene(#[from] SceneError),
     /// The simulation failed inside a worker process (`reason` as [`BridgeError::reason`]).
     #[error("simulate (worker): {message}")]
     Worker { reason: String, message: String },
@@ -74,26 +77,47 @@ fn trajectory_json(t: &JointTrajectory) -> serde_json::Value {
     })
 }
 
-/// The request as the bridge reads it.
-pub fn request_json(request: &SimulationRequest) -> serde_json::Value {
-    let scene = std::fs::canonicalize(&request.scene).unwrap_or_else(|_| request.scene.clone());
-    let o = &request.options;
-    let mut v = json!({
-        "scene": scene.to_string_lossy(),
-        "layout": request.layout,
-        "trajectory": trajectory_json(&request.trajectory),
-        "rate_hz": request.rate_hz,
-        "render": request.render,
+/// The settings of `options` as the bridge reads them (request keys; the bridge has no values of its own).
+pub fn options_json(options: &SimulationOptions) -> serde_json::Value {
+    let o = options;
+    json!({
         "time_step": o.time_step_s,
         "control_dt": o.control_dt_s,
         "settle_s": o.settle_s,
         "grasp_force_n": o.grasp_force_n,
         "contact_model": o.contact_model.as_str(),
-    });
+        "sap_near_rigid_threshold": o.sap_near_rigid_threshold,
+        "max_speed": o.max_speed,
+        "max_penetration_m": o.max_penetration_m,
+        "grasp_release_margin_m": o.grasp_release_margin_m,
+        "finger_speed_m_s": o.finger_speed_m_s,
+        "joint_damping": o.joint_damping,
+        "arm_kp": o.arm_kp,
+        "arm_kd": o.arm_kd,
+        "finger_kp": o.finger_kp,
+        "finger_kd": o.finger_kd,
+        "finger_pads": o.finger_pads,
+        "plant": o.plant,
+    })
+}
+
+/// The request as the bridge reads it: the scene as Rust resolved it ([`super::scene::bridge_scene_of`]),
+/// the layout, the trajectory, the recording and [`options_json`].
+///
+/// Errors: [`SimulationBackendError::Scene`] when the request's scene file does not load.
+pub fn request_json(
+    request: &SimulationRequest,
+) -> Result<serde_json::Value, SimulationBackendError> {
+    let mut v = options_json(&request.options);
+    v["scene"] = json!(super::scene::bridge_scene_of(&request.scene)?);
+    v["layout"] = request.layout.clone();
+    v["trajectory"] = trajectory_json(&request.trajectory);
+    v["rate_hz"] = json!(request.rate_hz);
+    v["render"] = json!(request.render);
     if let Some(camera) = &request.camera {
         v["camera"] = camera.to_json();
     }
-    v
+    Ok(v)
 }
 
 fn pose(v: &[f64], what: &str) -> Result<nalgebra::Isometry3<f64>, SimulationBackendError> {
@@ -133,14 +157,15 @@ pub fn simulate(request: &SimulationRequest) -> Result<Rollout, SimulationBacken
             "simulate.simulate",
             "simulate",
             "simulate",
-            &request_json(request),
+            &request_json(request)?,
         )?
     };
     rollout_from_reply(request, reply)
 }
 
-/// The request's own checks, before any simulation: a non-empty trajectory, positive rates and steps,
-/// non-negative settling time and force.
+/// The request's own checks, before any simulation: a non-empty trajectory, positive rates, steps,
+/// divergence limits, finger speed and gain, non-negative settling time, force, release margin, damping
+/// and near-rigid threshold.
 ///
 /// Errors: [`SimulationBackendError::EmptyTrajectory`], [`SimulationBackendError::BadOption`].
 pub fn check_request(request: &SimulationRequest) -> Result<(), SimulationBackendError> {
@@ -152,6 +177,10 @@ pub fn check_request(request: &SimulationRequest) -> Result<(), SimulationBacken
         ("rate_hz", request.rate_hz),
         ("options.time_step_s", o.time_step_s),
         ("options.control_dt_s", o.control_dt_s),
+        ("options.max_speed", o.max_speed),
+        ("options.max_penetration_m", o.max_penetration_m),
+        ("options.finger_speed_m_s", o.finger_speed_m_s),
+        ("options.finger_kp", o.finger_kp),
     ] {
         if !(value.is_finite() && value > 0.0) {
             return Err(SimulationBackendError::BadOption { field, value });
@@ -160,6 +189,12 @@ pub fn check_request(request: &SimulationRequest) -> Result<(), SimulationBacken
     for (field, value) in [
         ("options.settle_s", o.settle_s),
         ("options.grasp_force_n", o.grasp_force_n),
+        ("options.grasp_release_margin_m", o.grasp_release_margin_m),
+        ("options.joint_damping", o.joint_damping),
+        (
+            "options.sap_near_rigid_threshold",
+            o.sap_near_rigid_threshold,
+        ),
     ] {
         if !(value.is_finite() && value >= 0.0) {
             return Err(SimulationBackendError::BadOption { field, value });

@@ -126,16 +126,16 @@ impl SimWorkers {
             return Err(WorkerError::Busy);
         };
         worker.ticket = Some(ticket);
-        let checked = check_request(&request);
-        if checked.is_ok() {
-            let mut line = request_json(&request).to_string();
+        let checked = check_request(&request).and_then(|()| request_json(&request));
+        let checked = checked.map(|json| {
+            let mut line = json.to_string();
             line.push('\n');
             // A write error (the worker died) shows up as end-of-file at `wait`.
             let _ = worker
                 .stdin
                 .write_all(line.as_bytes())
                 .and_then(|_| worker.stdin.flush());
-        }
+        });
         self.pending.push((ticket, request, checked));
         Ok(())
     }

@@ -17,8 +17,8 @@ pub use monitor::{
     PredicateFailure, Verdict, FINAL_GOAL,
 };
 pub use rollout::{
-    square_camera, Contact, ContactModel, GeometryRef, Rollout, RolloutFrame, SimStatus,
-    SimulationOptions, SimulationRequest,
+    square_camera, Contact, ContactModel, FingerPads, GeometryRef, PlantSettings, Rollout,
+    RolloutFrame, SimStatus, SimulationOptions, SimulationRequest,
 };
 
 #[cfg(test)]

@@ -37,7 +37,71 @@ impl ContactModel {
     }
 }
 
-/// Physics and control settings of one simulation.
+/// How the bridge builds the Drake plant of a scene, for the scene calls (poses, rest check, render) and the
+/// contact simulation alike. The bridge has no values of its own: these are sent with every request.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PlantSettings {
+    /// Point-contact stiffness is chosen so that a resting object sinks about this much, m.
+    pub penetration_allowance_m: f64,
+    /// Hydroelastic modulus given to the collision geometry of free bodies whose asset declares none, Pa
+    /// (furniture without properties becomes rigid hydroelastic).
+    pub hydroelastic_modulus_pa: f64,
+    /// Resolution hint of the hydroelastic geometry the bridge declares, m.
+    pub hydroelastic_resolution_hint_m: f64,
+    /// Nearest distance the camera renders, m.
+    pub clip_near_m: f64,
+    /// Farthest distance the camera renders, m.
+    pub clip_far_m: f64,
+}
+
+impl Default for PlantSettings {
+    fn default() -> Self {
+        PlantSettings {
+            penetration_allowance_m: 1e-4,
+            hydroelastic_modulus_pa: 1e7,
+            hydroelastic_resolution_hint_m: 0.01,
+            clip_near_m: 0.01,
+            clip_far_m: 10.0,
+        }
+    }
+}
+
+/// The compliant fingertip pads of the simulated Franka Hand (its rubber pads): a grid of point-contact
+/// spheres on each fingertip's inner face, protruding beyond the rigid collision box. Several pads touch a
+/// curved object, so the pinch resists twisting (torsional friction), which one contact per finger cannot.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FingerPads {
+    /// How far each sphere protrudes beyond the fingertip box, m.
+    pub protrusion_m: f64,
+    /// Radius of each sphere, m.
+    pub sphere_radius_m: f64,
+    /// Spheres across the finger.
+    pub columns: u32,
+    /// Spheres along the finger.
+    pub rows: u32,
+    /// Inset of the outer spheres from the face's edges, m.
+    pub inset_m: f64,
+    /// Point-contact stiffness of each sphere, N/m.
+    pub stiffness_n_m: f64,
+    /// Coulomb friction of the pads (static = dynamic), dimensionless.
+    pub friction: f64,
+}
+
+impl Default for FingerPads {
+    fn default() -> Self {
+        FingerPads {
+            protrusion_m: 1e-3,
+            sphere_radius_m: 2e-3,
+            columns: 3,
+            rows: 3,
+            inset_m: 2.5e-3,
+            stiffness_n_m: 5e4,
+            friction: 1.0,
+        }
+    }
+}
+
+/// Physics, control and divergence settings of one simulation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulationOptions {
     /// The discrete plant's step (SAP), s: 1e-3 or 2e-3.
@@ -46,12 +110,32 @@ pub struct SimulationOptions {
     pub control_dt_s: f64,
     /// How long the arm holds its last configuration after the trajectory, s (placement stability).
     pub settle_s: f64,
-    /// The squeeze force of each finger while the gripper command is `Close`, N. 25 N by default: SAP's
-    /// regularised friction lets a squeezed object creep, and more force creeps faster (over one Cup-in-Drawer
-    /// transport a rim-grasped cup turned 0.24 rad at 50 N and 0.30 rad at 100 N with hydroelastic contact;
-    /// 0.15 rad at 25 N with point contact, and it fell at 10 N).
+    /// The squeeze force of each finger while the gripper command is `Close`, N.
     pub grasp_force_n: f64,
     pub contact_model: ContactModel,
+    /// SAP's near-rigid threshold (dimensionless; 0 leaves near-rigid contact unregularised).
+    pub sap_near_rigid_threshold: f64,
+    /// A speed above this (any joint or body) means the simulation diverged, m/s or rad/s.
+    pub max_speed: f64,
+    /// A point-contact penetration deeper than this means the simulation diverged, m.
+    pub max_penetration_m: f64,
+    /// A width command wider than the fingers' opening by more than this ends a force grasp, m.
+    pub grasp_release_margin_m: f64,
+    /// Speed of each finger under width commands, m/s.
+    pub finger_speed_m_s: f64,
+    /// Damping given to the assets' articulated joints that declare less, N s/m or N m s/rad.
+    pub joint_damping: f64,
+    /// Proportional gains of the arm's joint-space PD control, N m/rad, `panda_joint1..7`.
+    pub arm_kp: [f64; 7],
+    /// Derivative gains of the arm's joint-space PD control, N m s/rad, `panda_joint1..7`.
+    pub arm_kd: [f64; 7],
+    /// Proportional gain of each finger's PD control, N/m.
+    pub finger_kp: f64,
+    /// Derivative gain of each finger's PD control, N s/m.
+    pub finger_kd: f64,
+    /// The compliant fingertip pads (`None`: the fingers' rigid boxes only).
+    pub finger_pads: Option<FingerPads>,
+    pub plant: PlantSettings,
 }
 
 impl Default for SimulationOptions {
@@ -62,6 +146,18 @@ impl Default for SimulationOptions {
             settle_s: 1.0,
             grasp_force_n: 25.0,
             contact_model: ContactModel::Point,
+            sap_near_rigid_threshold: 0.0,
+            max_speed: 50.0,
+            max_penetration_m: 0.03,
+            grasp_release_margin_m: 1e-3,
+            finger_speed_m_s: 0.05,
+            joint_damping: 2.0,
+            arm_kp: [4000.0, 4000.0, 4000.0, 3000.0, 1500.0, 1000.0, 600.0],
+            arm_kd: [160.0, 160.0, 140.0, 110.0, 50.0, 35.0, 20.0],
+            finger_kp: 4e4,
+            finger_kd: 150.0,
+            finger_pads: Some(FingerPads::default()),
+            plant: PlantSettings::default(),
         }
     }
 }
