@@ -24,6 +24,7 @@
 //! - [`placement`]: [`PlacementSampler`] samples `world_from_object` poses whose footprint lies inside a
 //!   destination rectangle (with a margin), resting on its support surface, upright with a free or bounded
 //!   yaw, clear of obstacle boxes.
+//! - [`grasp`]: the [`Grasp`] value both produce and test.
 //! - [`collide`]: [`Obb`] with exact box-box and box-triangle tests; [`bvh`]: the triangle hierarchy;
 //!   [`shapes`]: procedural box and cup meshes for tests and benchmarks.
 //!
@@ -34,18 +35,20 @@ pub mod bvh;
 pub mod collide;
 pub mod cone;
 pub mod filter;
+pub mod grasp;
 pub mod gripper;
 pub mod placement;
 pub mod shapes;
 
 use std::collections::BTreeMap;
 
-pub use antipodal::{AntipodalParams, AntipodalSampler, Grasp, SamplerError};
+pub use antipodal::{AntipodalParams, AntipodalSampler, SamplerError};
 pub use collide::Obb;
 pub use cone::{ApproachCone, ApproachRule, ConeError};
 pub use filter::{
     filter_grasps, ContactConstraint, ContactRegion, GraspFilter, MeshObstacle, Obstacle,
 };
+pub use grasp::Grasp;
 pub use gripper::GripperModel;
 pub use placement::{
     Footprint, OrientationRule, Placement, PlacementError, PlacementRegion, PlacementSampler,
@@ -83,8 +86,8 @@ pub enum RejectReason {
 }
 
 impl RejectReason {
-    /// The snake_case name used in reports.
-    pub fn name(self) -> &'static str {
+    /// The snake_case key counted in reports (`no_opposing_contact`, ...).
+    pub fn key(self) -> &'static str {
         match self {
             RejectReason::NoOpposingContact => "no_opposing_contact",
             RejectReason::Aperture => "aperture",
@@ -140,7 +143,7 @@ impl std::fmt::Display for SamplingStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "samples {} accepted {}", self.samples, self.accepted)?;
         for (reason, n) in &self.rejected {
-            write!(f, " {} {}", reason.name(), n)?;
+            write!(f, " {} {}", reason.key(), n)?;
         }
         Ok(())
     }
