@@ -258,6 +258,16 @@ pub(crate) fn pose_from(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
     )
 }
 
+/// An issue at `format` unless the file's format tag is `expected`.
+pub(crate) fn check_format(found: &str, expected: &str, issues: &mut Vec<Issue>) {
+    if found != expected {
+        issues.push(Issue::new(
+            "format",
+            format!("unknown format {found:?} (expected {expected:?})"),
+        ));
+    }
+}
+
 /// A `[lo, hi]` range with `lo <= hi` and a finite width; an issue at `path` otherwise.
 pub(crate) fn range(v: [Finite; 2], path: &str, issues: &mut Vec<Issue>) -> Option<(f64, f64)> {
     let [lo, hi] = values(v);

@@ -73,15 +73,7 @@ fn from_file(
     top: SceneFile,
     issues: &mut Vec<Issue>,
 ) -> Option<SceneIndex> {
-    if top.format != SCENE_FORMAT {
-        issues.push(Issue::new(
-            "format",
-            format!(
-                "unknown format {:?} (expected {SCENE_FORMAT:?})",
-                top.format
-            ),
-        ));
-    }
+    json::check_format(&top.format, SCENE_FORMAT, issues);
     let task = non_empty(top.task, "task", issues).unwrap_or_default();
     let robot = top
         .robot

@@ -68,15 +68,7 @@ pub(crate) fn read(
     issues: &mut Vec<Issue>,
 ) -> Option<Sidecar> {
     let file: PartsFile = doc.read("$", issues)?;
-    if file.format != PARTS_FORMAT {
-        issues.push(Issue::new(
-            "format",
-            format!(
-                "unknown format {:?} (expected {PARTS_FORMAT:?})",
-                file.format
-            ),
-        ));
-    }
+    super::json::check_format(&file.format, PARTS_FORMAT, issues);
     if file.object_type.is_empty() {
         issues.push(Issue::new("type", "must not be empty"));
     }

@@ -232,90 +232,90 @@ pub(crate) struct RegionBlock {
     normal: Option<[Finite; 3]>,
 }
 
-fn positive(x: Finite, path: &str, name: &str, issues: &mut Vec<Issue>) -> Option<f64> {
-    if x.0 > 0.0 {
-        Some(x.0)
-    } else {
-        issues.push(Issue::new(
-            format!("{path}.{name}"),
-            format!("must be positive, found {}", x.0),
-        ));
-        None
+/// Whether `x` is positive; an issue at `path.name` otherwise.
+fn positive(x: f64, path: &str, name: &str, issues: &mut Vec<Issue>) -> bool {
+    if x > 0.0 {
+        return true;
     }
+    issues.push(Issue::new(
+        format!("{path}.{name}"),
+        format!("must be positive, found {x}"),
+    ));
+    false
 }
 
 impl ShapeBlock {
     /// The shape, its sizes checked (an issue at `path.<shape>` otherwise).
     fn shape(self, path: &str, issues: &mut Vec<Issue>) -> Option<Shape> {
-        let name = match self {
-            ShapeBlock::Box { .. } => "box",
-            ShapeBlock::Cylinder { .. } => "cylinder",
-            ShapeBlock::Sphere { .. } => "sphere",
-            ShapeBlock::Rectangle { .. } => "rectangle",
-            ShapeBlock::Disc { .. } => "disc",
-            ShapeBlock::Annulus { .. } => "annulus",
-            ShapeBlock::CylinderSide { .. } => "cylinder_side",
+        let shape = match self {
+            ShapeBlock::Box { size } => Shape::Box {
+                size: Vector3::from(values(size)),
+            },
+            ShapeBlock::Cylinder { radius, height } => Shape::Cylinder {
+                radius: radius.0,
+                height: height.0,
+            },
+            ShapeBlock::Sphere { radius } => Shape::Sphere { radius: radius.0 },
+            ShapeBlock::Rectangle { size: [x, y] } => Shape::Rectangle {
+                size_x: x.0,
+                size_y: y.0,
+            },
+            ShapeBlock::Disc { radius } => Shape::Disc { radius: radius.0 },
+            ShapeBlock::Annulus {
+                inner_radius,
+                outer_radius,
+            } => Shape::Annulus {
+                inner_radius: inner_radius.0,
+                outer_radius: outer_radius.0,
+            },
+            ShapeBlock::CylinderSide { radius, height } => Shape::CylinderSide {
+                radius: radius.0,
+                height: height.0,
+            },
         };
-        let p = format!("{path}.{name}");
-        match self {
-            ShapeBlock::Box { size } => {
-                let size = values(size);
-                if size.iter().any(|s| *s < 0.0) {
+        let p = format!("{path}.{}", shape.name());
+        let ok = match shape {
+            Shape::Box { size } => {
+                let ok = size.iter().all(|s| *s >= 0.0);
+                if !ok {
                     issues.push(Issue::new(
                         format!("{p}.size"),
                         "sizes must not be negative",
                     ));
-                    return None;
                 }
-                Some(Shape::Box {
-                    size: Vector3::from(size),
-                })
+                ok
             }
-            ShapeBlock::Cylinder { radius, height }
-            | ShapeBlock::CylinderSide { radius, height } => {
-                let radius = positive(radius, &p, "radius", issues);
-                let height = positive(height, &p, "height", issues);
-                let (radius, height) = (radius?, height?);
-                Some(if name == "cylinder" {
-                    Shape::Cylinder { radius, height }
-                } else {
-                    Shape::CylinderSide { radius, height }
-                })
+            Shape::Cylinder { radius, height } | Shape::CylinderSide { radius, height } => {
+                let r = positive(radius, &p, "radius", issues);
+                positive(height, &p, "height", issues) && r
             }
-            ShapeBlock::Sphere { radius } => Some(Shape::Sphere {
-                radius: positive(radius, &p, "radius", issues)?,
-            }),
-            ShapeBlock::Rectangle { size } => {
-                let [size_x, size_y] = values(size);
-                if size_x <= 0.0 || size_y <= 0.0 {
+            Shape::Sphere { radius } | Shape::Disc { radius } => {
+                positive(radius, &p, "radius", issues)
+            }
+            Shape::Rectangle { size_x, size_y } => {
+                let ok = size_x > 0.0 && size_y > 0.0;
+                if !ok {
                     issues.push(Issue::new(format!("{p}.size"), "sizes must be positive"));
-                    return None;
                 }
-                Some(Shape::Rectangle { size_x, size_y })
+                ok
             }
-            ShapeBlock::Disc { radius } => Some(Shape::Disc {
-                radius: positive(radius, &p, "radius", issues)?,
-            }),
-            ShapeBlock::Annulus {
+            Shape::Annulus {
                 inner_radius,
                 outer_radius,
             } => {
                 let inner = positive(inner_radius, &p, "inner_radius", issues);
                 let outer = positive(outer_radius, &p, "outer_radius", issues);
-                let (inner_radius, outer_radius) = (inner?, outer?);
-                if inner_radius >= outer_radius {
+                let ordered = inner_radius < outer_radius;
+                if inner && outer && !ordered {
                     issues.push(Issue::new(
-                        p,
+                        &p,
                         "inner_radius must be smaller than outer_radius",
                     ));
-                    return None;
                 }
-                Some(Shape::Annulus {
-                    inner_radius,
-                    outer_radius,
-                })
+                inner && outer && ordered
             }
-        }
+        };
+        ok.then_some(shape)
     }
 }
 
@@ -331,23 +331,19 @@ impl RegionBlock {
             .map(|a| json::direction(a, &format!("{path}.normal"), issues));
         let shape = shape?;
         let kind = self.kind;
-        if kind == RegionKind::ContainmentVolume && !shape.is_volume() {
+        let needs = match kind {
+            RegionKind::ContainmentVolume if !shape.is_volume() => {
+                Some(("a containment volume", "a box, cylinder or sphere"))
+            }
+            RegionKind::SupportRegion if !shape.is_planar() => {
+                Some(("a support region", "a rectangle, disc or annulus"))
+            }
+            _ => None,
+        };
+        if let Some((what, shapes)) = needs {
             issues.push(Issue::new(
                 format!("{path}.shape"),
-                format!(
-                    "a containment volume needs a box, cylinder or sphere, not a {}",
-                    shape.name()
-                ),
-            ));
-            return None;
-        }
-        if kind == RegionKind::SupportRegion && !shape.is_planar() {
-            issues.push(Issue::new(
-                format!("{path}.shape"),
-                format!(
-                    "a support region needs a rectangle, disc or annulus, not a {}",
-                    shape.name()
-                ),
+                format!("{what} needs {shapes}, not a {}", shape.name()),
             ));
             return None;
         }
