@@ -24,6 +24,8 @@ from .markers import MARKERS_FORMAT, camera_dict, dictionary, marker_image, pose
 #: Texels per marker cell of the rendered marker textures: few, so that the renderer magnifies them (its
 #: minified textures shrink a black square by a few tenths of a pixel, which the tracker would read as depth).
 TEXTURE_PX_PER_CELL = 4
+#: The rendered depth range (m): the near and far clipping distances of the videos' camera.
+CLIP_M = (0.01, 10.0)
 
 
 @dataclass
@@ -177,7 +179,7 @@ def render_video(path, bodies: list, poses, camera: dict, fps: float, n_frames: 
             for name, X in frame_poses.items():
                 rig.pose(name, X)
             truth.append({"t_s": t, "poses": {n: np.asarray(X, dtype=float) for n, X in frame_poses.items()}})
-            yield scene.render_rgb(rig, cam)
+            yield scene.render_rgb(rig, cam, CLIP_M)
 
     try:
         write_mp4(path, images(), fps)

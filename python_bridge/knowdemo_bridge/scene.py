@@ -56,6 +56,19 @@ def _to_list(X) -> list[float]:
     return [float(x) for x in X.GetAsMatrix4().reshape(-1)]
 
 
+def look_at(eye, target, up=(0.0, 0.0, 1.0)):
+    """The camera pose (Drake convention: +x right, +y down, +z forward) looking from eye at target."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return RigidTransform(RotationMatrix(np.column_stack([x, y, z])), eye)
+
+
 @dataclass
 class PartSpec:
     name: str
@@ -201,7 +214,6 @@ class Built:
     part_frames: dict  # "entity/part" -> Frame
     robot: object | None  # ModelInstanceIndex
     layout: dict
-    settings: dict  # the request's ``plant`` settings
 
     def query_object(self):
         sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
@@ -273,7 +285,7 @@ def build(
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = mbp.GetMyMutableContextFromRoot(context)
-    built = Built(spec, diagram, mbp, scene_graph, context, plant_context, instances, roots, frames, robot_instance, layout, dict(plant))
+    built = Built(spec, diagram, mbp, scene_graph, context, plant_context, instances, roots, frames, robot_instance, layout)
     set_layout(built, layout)
     return built
 
@@ -444,15 +456,20 @@ def write_png(path: Path, rgb: np.ndarray) -> None:
     path.write_bytes(png)
 
 
-def render_rgb(built: Built, camera: dict) -> np.ndarray:
-    """Renders the built scene (needs ``renderer=True``) from a camera in the request format; (H, W, 3) uint8."""
+def clip_range(plant: dict) -> tuple:
+    """The render clipping distances (m) of a request's ``plant`` settings."""
+    return (plant["clip_near_m"], plant["clip_far_m"])
+
+
+def render_rgb(built: Built, camera: dict, clip_m: tuple) -> np.ndarray:
+    """Renders the built scene (needs ``renderer=True``) from a camera in the request format, between the
+    near and far clipping distances ``clip_m`` (m); (H, W, 3) uint8."""
     from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore
     from pydrake.math import RigidTransform
     from pydrake.systems.sensors import CameraInfo
 
     info = CameraInfo(int(camera["width"]), int(camera["height"]), float(camera["fx"]), float(camera["fy"]), float(camera["cx"]), float(camera["cy"]))
-    clip = ClippingRange(float(built.settings["clip_near_m"]), float(built.settings["clip_far_m"]))
-    core = RenderCameraCore("vtk", info, clip, RigidTransform())
+    core = RenderCameraCore("vtk", info, ClippingRange(float(clip_m[0]), float(clip_m[1])), RigidTransform())
     cam = ColorRenderCamera(core, False)
     X_WC = _matrix(camera["world_from_camera"])
     image = built.query_object().RenderColorImage(cam, built.scene_graph.world_frame_id(), X_WC)
@@ -464,7 +481,7 @@ def render(request: dict) -> dict:
     built = _built_from(request, renderer=True)
     try:
         camera = request.get("camera") or built.spec.camera
-        rgb = render_rgb(built, camera)
+        rgb = render_rgb(built, camera, clip_range(request["plant"]))
         robot = built.robot is not None
     finally:
         release(built)

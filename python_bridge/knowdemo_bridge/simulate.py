@@ -171,6 +171,7 @@ class _Sim:
         b = self.built
         plant = b.plant
         self.time_step = time_step
+        self.clip_m = scene_mod.clip_range(request["plant"])
         self.arm = [plant.GetJointByName(n, b.robot) for n in scene_mod.ARM_JOINTS]
         self.fingers = [plant.GetJointByName(n, b.robot) for n in scene_mod.FINGER_JOINTS]
         # desired-state layout of the robot instance's actuated joints (actuator order)
@@ -314,6 +315,7 @@ def _matrix_list(X) -> list:
 
 
 def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None) -> None:
+    """Appends the state at ``t`` to ``out`` (and an image from ``camera``, clipped at ``sim.clip_m``)."""
     b = sim.built
     plant, ctx = b.plant, b.plant_context
     out["time_s"].append(float(t))
@@ -327,7 +329,7 @@ def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None) -> N
         out["joints"].setdefault(name, []).append(float(joint.GetOnePosition(ctx)))
     out["contacts"].append([{"a": a, "b": b_, "max_normal_force_n": f} for (a, b_), f in sorted(acc.items())])
     if camera is not None:
-        rgb = scene_mod.render_rgb(b, camera)
+        rgb = scene_mod.render_rgb(b, camera, sim.clip_m)
         out["images"].append(base64.b64encode(np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()).decode("ascii"))
 
 
