@@ -55,6 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let knowledge = Knowledge::load(&dir.join(KNOWLEDGE_FILE))?;
         let index = SceneIndex::load(&dir.join("scene.json"))?;
         let config = CandidateConfig {
+            first: 0,
             budget: candidates,
             seed,
             guidance: true,

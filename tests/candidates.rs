@@ -47,6 +47,7 @@ fn run(name: &str, budget: usize, seed: u64, guidance: bool, reference_only: boo
         &k,
         &s,
         &CandidateConfig {
+            first: 0,
             budget,
             seed,
             guidance,
@@ -532,6 +533,7 @@ fn two_bananas_bind_the_one_closest_to_the_robot_and_report_both() {
         &k,
         &s,
         &CandidateConfig {
+            first: 0,
             budget: 0,
             ..CandidateConfig::default()
         },
@@ -595,4 +597,21 @@ fn containment_withdrawal_clears_the_drawer_interior() {
             top + 0.03
         );
     }
+}
+
+#[test]
+fn a_range_of_attempts_is_the_same_attempts_as_in_the_whole_run() {
+    let (k, s) = task("cup_in_drawer");
+    let whole = run("cup_in_drawer", 6, 5, true, false);
+    let config = CandidateConfig {
+        first: 3,
+        budget: 6,
+        seed: 5,
+        guidance: true,
+        reference_only: false,
+    };
+    let shard = generate_candidates(&k, &s, &config).unwrap();
+    let indices: Vec<usize> = shard.attempts.iter().map(|a| a.index).collect();
+    assert_eq!(indices, vec![3, 4, 5]);
+    assert_eq!(shard.attempts[..], whole.attempts[3..]);
 }

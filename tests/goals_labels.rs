@@ -16,6 +16,7 @@ fn run(task: &str, budget: usize, seed: u64) -> (Knowledge, SceneIndex, Candidat
     let k = Knowledge::load(&dir.join("knowledge.json")).unwrap();
     let s = SceneIndex::load(&dir.join("scene.json")).unwrap();
     let config = CandidateConfig {
+        first: 0,
         budget,
         seed,
         ..CandidateConfig::default()

@@ -74,6 +74,7 @@ fn first_complete_plan(task: &str, budget: usize) -> knowdemo::plan::task::TaskP
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
     let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
     let config = CandidateConfig {
+        first: 0,
         budget,
         seed: 1,
         guidance: true,
@@ -166,6 +167,7 @@ fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
     let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
     let config = CandidateConfig {
+        first: 0,
         budget: 1,
         seed: 0,
         guidance: true,
@@ -296,6 +298,7 @@ fn cup_in_drawer_narrow_release_and_toppra_fallback_plan() {
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
     let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
     let config = CandidateConfig {
+        first: 0,
         budget: 21,
         seed: 0,
         guidance: true,

@@ -37,7 +37,7 @@ pub fn attempt_seed(seed: u64, i: usize) -> u64 {
     splitmix64(seed ^ splitmix64(i as u64))
 }
 
-/// Resolves and enumerates (Algorithm 1, lines 1-2), then runs `config.budget` attempts (lines 3-8 up to
+/// Resolves and enumerates (Algorithm 1, lines 1-2), then runs attempts `config.first..config.budget` (lines 3-8 up to
 /// planning). The motion clips are loaded from the scene file's folder (the task folder); when they cannot
 /// be loaded, transports use straight waypoints (each says why).
 ///
@@ -129,7 +129,7 @@ pub fn generate_candidates_with_clips(
     let mut attempts = Vec::new();
     let mut rejections: BTreeMap<String, BTreeMap<String, u64>> = BTreeMap::new();
     let mut grasp_sampling = SamplingStats::default();
-    for i in 0..config.budget {
+    for i in config.first..config.budget {
         let Some(combo) = combinations.get(i % combinations.len()) else {
             break;
         };

@@ -16,7 +16,10 @@ use crate::sampling::{ApproachCone, Grasp, SamplingStats};
 /// Options of a candidate run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CandidateConfig {
-    /// The attempt budget B.
+    /// The first attempt run (attempts `first..budget` run; 0 for a whole run, a shard's start otherwise).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub first: usize,
+    /// The attempt budget B: attempts below it run.
     pub budget: usize,
     /// The run seed.
     pub seed: u64,
@@ -29,12 +32,17 @@ pub struct CandidateConfig {
 impl Default for CandidateConfig {
     fn default() -> Self {
         CandidateConfig {
+            first: 0,
             budget: 20,
             seed: 0,
             guidance: true,
             reference_only: false,
         }
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// One admissible (alternative combination x order) pair.

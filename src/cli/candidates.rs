@@ -72,6 +72,7 @@ pub(crate) fn load_task_run(
 /// Loads the task, runs the candidates, prints them.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let config = CandidateConfig {
+        first: 0,
         budget: args.budget,
         seed: args.seed,
         guidance: !args.no_guidance,

@@ -276,6 +276,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let state = super::run_state::prepare(&args.out, &identity, range, args.resume, args.append)?;
     let finished = state.finished();
     let config = CandidateConfig {
+        first: range.0 as usize,
         budget: range.1 as usize,
         seed: args.seed,
         guidance: !args.no_guidance,
@@ -285,10 +286,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let sampling_s = t.elapsed().as_secs_f64();
     let items: Vec<_> = crate::attempt::run_items(&run)
         .into_iter()
-        .filter(|item| {
-            let a = item.candidate() as u64;
-            (range.0..range.1).contains(&a) && !finished.contains(&a)
-        })
+        .filter(|item| !finished.contains(&(item.candidate() as u64)))
         .collect();
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let mut dataset = DatasetWriter::open(&args.out)

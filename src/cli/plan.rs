@@ -86,6 +86,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let options = args.speed.options().map_err(anyhow::Error::new)?;
     let t = Instant::now();
     let config = CandidateConfig {
+        first: 0,
         budget: args.candidates,
         seed: args.seed,
         guidance: !args.no_guidance,

@@ -81,6 +81,7 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
         let mut pair = Vec::new();
         for config in GraspConfig::ALL {
             let cc = CandidateConfig {
+                first: 0,
                 budget: args.candidates,
                 seed: args.seed,
                 guidance: config.guidance(),

@@ -66,6 +66,7 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
     for task in MODE_TASKS {
         for config in CONFIGS {
             let candidates = CandidateConfig {
+                first: 0,
                 budget: args.budget,
                 seed: args.seed,
                 guidance: true,

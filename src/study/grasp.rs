@@ -653,6 +653,7 @@ mod tests {
             let index = SceneIndex::load(&dir.join("scene.json")).unwrap();
             let run = |guidance| {
                 let config = CandidateConfig {
+                    first: 0,
                     budget: 6,
                     seed: 11,
                     guidance,
@@ -682,6 +683,7 @@ mod tests {
                 &knowledge,
                 &index,
                 &CandidateConfig {
+                    first: 0,
                     budget: 6,
                     seed: 12,
                     guidance: true,
