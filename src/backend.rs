@@ -2,6 +2,7 @@
 //! (joint arrays, poses, ids) and get plain results back (nalgebra poses, bools, distances); a Python fault
 //! becomes a [`BackendError`] carrying a short countable reason.
 
+pub mod export;
 pub mod planning;
 pub mod scene;
 pub mod simulation;
@@ -49,6 +50,16 @@ impl BackendError {
     /// A short reason for failure counts: `python:RuntimeError`, `interrupted`, `bridge:environment`, ...
     pub fn reason(&self) -> String {
         self.source.reason()
+    }
+
+    /// The Python exception's type and message without the traceback, when the error is one.
+    pub fn python_message(&self) -> Option<String> {
+        match &self.source {
+            BridgeError::Python {
+                py_type, message, ..
+            } => Some(format!("{py_type}: {message}")),
+            _ => None,
+        }
     }
 
     /// Whether the user pressed Ctrl-C.

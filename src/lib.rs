@@ -10,6 +10,7 @@ pub mod attempt;
 pub mod backend;
 pub mod cli;
 pub mod dataset;
+pub mod export;
 pub mod fsutil;
 pub mod generate;
 pub mod geometry;

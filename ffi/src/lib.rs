@@ -22,6 +22,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyModule;
 
 pub mod collision;
+pub mod export;
 pub mod json;
 pub mod kinematics;
 pub mod planning;

@@ -25,3 +25,11 @@ def loader_export(request, tmp_path_factory, loader_episodes):
     import export_fixtures
 
     return export_fixtures.exported(tmp_path_factory.mktemp("export"), loader_episodes, request.module.FORMAT)
+
+
+@pytest.fixture(scope="module")
+def generated_export(request, tmp_path_factory):
+    """``knowdemo export lerobot`` (the module's ``FORMAT``) of a generated dataset, with the MCAP's arrays."""
+    import export_fixtures
+
+    return export_fixtures.cli_export(tmp_path_factory.mktemp("generated"), request.module.FORMAT)

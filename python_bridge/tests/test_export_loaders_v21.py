@@ -37,6 +37,12 @@ def test_lerobot_reads_every_frame_back(loader_export, loader_episodes, backend)
     np.testing.assert_allclose(ds.meta.stats["observation.state"]["mean"], state.mean(axis=0), rtol=1e-5)
 
 
+
+def test_lerobot_reads_knowdemos_export_of_a_generated_dataset(generated_export):
+    root, episodes = generated_export
+    ds = LeRobotDataset("knowdemo/generated", root=root, delta_timestamps=fx.action_chunk())
+    fx.check_cli_export(ds, episodes, fx.ACTION_CHUNK)
+
 def test_files_match_lerobots_own_recorder(tmp_path, loader_episodes):
     ours, features, short = fx.recorder_case(tmp_path / "ours", loader_episodes, "v2.1")
     ref = LeRobotDataset.create("knowdemo/ref", fps=fx.FPS, features=features, root=tmp_path / "ref",

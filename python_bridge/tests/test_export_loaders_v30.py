@@ -41,6 +41,12 @@ def test_lerobot_reads_every_frame_back(loader_export, loader_episodes, backend)
     fx.check_loaded(ds, loader_episodes, fx.ACTION_CHUNK, CAMERAS, subtasks=True)
 
 
+
+def test_lerobot_reads_knowdemos_export_of_a_generated_dataset(generated_export):
+    root, episodes = generated_export
+    ds = LeRobotDataset("knowdemo/generated", root=root, delta_timestamps=fx.action_chunk())
+    fx.check_cli_export(ds, episodes, fx.ACTION_CHUNK)
+
 def test_statistics_match_lerobots_own(loader_export, loader_episodes, tmp_path):
     ds = LeRobotDataset("knowdemo/synthetic", root=loader_export)
     rows = pq.read_table(loader_export / "meta/episodes/chunk-000/file-000.parquet").to_pylist()

@@ -12,6 +12,7 @@ mod candidates;
 mod check;
 mod dataset;
 mod doctor;
+mod export;
 mod generate;
 mod plan;
 mod progress;
@@ -82,6 +83,8 @@ enum Command {
     Scene(scene::Args),
     /// Inspect a dataset directory: list episodes with their labels, select episodes by execution mode.
     Dataset(dataset::Args),
+    /// Convert a dataset directory for training: a LeRobot dataset (v3.0, v2.1) or a robomimic HDF5 file.
+    Export(export::Args),
     /// Resolve a task against its scene and generate candidates (Algorithm 1 up to planning).
     Candidates(candidates::Args),
     /// Plan N sampled candidates completely; print complete-task plans / N, failures and time per stage.
@@ -104,6 +107,7 @@ pub fn main() -> ExitCode {
         Command::Schema(args) => schema::run(args),
         Command::Scene(args) => scene::run(args),
         Command::Dataset(args) => dataset::run(args),
+        Command::Export(args) => export::run(args),
         Command::Candidates(args) => candidates::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Generate(args) => generate::run(args),

@@ -47,7 +47,7 @@ def write_files(json_path: str | os.PathLike, npz_path: str | os.PathLike, datas
     Path(json_path).write_text(json.dumps({"dataset": dataset, "episodes": entries}, indent=1))
 
 
-def _nest(target: dict, path: list[str], value) -> None:
+def nest(target: dict, path: list[str], value) -> None:
     for part in path[:-1]:
         target = target.setdefault(part, {})
     target[path[-1]] = value
@@ -91,7 +91,7 @@ def read_files(json_path: str | os.PathLike, npz_path: str | os.PathLike) -> tup
                         value = archive[name]
                     except (OSError, ValueError, zipfile.BadZipFile) as err:
                         raise InputError(f"{npz_path}: {name}", f"cannot read: {err}") from err
-                    _nest(episode, name.split("/")[1:], value)
+                    nest(episode, name.split("/")[1:], value)
                 yield episode
         finally:
             archive.close()

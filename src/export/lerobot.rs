@@ -1,0 +1,147 @@
+//! The LeRobot export: per frame `observation.state` (7 joints + gripper width, with names), `action`
+//! ([`ActionKind`]), `observation.images.front` when the episodes have images, the task string (the
+//! knowledge's instruction) and the labels `subtask_index` (into the dataset's subtask ids, in order of
+//! first appearance), `mode_index` (into the dataset's execution mode ids, sorted) and `verified`.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use serde_json::json;
+
+use super::arrays::{self, ActionKind};
+use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA};
+use crate::backend::Backend;
+
+/// The LeRobot format versions `--format` takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LeRobotFormat {
+    /// `v3.0`: what lerobot >= 0.4 reads.
+    #[value(name = "v3.0")]
+    V30,
+    /// `v2.1`: what lerobot 0.3 and openpi's pinned lerobot read.
+    #[value(name = "v2.1")]
+    V21,
+}
+
+impl LeRobotFormat {
+    /// The codebase version string.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LeRobotFormat::V30 => "v3.0",
+            LeRobotFormat::V21 => "v2.1",
+        }
+    }
+}
+
+/// Label columns every frame carries (no `observation.`/`action` prefix: not policy inputs).
+pub const LABELS: [&str; 3] = ["subtask_index", "mode_index", "verified"];
+/// `robot_type` in `info.json`.
+pub const ROBOT_TYPE: &str = "panda";
+
+/// Exports the dataset in `dir` to the LeRobot folder `out`.
+pub fn export(
+    backend: &Backend,
+    dir: &Path,
+    out: &Path,
+    format: LeRobotFormat,
+    action: ActionKind,
+) -> Result<ExportSummary, ExportError> {
+    let entries = super::entries(dir)?;
+    let mut subtasks: Vec<String> = Vec::new();
+    for entry in &entries {
+        for label in &entry.labels.subtasks {
+            if !subtasks.contains(&label.subtask) {
+                subtasks.push(label.subtask.clone());
+            }
+        }
+    }
+    let modes: Vec<String> = entries
+        .iter()
+        .map(|e| e.mode.clone())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    // The first episode says the rate and whether there are images (the writer checks the others).
+    let first_path = dir.join(&entries[0].file);
+    let first = crate::dataset::read_summary(&first_path)?;
+    let fps = super::fps(&first_path, first.rate_hz)?;
+    let images = first
+        .message_counts
+        .get(crate::dataset::schema::TOPIC_IMAGE)
+        .is_some_and(|&n| n > 0);
+    let cameras: Vec<&str> = if images { vec![FIXED_CAMERA] } else { vec![] };
+    let dataset = json!({
+        "fps": fps,
+        "robot_type": ROBOT_TYPE,
+        "state_names": arrays::state_names(),
+        "action_names": action.names(),
+        "cameras": cameras,
+        "labels": LABELS,
+        "subtasks": subtasks,
+    });
+    let writer = super::open(backend, "lerobot", out, &dataset, format.as_str())?;
+    let image_key = format!("observation.images.{FIXED_CAMERA}");
+    let (path, frames) = super::stream(dir, &entries, writer, |_, path, mut episode| {
+        let rate = super::fps(path, episode.rate_hz)?;
+        if rate != fps {
+            return Err(ExportError::Episode {
+                path: path.to_path_buf(),
+                reason: format!("rate {rate} Hz, the first episode's is {fps} Hz"),
+            });
+        }
+        let t = episode.frames.len();
+        let ends = arrays::subtask_ends(&episode).map_err(|e| ExportError::Episode {
+            path: path.to_path_buf(),
+            reason: format!("subtask boundaries: {e}"),
+        })?;
+        let subtask_of: Vec<i64> = episode
+            .labels
+            .subtasks
+            .iter()
+            .map(|s| subtasks.iter().position(|n| *n == s.subtask).unwrap_or(0) as i64)
+            .collect();
+        let subtask_index: Vec<i64> = arrays::subtask_positions(t, &ends)
+            .into_iter()
+            .map(|p| subtask_of.get(p).copied().unwrap_or(0))
+            .collect();
+        let mode = episode.mode().id();
+        let mode_index = modes.iter().position(|m| *m == mode).unwrap_or(0) as i64;
+        let width = action.names().len();
+        let mut columns = vec![
+            Column::new(
+                "observation.state",
+                vec![t, 8],
+                Buffer::F32(arrays::state(&episode)),
+            ),
+            Column::new(
+                "action",
+                vec![t, width],
+                Buffer::F32(arrays::action(&episode, action)),
+            ),
+            Column::new("subtask_index", vec![t], Buffer::I64(subtask_index)),
+            Column::new("mode_index", vec![t], Buffer::I64(vec![mode_index; t])),
+            Column::new("verified", vec![t], Buffer::Bool(vec![true; t])),
+        ];
+        match super::take_images(path, &mut episode)? {
+            Some((shape, data)) if images => {
+                columns.push(Column::new(image_key.clone(), shape, Buffer::U8(data)))
+            }
+            None if !images => {}
+            _ => {
+                return Err(ExportError::Episode {
+                    path: path.to_path_buf(),
+                    reason: "images on some episodes only".into(),
+                })
+            }
+        }
+        Ok((json!({"task": episode.task}), columns))
+    })?;
+    Ok(ExportSummary {
+        out: path,
+        target: "lerobot".into(),
+        format: format.as_str().into(),
+        episodes: entries.len(),
+        frames,
+        fps,
+    })
+}
