@@ -1,4 +1,4 @@
-//! Benchmark of episode recording: writing synthetic episodes (MCAP, JSON + base64 images, zstd), reading a
+//! Benchmark of episode recording: writing synthetic episodes (MCAP, JSON messages, JPEG images, zstd), reading a
 //! summary, reading a whole episode back, and listing a dataset directory. Prints figures; asserts nothing.
 //!
 //! Run: `cargo run --release --example bench_dataset -- [episodes] [frames] [width] [height]`

@@ -6,7 +6,8 @@ use std::path::Path;
 
 use knowdemo::dataset::sample::{drawer_storage_episode, Closure};
 use knowdemo::dataset::{
-    read_episode, read_summary, schema, write_episode, DatasetError, EpisodeWriter, ExecutionLabels,
+    read_episode, read_summary, schema, write_episode, write_episode_as, DatasetError,
+    EpisodeWriter, ExecutionLabels, ImageFormat,
 };
 
 const FRAMES: usize = 6;
@@ -59,7 +60,7 @@ fn rust_reader_sees_exact_schemas_counts_and_metadata() {
         ("/tf", "foxglove.FrameTransform"),
         ("/tcp_pose", "foxglove.PoseInFrame"),
         ("/actions", "knowdemo.Action"),
-        ("/camera/image", "foxglove.RawImage"),
+        ("/camera/image", "foxglove.CompressedImage"),
         ("/camera/calibration", "foxglove.CameraCalibration"),
     ]
     .into_iter()
@@ -117,17 +118,13 @@ fn rust_reader_sees_exact_schemas_counts_and_metadata() {
         .find(|m| m.channel.topic == schema::TOPIC_IMAGE)
         .unwrap();
     let image: serde_json::Value = serde_json::from_slice(&first_image.data).unwrap();
-    assert_eq!(image["encoding"], "rgb8");
-    assert_eq!(image["step"], 8 * 3);
+    assert_eq!(image["format"], "jpeg");
     let data = base64::Engine::decode(
         &base64::engine::general_purpose::STANDARD,
         image["data"].as_str().unwrap(),
     )
     .unwrap();
-    assert_eq!(
-        Some(&data),
-        episode.frames[0].image.as_ref().map(|i| &i.data)
-    );
+    assert_eq!(data[..2], [0xFF, 0xD8], "not a JPEG stream");
 }
 
 #[test]
@@ -135,8 +132,27 @@ fn read_episode_round_trips_frames_within_rounding() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("ep.mcap");
     let episode = drawer_storage_episode(FRAMES, Closure::PanelPush, 4, 3);
-    write_episode(&path, &episode).unwrap();
+    // PNG keeps the images exactly; JPEG (the default) within a few levels.
+    write_episode_as(&path, &episode, ImageFormat::Png).unwrap();
     let back = read_episode(&path).unwrap();
+    let jpeg_path = tmp.path().join("jpeg.mcap");
+    write_episode(&jpeg_path, &episode).unwrap();
+    for (a, b) in read_episode(&jpeg_path)
+        .unwrap()
+        .frames
+        .iter()
+        .zip(&episode.frames)
+    {
+        let (a, b) = (a.image.as_ref().unwrap(), b.image.as_ref().unwrap());
+        assert_eq!((a.width, a.height), (b.width, b.height));
+        let worst = a
+            .data
+            .iter()
+            .zip(&b.data)
+            .map(|(x, y)| x.abs_diff(*y))
+            .max();
+        assert!(worst.unwrap() <= 12, "JPEG differs by {worst:?}");
+    }
     assert_eq!(back.task, episode.task);
     assert_eq!(back.labels, episode.labels);
     assert_eq!(back.knowledge, episode.knowledge);
@@ -395,16 +411,8 @@ fn messages_carry_exactly_their_schema_fields() {
             vec!["frame_id", "pose", "timestamp"],
         ),
         (
-            "foxglove.RawImage",
-            vec![
-                "data",
-                "encoding",
-                "frame_id",
-                "height",
-                "step",
-                "timestamp",
-                "width",
-            ],
+            "foxglove.CompressedImage",
+            vec!["data", "format", "frame_id", "timestamp"],
         ),
         (
             "foxglove.CameraCalibration",

@@ -3,12 +3,13 @@
 Two ways in:
 - `python test_mcap_read.py FILE [FILE...]`: checks each file, prints one JSON summary line per file and exits
   non-zero on the first failed check (the Rust integration test `tests/dataset_mcap.rs` runs this).
-- pytest: `test_rust_written_episode` checks the file named by `KNOWDEMO_SAMPLE_MCAP`, or writes one with the
+- pytest: `test_rust_written_episode` checks (and validates against Foxglove's schemas: `foxglove_schemas`) the file named by `KNOWDEMO_SAMPLE_MCAP`, or writes one with the
   `write_sample_episode` example: the binary `cargo test` already built (target/release or target/debug), else
   `cargo run --release --example write_sample_episode` (skipped only if neither exists).
 """
 
 import base64
+import io
 import json
 import os
 import shutil
@@ -18,13 +19,16 @@ import tempfile
 from pathlib import Path
 
 from mcap.reader import make_reader
+from PIL import Image
+
+import foxglove_schemas
 
 EXPECTED_SCHEMAS = {
     "/joint_states": "foxglove.JointStates",
     "/tf": "foxglove.FrameTransform",
     "/tcp_pose": "foxglove.PoseInFrame",
     "/actions": "knowdemo.Action",
-    "/camera/image": "foxglove.RawImage",
+    "/camera/image": "foxglove.CompressedImage",
     "/camera/calibration": "foxglove.CameraCalibration",
 }
 METADATA_KEYS = {
@@ -59,6 +63,7 @@ def check_episode(path):
         json.loads(metadata["knowledge"]["json"])
         json.loads(metadata["bindings"]["json"])
         frames = int(metadata["episode"]["frames"])
+        camera = json.loads(metadata["episode"]["camera"])
         assert metadata["episode"]["format"] == "knowdemo.episode/1"
 
         counts = {topic: 0 for topic in topics}
@@ -70,9 +75,10 @@ def check_episode(path):
             if channel.topic == "/joint_states":
                 assert len(body["joints"]) == 8
             elif channel.topic == "/camera/image":
-                assert body["encoding"] == "rgb8"
-                data = base64.b64decode(body["data"], validate=True)
-                assert len(data) == body["width"] * body["height"] * 3 == body["step"] * body["height"]
+                assert body["format"] in ("jpeg", "png"), body["format"]
+                image = Image.open(io.BytesIO(base64.b64decode(body["data"], validate=True)))
+                assert image.format.lower() == body["format"] and image.mode == "RGB"
+                assert image.size == (camera["intrinsics"]["width"], camera["intrinsics"]["height"])
             elif channel.topic == "/actions":
                 assert body["gripper"] in (0, 1)
             elif channel.topic == "/tf":
@@ -114,6 +120,8 @@ def test_rust_written_episode():
                 pytest.skip("no write_sample_episode binary, no cargo, and KNOWDEMO_SAMPLE_MCAP not set")
             subprocess.run(command, cwd=root, check=True)
         result = check_episode(path)
+        validated = foxglove_schemas.check_file(path)
+    assert validated["messages"]["/camera/image"] > 0
     assert result["frames"] > 0
     assert result["subtasks"] == ["open", "insert", "close"]
 

@@ -66,6 +66,10 @@ pub struct Args {
     /// Record without images.
     #[arg(long)]
     pub no_images: bool,
+    /// How images are stored in the MCAP (Foxglove `CompressedImage`): jpeg (quality 90, 4:4:4) or png
+    /// (lossless, several times larger).
+    #[arg(long, value_enum, default_value = "jpeg")]
+    pub image_format: crate::dataset::ImageFormat,
     /// The dataset rate (frames per second).
     #[arg(long, default_value_t = 10.0)]
     pub rate: f64,
@@ -292,7 +296,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .collect();
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let mut dataset = DatasetWriter::open(&args.out)
-        .with_context(|| format!("opening the dataset {}", args.out.display()))?;
+        .with_context(|| format!("opening the dataset {}", args.out.display()))?
+        .with_image_format(args.image_format);
     let settings = GenerateSettings {
         plan: args.speed.options().map_err(anyhow::Error::new)?,
         sim: SimulationOptions {

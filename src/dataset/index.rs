@@ -11,7 +11,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::mcap_file::{is_partial_name, write_episode, EpisodeSummary, EpisodeWriter};
+use super::mcap_file::{
+    is_partial_name, write_episode_as, EpisodeSummary, EpisodeWriter, ImageFormat,
+};
 use super::{read_summary, DatasetError, Episode, EpisodeHeader, ExecutionLabels};
 
 /// Sub-directory holding the episode files.
@@ -162,6 +164,7 @@ pub struct DatasetWriter {
     dir: PathBuf,
     entries: Vec<EpisodeEntry>,
     next_index: u64,
+    image_format: ImageFormat,
 }
 
 /// The episode file (relative to the dataset directory) of a generation run's attempt `attempt`.
@@ -204,9 +207,16 @@ impl DatasetWriter {
             dir: dir.to_path_buf(),
             entries,
             next_index,
+            image_format: ImageFormat::default(),
         };
         write_index(&writer.dir, &writer.entries)?;
         Ok(writer)
+    }
+
+    /// Stores the images of the episodes added from now on in `format` (default [`ImageFormat::Jpeg`]).
+    pub fn with_image_format(mut self, format: ImageFormat) -> Self {
+        self.image_format = format;
+        self
     }
 
     /// The dataset directory.
@@ -225,10 +235,10 @@ impl DatasetWriter {
 
     /// Writes a whole episode as the next `episodes/episode_NNNNNN.mcap` and updates the index.
     ///
-    /// Errors: those of [`write_episode`] and [`write_index`]; on error no episode file is added.
+    /// Errors: those of [`write_episode_as`] and [`write_index`]; on error no episode file is added.
     pub fn add(&mut self, episode: &Episode) -> Result<EpisodeEntry, DatasetError> {
         let file = self.next_file();
-        let summary = write_episode(&self.dir.join(&file), episode)?;
+        let summary = write_episode_as(&self.dir.join(&file), episode, self.image_format)?;
         self.commit(file, summary)
     }
 
@@ -236,7 +246,7 @@ impl DatasetWriter {
     /// index (a generation run's naming: a shard's episodes never collide with another's).
     ///
     /// Errors: [`DatasetError::Malformed`] when that file is already in the dataset; those of
-    /// [`write_episode`] and [`write_index`]; on error no episode file is added.
+    /// [`write_episode_as`] and [`write_index`]; on error no episode file is added.
     pub fn add_attempt(
         &mut self,
         attempt: u64,
@@ -249,7 +259,7 @@ impl DatasetWriter {
                 reason: format!("attempt {attempt} is already recorded in this dataset"),
             });
         }
-        let summary = write_episode(&self.dir.join(&file), episode)?;
+        let summary = write_episode_as(&self.dir.join(&file), episode, self.image_format)?;
         let entry = EpisodeEntry::from_summary(file, summary);
         self.entries.push(entry.clone());
         self.entries.sort_by(|a, b| a.file.cmp(&b.file));
@@ -262,7 +272,10 @@ impl DatasetWriter {
     ///
     /// Errors: those of [`EpisodeWriter::create`].
     pub fn start_episode(&mut self, header: EpisodeHeader) -> Result<EpisodeWriter, DatasetError> {
-        EpisodeWriter::create(&self.dir.join(self.next_file()), header)
+        Ok(
+            EpisodeWriter::create(&self.dir.join(self.next_file()), header)?
+                .with_image_format(self.image_format),
+        )
     }
 
     /// Finishes a streamed episode and adds it to the index.

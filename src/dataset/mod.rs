@@ -27,7 +27,10 @@ pub use episode::{
 pub use index::{
     attempt_file, list_episodes, mode_counts, select_by_mode, DatasetWriter, EpisodeEntry,
 };
-pub use mcap_file::{read_episode, read_summary, write_episode, EpisodeSummary, EpisodeWriter};
+pub use mcap_file::{
+    read_episode, read_summary, write_episode, write_episode_as, EpisodeSummary, EpisodeWriter,
+    ImageFormat,
+};
 
 fn list_issues(issues: &[Issue]) -> String {
     issues

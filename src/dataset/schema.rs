@@ -1,9 +1,9 @@
 //! JSON schemas of the MCAP channels (schema encoding `jsonschema`, message encoding `json`).
 //!
-//! The `foxglove.*` schemas follow the field structure of Foxglove's published JSON schemas (time as
+//! The `foxglove.*` schemas have the field structure of Foxglove's published schemas (time as
 //! `{sec, nsec}`, `Vector3 {x, y, z}`, `Quaternion {x, y, z, w}`, image bytes base64 in a string), so
-//! Foxglove's panels read the topics. Foxglove publishes no joint-state schema; `foxglove.JointStates` is
-//! this project's (`{timestamp, joints: [{name, position, velocity, effort}]}`), as are `knowdemo.Action`.
+//! Foxglove's panels read the topics; python_bridge/tests/foxglove_schemas.py checks them and every message
+//! against Foxglove's own. `knowdemo.Action` is this project's.
 
 use serde_json::{json, Value};
 
@@ -14,7 +14,7 @@ pub const FRAME_TRANSFORM: &str = "foxglove.FrameTransform";
 /// Schema name of the end-effector pose channel.
 pub const POSE_IN_FRAME: &str = "foxglove.PoseInFrame";
 /// Schema name of the image channel.
-pub const RAW_IMAGE: &str = "foxglove.RawImage";
+pub const COMPRESSED_IMAGE: &str = "foxglove.CompressedImage";
 /// Schema name of the camera calibration channel.
 pub const CAMERA_CALIBRATION: &str = "foxglove.CameraCalibration";
 /// Schema name of the action channel.
@@ -26,7 +26,7 @@ pub const TOPIC_JOINT_STATES: &str = "/joint_states";
 pub const TOPIC_TF: &str = "/tf";
 /// Topic of `foxglove.PoseInFrame` messages (the TCP pose, one per frame).
 pub const TOPIC_TCP_POSE: &str = "/tcp_pose";
-/// Topic of `foxglove.RawImage` messages (one per frame with an image).
+/// Topic of `foxglove.CompressedImage` messages (one per frame with an image).
 pub const TOPIC_IMAGE: &str = "/camera/image";
 /// Topic of `foxglove.CameraCalibration` messages (one per image).
 pub const TOPIC_CALIBRATION: &str = "/camera/calibration";
@@ -95,7 +95,7 @@ pub fn schema_text(name: &str) -> Option<String> {
     let value = match name {
         JOINT_STATES => schema(
             JOINT_STATES,
-            "Joint positions and velocities of the robot (7 arm joints, radians; the gripper width, metres)",
+            "The state of a set of joints: the 7 arm joints (radians), then the gripper width (metres)",
             json!({
                 "timestamp": time("Timestamp of the joint state"),
                 "joints": {
@@ -107,7 +107,8 @@ pub fn schema_text(name: &str) -> Option<String> {
                             "name": {"type": "string", "description": "Joint name"},
                             "position": {"type": "number", "description": "Position (rad or m)"},
                             "velocity": {"type": "number", "description": "Velocity (rad/s or m/s)"},
-                            "effort": {"type": ["number", "null"], "description": "Effort (N m or N); null if not recorded"}
+                            "acceleration": {"type": "number", "description": "Acceleration (rad/s^2 or m/s^2); not recorded"},
+                            "effort": {"type": "number", "description": "Effort (N m or N); not recorded"}
                         }
                     }
                 }
@@ -141,17 +142,14 @@ pub fn schema_text(name: &str) -> Option<String> {
                 }
             }),
         ),
-        RAW_IMAGE => schema(
-            RAW_IMAGE,
-            "A raw image",
+        COMPRESSED_IMAGE => schema(
+            COMPRESSED_IMAGE,
+            "A compressed image",
             json!({
                 "timestamp": time("Timestamp of the image"),
                 "frame_id": frame_id("Optical frame of the camera (+x right, +y down, +z into the image)"),
-                "width": {"type": "integer", "minimum": 0, "description": "Image width"},
-                "height": {"type": "integer", "minimum": 0, "description": "Image height"},
-                "encoding": {"type": "string", "description": "Encoding of the raw image data (here `rgb8`)"},
-                "step": {"type": "integer", "minimum": 0, "description": "Byte length of a single row"},
-                "data": {"type": "string", "contentEncoding": "base64", "description": "Raw image data"}
+                "data": {"type": "string", "contentEncoding": "base64", "description": "Compressed image data"},
+                "format": {"type": "string", "description": "Image format: `jpeg` or `png`"}
             }),
         ),
         CAMERA_CALIBRATION => schema(
@@ -190,7 +188,7 @@ pub const ALL: [&str; 6] = [
     JOINT_STATES,
     FRAME_TRANSFORM,
     POSE_IN_FRAME,
-    RAW_IMAGE,
+    COMPRESSED_IMAGE,
     CAMERA_CALIBRATION,
     ACTION,
 ];

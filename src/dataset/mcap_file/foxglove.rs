@@ -8,12 +8,14 @@ use base64::Engine as _;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde_json::{json, Value};
 
+use super::image_codec::{self, ImageFormat};
 use crate::dataset::episode::{
     Action, CameraCalibration, Frame, RgbImage, ARM_JOINT_NAMES, GRIPPER_JOINT_NAME, WORLD_FRAME_ID,
 };
 use crate::dataset::DatasetError;
 
-/// Image bytes in a `foxglove.RawImage`: standard base64 with padding.
+/// Image bytes in a `foxglove.CompressedImage` (and the older `foxglove.RawImage`): standard base64 with
+/// padding.
 const IMAGE_DATA: base64::engine::GeneralPurpose = base64::engine::general_purpose::STANDARD;
 
 /// A frame time as a message log time (nanoseconds).
@@ -91,7 +93,8 @@ impl MessageContext<'_> {
     }
 }
 
-/// `foxglove.JointStates`: the 7 arm joints, then the gripper width as joint `panda_gripper_width`.
+/// `foxglove.JointStates`: the 7 arm joints, then the gripper width as joint `panda_gripper_width`. No
+/// `effort`: it is not recorded, and Foxglove's schema has it optional (a number when present).
 pub(super) fn encode_joint_states(t_ns: u64, frame: &Frame) -> Value {
     let mut joints: Vec<Value> = ARM_JOINT_NAMES
         .iter()
@@ -101,13 +104,12 @@ pub(super) fn encode_joint_states(t_ns: u64, frame: &Frame) -> Value {
                 .iter()
                 .zip(frame.joint_velocities_rad_s.iter()),
         )
-        .map(|(name, (q, v))| json!({"name": name, "position": q, "velocity": v, "effort": null}))
+        .map(|(name, (q, v))| json!({"name": name, "position": q, "velocity": v}))
         .collect();
     joints.push(json!({
         "name": GRIPPER_JOINT_NAME,
         "position": frame.gripper_width_m,
         "velocity": frame.gripper_velocity_m_s,
-        "effort": null,
     }));
     json!({"timestamp": stamp(t_ns), "joints": joints})
 }
@@ -204,31 +206,42 @@ pub(super) fn decode_action(
     })
 }
 
-/// `foxglove.RawImage`: `rgb8` pixels, base64 in the `data` string.
-pub(super) fn encode_image(t_ns: u64, frame_id: &str, image: &RgbImage) -> Value {
-    json!({
+/// `foxglove.CompressedImage`: the image as JPEG or PNG bytes (`format`), base64 in the `data` string.
+/// Fails only on an image whose size does not match its bytes.
+pub(super) fn encode_image(
+    t_ns: u64,
+    frame_id: &str,
+    image: &RgbImage,
+    format: ImageFormat,
+) -> Result<Value, String> {
+    let bytes = image_codec::encode(image, format)?;
+    Ok(json!({
         "timestamp": stamp(t_ns),
         "frame_id": frame_id,
-        "width": image.width,
-        "height": image.height,
-        "encoding": "rgb8",
-        "step": u64::from(image.width) * 3,
-        "data": IMAGE_DATA.encode(&image.data),
-    })
+        "format": format.as_str(),
+        "data": IMAGE_DATA.encode(bytes),
+    }))
 }
 
-/// The image of a [`encode_image`] message.
+/// The image of a [`encode_image`] message, or of a `foxglove.RawImage` (`rgb8`) as earlier episodes
+/// recorded them.
 pub(super) fn decode_image(
     cx: &MessageContext<'_>,
     value: &Value,
 ) -> Result<RgbImage, DatasetError> {
-    let width = cx.num(value, "width")? as u32;
-    let height = cx.num(value, "height")? as u32;
     let data = value
         .get("data")
         .and_then(Value::as_str)
         .and_then(|text| IMAGE_DATA.decode(text).ok())
         .ok_or_else(|| cx.err("`data` is not base64"))?;
+    if let Some(format) = value.get("format") {
+        let format = format
+            .as_str()
+            .ok_or_else(|| cx.err("`format` is not a string"))?;
+        return image_codec::decode(&data, format).map_err(|e| cx.err(e));
+    }
+    let width = cx.num(value, "width")? as u32;
+    let height = cx.num(value, "height")? as u32;
     Ok(RgbImage {
         width,
         height,
@@ -266,7 +279,7 @@ mod tests {
     }
 
     #[test]
-    fn image_data_is_padded_standard_base64_and_round_trips() {
+    fn raw_image_data_is_padded_standard_base64() {
         for (plain, coded) in [
             ("", ""),
             ("f", "Zg=="),
@@ -275,19 +288,48 @@ mod tests {
             ("foob", "Zm9vYg=="),
             ("foobar", "Zm9vYmFy"),
         ] {
-            let image = RgbImage {
-                width: 1,
-                height: 1,
-                data: plain.as_bytes().to_vec(),
-            };
-            let message = encode_image(7, "camera", &image);
-            assert_eq!(message["data"], coded);
-            assert_eq!(decode_image(&cx(), &message).unwrap(), image);
+            let raw = json!({"width": 1, "height": 1, "encoding": "rgb8", "data": coded});
+            assert_eq!(decode_image(&cx(), &raw).unwrap().data, plain.as_bytes());
         }
         let bad = json!({"width": 1, "height": 1, "data": "Zm9*"});
         let err = decode_image(&cx(), &bad).unwrap_err().to_string();
         assert!(err.contains("message 3 on `/camera/image`"), "{err}");
         assert!(err.contains("`data` is not base64"), "{err}");
+    }
+
+    #[test]
+    fn compressed_images_round_trip_and_name_their_format() {
+        let image = RgbImage {
+            width: 4,
+            height: 2,
+            data: (0..24).map(|v| (v * 10) as u8).collect(),
+        };
+        let png = encode_image(7, "camera", &image, ImageFormat::Png).unwrap();
+        assert_eq!(png["format"], "png");
+        assert!(png.get("width").is_none() && png.get("encoding").is_none());
+        assert_eq!(decode_image(&cx(), &png).unwrap(), image);
+        let jpeg = encode_image(7, "camera", &image, ImageFormat::Jpeg).unwrap();
+        assert_eq!(jpeg["format"], "jpeg");
+        assert_eq!(decode_image(&cx(), &jpeg).unwrap().width, 4);
+        let odd = json!({"format": "webp", "data": ""});
+        let err = decode_image(&cx(), &odd).unwrap_err().to_string();
+        assert!(err.contains("unknown image format `webp`"), "{err}");
+    }
+
+    #[test]
+    fn joint_states_carry_no_effort() {
+        let frame = crate::dataset::sample::drawer_storage_episode(
+            2,
+            crate::dataset::sample::Closure::PanelPush,
+            0,
+            0,
+        )
+        .frames
+        .remove(0);
+        let message = encode_joint_states(5, &frame);
+        let joints = message["joints"].as_array().unwrap();
+        assert_eq!(joints.len(), 8);
+        assert!(joints.iter().all(|j| j.get("effort").is_none()));
     }
 
     #[test]

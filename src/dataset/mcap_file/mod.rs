@@ -1,5 +1,6 @@
 //! Episodes as MCAP files: an atomic, streaming writer ([`writer`]), two readers (the summary only, or
-//! everything: [`reader`]) and the channels' JSON messages ([`foxglove`]).
+//! everything: [`reader`]), the channels' JSON messages ([`foxglove`]) and the image compression
+//! ([`image_codec`]). Readers also take the `foxglove.RawImage` (`rgb8`) images of earlier episodes.
 //!
 //! Layout of one file (message encoding `json`, schema encoding `jsonschema`, zstd chunks):
 //!
@@ -9,7 +10,7 @@
 //! | `/tf` | `foxglove.FrameTransform` | per frame: `world -> panda_hand_tcp` and `world -> <entity id>` for every object; `world -> camera` once |
 //! | `/tcp_pose` | `foxglove.PoseInFrame` | one per frame (frame `world`) |
 //! | `/actions` | `knowdemo.Action` | one per frame |
-//! | `/camera/image` | `foxglove.RawImage` | one per frame with an image (`rgb8`, base64) |
+//! | `/camera/image` | `foxglove.CompressedImage` | one per frame with an image (JPEG by default, or PNG: [`ImageFormat`]; base64) |
 //! | `/camera/calibration` | `foxglove.CameraCalibration` | one per image |
 //!
 //! Metadata records: `task` (`instruction`), `labels` (`json`, `mode`), `knowledge` (`json`), `bindings`
@@ -26,11 +27,13 @@ use std::path::{Path, PathBuf};
 use super::DatasetError;
 
 mod foxglove;
+pub mod image_codec;
 mod reader;
 mod writer;
 
+pub use image_codec::{ImageFormat, JPEG_QUALITY};
 pub use reader::{read_episode, read_summary};
-pub use writer::{write_episode, EpisodeWriter};
+pub use writer::{write_episode, write_episode_as, EpisodeWriter};
 
 /// Value of the `episode.format` metadata key written by this version.
 pub const FORMAT: &str = "knowdemo.episode/1";

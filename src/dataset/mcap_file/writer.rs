@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 
 use super::foxglove::{self, time_ns};
+use super::image_codec::ImageFormat;
 use super::reader::read_summary;
 use super::{io_err, mcap_err, partial_path, EpisodeSummary, FORMAT};
 use crate::dataset::episode::{frame_issues, Episode, EpisodeHeader, Frame, Issue, TCP_FRAME_ID};
@@ -37,6 +38,7 @@ pub struct EpisodeWriter {
     frames: u64,
     first_time_s: f64,
     sequence: u32,
+    image_format: ImageFormat,
 }
 
 fn to_json_string<T: serde::Serialize>(
@@ -83,6 +85,7 @@ impl EpisodeWriter {
             frames: 0,
             first_time_s: 0.0,
             sequence: 0,
+            image_format: ImageFormat::default(),
         };
         // From here on, dropping `this` on an error removes the partial file.
         let path = this.partial_path.clone();
@@ -111,7 +114,7 @@ impl EpisodeWriter {
             tf: channel(schema::TOPIC_TF, schema::FRAME_TRANSFORM)?,
             tcp_pose: channel(schema::TOPIC_TCP_POSE, schema::POSE_IN_FRAME)?,
             actions: channel(schema::TOPIC_ACTIONS, schema::ACTION)?,
-            image: channel(schema::TOPIC_IMAGE, schema::RAW_IMAGE)?,
+            image: channel(schema::TOPIC_IMAGE, schema::COMPRESSED_IMAGE)?,
             calibration: channel(schema::TOPIC_CALIBRATION, schema::CAMERA_CALIBRATION)?,
         };
         let h = &this.header;
@@ -146,6 +149,12 @@ impl EpisodeWriter {
         }
         this.writer = Some(writer);
         Ok(this)
+    }
+
+    /// Stores images in `format` (default [`ImageFormat::Jpeg`]).
+    pub fn with_image_format(mut self, format: ImageFormat) -> Self {
+        self.image_format = format;
+        self
     }
 
     /// The path the episode will have once finished.
@@ -234,7 +243,11 @@ impl EpisodeWriter {
         self.send(c.actions, t, &foxglove::encode_action(t, &frame.action))?;
         if let Some(image) = &frame.image {
             let camera = &self.header.camera;
-            let message = foxglove::encode_image(t, &camera.frame_id, image);
+            let message = foxglove::encode_image(t, &camera.frame_id, image, self.image_format)
+                .map_err(|reason| DatasetError::Malformed {
+                    path: self.final_path.clone(),
+                    reason: format!("image of the frame at {} s: {reason}", frame.time_s),
+                })?;
             let calibration = foxglove::encode_calibration(t, camera);
             self.send(c.image, t, &message)?;
             self.send(c.calibration, t, &calibration)?;
@@ -340,6 +353,15 @@ impl Drop for EpisodeWriter {
 ///
 /// Errors: as [`EpisodeWriter::create`], [`EpisodeWriter::write_frame`] and [`EpisodeWriter::finish`].
 pub fn write_episode(path: &Path, episode: &Episode) -> Result<EpisodeSummary, DatasetError> {
+    write_episode_as(path, episode, ImageFormat::default())
+}
+
+/// [`write_episode`] with images stored in `format`.
+pub fn write_episode_as(
+    path: &Path,
+    episode: &Episode,
+    format: ImageFormat,
+) -> Result<EpisodeSummary, DatasetError> {
     let issues = episode.issues();
     if !issues.is_empty() {
         return Err(DatasetError::InvalidEpisode {
@@ -347,7 +369,7 @@ pub fn write_episode(path: &Path, episode: &Episode) -> Result<EpisodeSummary, D
             issues,
         });
     }
-    let mut writer = EpisodeWriter::create(path, episode.header())?;
+    let mut writer = EpisodeWriter::create(path, episode.header())?.with_image_format(format);
     for frame in &episode.frames {
         writer.write_frame(frame)?;
     }
