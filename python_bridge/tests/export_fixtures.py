@@ -183,6 +183,20 @@ def export_with_cli(tmp: Path, target: str, dataset: dict, episodes: list[dict],
     return subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
 
 
+def check_meta(ds, lengths: list[int], images: dict[str, tuple]) -> None:
+    """A loaded dataset's frames and episodes (``lengths``), fps, robot type, state and action shapes, state
+    names, and the shape of each image feature in ``images``."""
+    assert len(ds) == sum(lengths)
+    assert ds.num_episodes == len(lengths)
+    assert ds.fps == FPS
+    assert ds.meta.robot_type == "panda"
+    assert ds.meta.shapes["observation.state"] == (8,)
+    assert ds.meta.shapes["action"] == (8,)
+    assert ds.meta.names["observation.state"] == STATE_NAMES
+    for key, shape in images.items():
+        assert ds.meta.shapes[key] == shape, key
+
+
 def check_loaded(ds, episodes: list[dict], chunk: int, cameras=("front",), subtasks: bool = False) -> None:
     """Asserts that a real ``LeRobotDataset`` ``ds`` gives back ``episodes`` frame by frame.
 
@@ -191,16 +205,8 @@ def check_loaded(ds, episodes: list[dict], chunk: int, cameras=("front",), subta
     and every camera's decoded image within PSNR >= 35 dB of the input frame.
     """
     lengths = [e["observation.state"].shape[0] for e in episodes]
-    assert len(ds) == sum(lengths)
-    assert ds.num_episodes == len(episodes)
-    assert ds.fps == FPS
-    assert ds.meta.robot_type == "panda"
-    assert ds.meta.shapes["observation.state"] == (8,)
-    assert ds.meta.shapes["action"] == (8,)
-    assert ds.meta.names["observation.state"] == STATE_NAMES
+    check_meta(ds, lengths, {f"observation.images.{camera}": (SIZE, SIZE, 3) for camera in cameras})
     assert ds.meta.names["action"] == ACTION_NAMES
-    for camera in cameras:
-        assert ds.meta.shapes[f"observation.images.{camera}"] == (SIZE, SIZE, 3)
     worst = float("inf")
     index = 0
     for e, episode in enumerate(episodes):
@@ -276,14 +282,7 @@ def check_cli_export(ds, episodes: list[dict], chunk: int) -> None:
     the next frames' joint positions with a 0/1 gripper command, and decoded images (PSNR >= 35 dB)."""
     lengths = [e["state"].shape[0] for e in episodes]
     height, width = episodes[0]["images"].shape[1:3]
-    assert len(ds) == sum(lengths)
-    assert ds.num_episodes == len(episodes)
-    assert ds.fps == FPS
-    assert ds.meta.robot_type == "panda"
-    assert ds.meta.shapes["observation.state"] == (8,)
-    assert ds.meta.shapes["action"] == (8,)
-    assert ds.meta.shapes["observation.images.front"] == (height, width, 3)
-    assert ds.meta.names["observation.state"] == [f"panda_joint{i}" for i in range(1, 8)] + ["gripper_width"]
+    check_meta(ds, lengths, {"observation.images.front": (height, width, 3)})
     worst = float("inf")
     index = 0
     for e, episode in enumerate(episodes):

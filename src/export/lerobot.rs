@@ -81,14 +81,7 @@ pub fn export(
     });
     let writer = super::open(backend, "lerobot", out, &dataset, format.as_str())?;
     let image_key = format!("observation.images.{FIXED_CAMERA}");
-    let (path, frames) = super::stream(dir, &entries, writer, |_, path, mut episode| {
-        let rate = super::fps(path, episode.rate_hz)?;
-        if rate != fps {
-            return Err(ExportError::Episode {
-                path: path.to_path_buf(),
-                reason: format!("rate {rate} Hz, the first episode's is {fps} Hz"),
-            });
-        }
+    let (path, frames) = super::stream(dir, &entries, fps, writer, |_, path, mut episode| {
         let t = episode.frames.len();
         let ends = arrays::subtask_ends(&episode).map_err(|e| ExportError::Episode {
             path: path.to_path_buf(),

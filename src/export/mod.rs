@@ -192,11 +192,13 @@ pub(crate) fn take_images(
     Ok(Some((vec![frames, h, w, 3], data)))
 }
 
-/// Reads every episode of `entries` in order and hands its columns to `writer`; aborts the writer on any
-/// error. `columns` builds one episode's scalars and arrays (its index, path and the read episode).
+/// Reads every episode of `entries` in order, checks that its rate is `fps`, and hands its columns to
+/// `writer`; aborts the writer on any error. `columns` builds one episode's scalars and arrays (its
+/// index, path and the read episode).
 pub(crate) fn stream(
     dir: &Path,
     entries: &[EpisodeEntry],
+    fps: u32,
     writer: ExportWriter,
     mut columns: impl FnMut(
         usize,
@@ -209,6 +211,13 @@ pub(crate) fn stream(
         for (i, entry) in entries.iter().enumerate() {
             let path = dir.join(&entry.file);
             let episode = read_episode(&path)?;
+            let rate = self::fps(&path, episode.rate_hz)?;
+            if rate != fps {
+                return Err(ExportError::Episode {
+                    path,
+                    reason: format!("rate {rate} Hz, the first episode's is {fps} Hz"),
+                });
+            }
             frames += episode.frames.len();
             let (scalars, cols) = columns(i, &path, episode)?;
             let named: Vec<NamedArray<'_>> = cols.iter().map(Column::named).collect();

@@ -76,14 +76,7 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
         .collect();
     drop(head);
     let writer = super::open(backend, "robomimic", out, &dataset, "")?;
-    let (path, frames) = super::stream(dir, &entries, writer, |i, path, mut episode| {
-        let rate = super::fps(path, episode.rate_hz)?;
-        if rate != fps {
-            return Err(ExportError::Episode {
-                path: path.to_path_buf(),
-                reason: format!("rate {rate} Hz, the first episode's is {fps} Hz"),
-            });
-        }
+    let (path, frames) = super::stream(dir, &entries, fps, writer, |i, path, mut episode| {
         let ends = arrays::subtask_ends(&episode).map_err(|e| ExportError::Episode {
             path: path.to_path_buf(),
             reason: format!("subtask boundaries: {e}"),

@@ -48,6 +48,7 @@ def write_files(json_path: str | os.PathLike, npz_path: str | os.PathLike, datas
 
 
 def nest(target: dict, path: list[str], value) -> None:
+    """Puts ``value`` at ``path`` (nested keys) in ``target``, creating the dicts on the way."""
     for part in path[:-1]:
         target = target.setdefault(part, {})
     target[path[-1]] = value
