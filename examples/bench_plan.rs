@@ -43,6 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         options: &options,
         seed,
         out: None,
+        interrupted: knowdemo::backend::interrupted,
     };
     println!("planning benchmark: {candidates} candidates per task, seed {seed} (one process, guidance on)");
     println!(

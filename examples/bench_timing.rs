@@ -7,10 +7,11 @@
 use std::time::Instant;
 
 use knowdemo::backend::TimingBackend;
-use knowdemo::plan::limits::{JointLimits, JointVector, ARM_DOF};
+use knowdemo::plan::limits::{JointLimits, JointVector};
 use knowdemo::plan::timing::{
     parameterize_toppra, ruckig_rest_to_rest, RuckigOptions, ToppraOptions,
 };
+use knowdemo::robot::ARM_DOF;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rsruckig::prelude::{InputParameter, Ruckig, ThrowErrorHandler, Trajectory};

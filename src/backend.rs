@@ -7,11 +7,12 @@ pub mod scene;
 pub mod simulation;
 pub mod workers;
 
-use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 
 pub use knowdemo_ffi::collision::{Shape, WorldObject};
 use knowdemo_ffi::{Bridge, BridgeError};
 
+use crate::geometry::{isometry_from_row_major, row_major_from_isometry};
 use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSolver};
 
 /// Joint positions of the Panda's arm (radians), `panda_joint1..7`.
@@ -43,29 +44,9 @@ pub struct Backend {
     bridge: &'static Bridge,
 }
 
-/// A 4x4 row-major matrix as an isometry.
-pub fn isometry_from_row_major(m: &[f64; 16]) -> Isometry3<f64> {
-    let mat = Matrix4::from_row_slice(m);
-    let r: Matrix3<f64> = mat.fixed_view::<3, 3>(0, 0).into_owned();
-    // Pinocchio's rotations are orthonormal to rounding: the unchecked constructor plus quaternion
-    // normalisation is exact enough and 10x cheaper than iterative re-orthonormalisation.
-    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    Isometry3::from_parts(
-        Translation3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)]),
-        rotation,
-    )
-}
-
-/// An isometry as a 4x4 row-major matrix.
-pub fn row_major_from_isometry(pose: &Isometry3<f64>) -> [f64; 16] {
-    let m = pose.to_homogeneous();
-    let mut out = [0.0; 16];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[r * 4 + c] = m[(r, c)];
-        }
-    }
-    out
+/// Whether the user pressed Ctrl-C (the bridge's interrupt flag; a run checks it between candidates).
+pub fn interrupted() -> bool {
+    knowdemo_ffi::interrupted()
 }
 
 /// `[x, y, z, qw, qx, qy, qz]` of a pose.
@@ -219,14 +200,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn row_major_round_trip() {
+    fn pose7_has_a_unit_quaternion() {
         let pose = Isometry3::new(
             nalgebra::Vector3::new(0.1, -0.2, 0.3),
             nalgebra::Vector3::new(0.4, 0.5, -0.6),
         );
-        let back = isometry_from_row_major(&row_major_from_isometry(&pose));
-        assert!((back.translation.vector - pose.translation.vector).norm() < 1e-12);
-        assert!(back.rotation.angle_to(&pose.rotation) < 1e-12);
         let p = pose7(&pose);
         assert!((p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6] - 1.0).abs() < 1e-12);
     }

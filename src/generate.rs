@@ -550,7 +550,7 @@ pub fn generate<B: TaskBackend>(
         let plan = match attempt.result {
             Ok(plan) => plan,
             Err(f) => {
-                finished.fail(record, format!("plan:{}", f.key), f.detail)?;
+                finished.fail(record, format!("plan:{}", f.key()), f.detail)?;
                 report(&finished, "done");
                 continue;
             }

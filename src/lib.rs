@@ -17,6 +17,7 @@ pub mod motion;
 pub mod operators;
 pub mod plan;
 pub mod resolve;
+pub mod robot;
 pub mod sampling;
 pub mod scene;
 pub mod study;

@@ -5,11 +5,7 @@ use nalgebra::Isometry3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
-const LOWER: [f64; 7] = [
-    -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
-];
-const UPPER: [f64; 7] = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
+use knowdemo::robot::{HAND_TO_TCP_M, HOME, POSITION_MAX_RAD as UPPER, POSITION_MIN_RAD as LOWER};
 
 fn backend() -> Backend {
     Backend::start().unwrap_or_else(|e| panic!("bridge must start (run scripts/setup): {e}"))
@@ -58,10 +54,11 @@ fn fk_is_batched_per_configuration_and_frame() {
     assert_eq!(poses.len(), 5);
     for p in &poses {
         assert_eq!(p.len(), 2);
-        // The TCP is 0.1034 m beyond the hand along the hand's z axis.
+        // The URDF's TCP is the robot module's offset beyond the hand along the hand's z axis.
         let hand_from_tcp = p[0].inverse() * p[1];
         assert!(
-            (hand_from_tcp.translation.vector - nalgebra::Vector3::new(0.0, 0.0, 0.1034)).norm()
+            (hand_from_tcp.translation.vector - nalgebra::Vector3::new(0.0, 0.0, HAND_TO_TCP_M))
+                .norm()
                 < 1e-12
         );
     }

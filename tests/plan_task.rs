@@ -101,7 +101,7 @@ fn first_complete_plan(task: &str, budget: usize) -> knowdemo::plan::task::TaskP
                 assert!(report.is_ok(), "{task}: {report}");
                 return plan;
             }
-            Err(f) => failures.push(format!("{}: {:?}", f.key, f.detail)),
+            Err(f) => failures.push(format!("{}: {:?}", f.key(), f.detail)),
         }
     }
     panic!("{task}: no complete plan in {budget} candidates: {failures:?}");
@@ -159,8 +159,9 @@ fn two_fruit_placement_plans_both_transports_within_limits() {
 #[test]
 fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
     use knowdemo::plan::freespace::interpolate;
-    use knowdemo::plan::task::{TaskBackend, HAND_TO_TCP_M};
+    use knowdemo::plan::task::TaskBackend;
     use knowdemo::resolve::{generate_candidates, CandidateConfig, Outcome};
+    use knowdemo::robot::HAND_TO_TCP_M;
     use nalgebra::{Isometry3, Vector3};
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_to_cabinet");
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
@@ -191,7 +192,7 @@ fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
     );
     let plan = match planned.result {
         Ok(p) => p,
-        Err(f) => panic!("candidate 0 did not plan: {} {:?}", f.key, f.detail),
+        Err(f) => panic!("candidate 0 did not plan: {} {:?}", f.key(), f.detail),
     };
     let transfers: Vec<_> = plan
         .segments
@@ -317,7 +318,7 @@ fn cup_in_drawer_narrow_release_and_toppra_fallback_plan() {
         );
         let plan = match planned.result {
             Ok(p) => p,
-            Err(f) => panic!("candidate {candidate}: {} {:?}", f.key, f.detail),
+            Err(f) => panic!("candidate {candidate}: {} {:?}", f.key(), f.detail),
         };
         let report = check_trajectory(&plan.trajectory, &limits, &CheckOptions::default());
         assert!(report.is_ok(), "{report}");

@@ -3,9 +3,10 @@
 
 use knowdemo::backend::TimingBackend;
 use knowdemo::plan::check::{check_trajectory, CheckOptions};
-use knowdemo::plan::limits::{JointLimits, JointVector, LimitScaling, ARM_DOF};
+use knowdemo::plan::limits::{JointLimits, JointVector, LimitScaling};
 use knowdemo::plan::timing::{parameterize_toppra, ToppraOptions};
 use knowdemo::plan::trajectory::{GripperCommand, SegmentKind};
+use knowdemo::robot::ARM_DOF;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

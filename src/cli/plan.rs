@@ -116,6 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             options: &options,
             seed: args.seed,
             out: args.out.as_deref(),
+            interrupted: crate::backend::interrupted,
         },
         |done, total, complete| {
             super::progress_line(&format!(

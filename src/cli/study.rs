@@ -100,6 +100,7 @@ fn run_grasp(args: GraspArgs) -> anyhow::Result<ExitCode> {
         options: &options,
         seed: args.seed,
         out: None,
+        interrupted: crate::backend::interrupted,
     };
     let mut study = GraspStudy {
         command: format!(

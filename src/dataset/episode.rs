@@ -21,7 +21,7 @@ pub const WORLD_FRAME_ID: &str = "world";
 /// Default frame id of the task's fixed camera (optical convention).
 pub const CAMERA_FRAME_ID: &str = "camera";
 /// Names of the arm joints, in the order of [`Frame::joint_positions_rad`].
-pub const ARM_JOINT_NAMES: [&str; 7] = crate::plan::limits::JOINT_NAMES;
+pub const ARM_JOINT_NAMES: [&str; 7] = crate::robot::JOINT_NAMES;
 /// Name under which the gripper width (distance between the fingers, metres) is recorded as a joint.
 pub const GRIPPER_JOINT_NAME: &str = "panda_gripper_width";
 

@@ -1,5 +1,10 @@
-//! Plain geometry shared by the scene index and the samplers: triangle meshes read from Wavefront OBJ files,
-//! axis-aligned boxes. Lengths in metres, in the mesh's own frame unless a function says otherwise.
+//! Plain geometry shared by the scene index, the samplers and the planner: triangle meshes read from
+//! Wavefront OBJ files, axis-aligned boxes, poses as row-major matrices ([`row_major`]). Lengths in metres,
+//! in the mesh's own frame unless a function says otherwise.
+
+pub mod row_major;
+
+pub use row_major::{isometry_from_row_major, row_major_from_isometry};
 
 use std::path::{Path, PathBuf};
 

@@ -22,8 +22,9 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::limits::{JointLimits, ARM_DOF, JOINT_NAMES};
+use super::limits::JointLimits;
 use super::trajectory::{GripperCommand, JointTrajectory, TrajectorySample};
+use crate::robot::{ARM_DOF, JOINT_NAMES};
 
 /// Absolute slack of the consistency checks, in rad (positions) or rad/s (velocities): covers rounding.
 pub const CONSISTENCY_ABS_TOLERANCE: f64 = 1e-9;

@@ -1,9 +1,8 @@
 //! Forward kinematics, frame Jacobians and damped-least-squares pose IK of the Panda's arm, in Rust.
 //!
 //! The planner projects every RRT extension of an upright transfer onto the upright manifold: one FK and
-//! often one IK solve per extension, tens of thousands per Cup-to-Cabinet run. Through the bridge each cost
-//! a Python call (about 1.4 ms per IK solve in Pinocchio: 61 s of IK in a 50-candidate run, 3.8 s
-//! here). The chain is the one Pinocchio builds from the prepared URDF
+//! often one IK solve per extension, tens of thousands per run, each of which would otherwise be a call
+//! into Python. The chain is the one Pinocchio builds from the prepared URDF
 //! (`knowdemo_bridge.kinematics.chain`), so both agree to rounding (tested against Pinocchio in
 //! `tests/bridge_kinematics.rs`).
 //!
@@ -16,7 +15,7 @@
 use nalgebra::{Isometry3, Matrix6, SMatrix, Translation3, Unit, UnitQuaternion, Vector3, Vector6};
 
 use crate::plan::freespace::ArmQ;
-use crate::plan::limits::ARM_DOF;
+use crate::robot::ARM_DOF;
 
 /// How far (rad) IK solutions stay inside the joint limits (the bridge's `LIMIT_MARGIN_RAD`).
 pub const LIMIT_MARGIN_RAD: f64 = 0.01;
@@ -131,7 +130,7 @@ fn isometry_at(value: &serde_json::Value, path: &str) -> Result<Isometry3<f64>, 
     };
     let mut m = [0.0; 16];
     m.copy_from_slice(&numbers);
-    Ok(crate::backend::isometry_from_row_major(&m))
+    Ok(crate::geometry::isometry_from_row_major(&m))
 }
 
 impl ArmKinematics {
@@ -622,7 +621,7 @@ mod tests {
             .map(|j| {
                 serde_json::json!({
                     "name": j.name,
-                    "parent_from_joint": crate::backend::row_major_from_isometry(&j.parent_from_joint).to_vec(),
+                    "parent_from_joint": crate::geometry::row_major_from_isometry(&j.parent_from_joint).to_vec(),
                     "axis": [0.0, 0.0, 1.0],
                     "lower": j.lower,
                     "upper": j.upper,
@@ -632,7 +631,7 @@ mod tests {
         let mut value = serde_json::json!({
             "frame": "panda_hand_tcp",
             "joints": joints,
-            "joint_from_frame": crate::backend::row_major_from_isometry(&arm.joint_from_frame).to_vec(),
+            "joint_from_frame": crate::geometry::row_major_from_isometry(&arm.joint_from_frame).to_vec(),
         });
         let parsed = ArmKinematics::from_json(&value).expect("parses");
         let q = [0.3, -0.4, 0.2, -2.0, 0.1, 1.7, 0.5];

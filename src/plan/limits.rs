@@ -1,33 +1,16 @@
-//! The Franka Panda's joint limits as data, scaling of those limits, and clamp-or-reject of a start state.
-//!
-//! Values are from Franka's datasheet ("Robot and interface specifications", the limits libfranka checks) and
-//! agree with the Panda URDF's position and velocity limits. Units: radians, rad/s, rad/s², rad/s³, metres.
+//! The Franka Panda's joint limits as data ([`JointLimits`], its values from [`crate::robot`]), scaling of
+//! those limits, and clamp-or-reject of a start state. Units: radians, rad/s, rad/s², rad/s³, metres.
 //! Arrays are indexed by arm joint, `panda_joint1` first.
 
 use serde::{Deserialize, Serialize};
 
-/// Degrees of freedom of the Panda's arm (the gripper is separate).
-pub const ARM_DOF: usize = 7;
+use crate::robot::{self, ARM_DOF, JOINT_NAMES};
 
 /// One value per arm joint, `panda_joint1` first.
 pub type JointVector = [f64; ARM_DOF];
 
-/// The URDF names of the arm joints, in the order of every [`JointVector`].
-pub const JOINT_NAMES: [&str; ARM_DOF] = [
-    "panda_joint1",
-    "panda_joint2",
-    "panda_joint3",
-    "panda_joint4",
-    "panda_joint5",
-    "panda_joint6",
-    "panda_joint7",
-];
-
 /// How far (radians) outside a position limit a start state may be and still be clamped onto it.
 pub const CLAMP_TOLERANCE_RAD: f64 = 1e-6;
-
-/// The Panda gripper's maximum opening (distance between the fingers), metres.
-pub const PANDA_GRIPPER_MAX_WIDTH_M: f64 = 0.08;
 
 /// Per-joint kinematic limits of an arm plus its gripper's width range. Velocity, acceleration and jerk
 /// limits are symmetric magnitudes (`|qd| <= velocity`, ...).
@@ -127,15 +110,13 @@ impl JointLimits {
     /// The Franka Emika Panda's limits.
     pub fn panda() -> Self {
         Self {
-            position_min: [
-                -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
-            ],
-            position_max: [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973],
-            velocity: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61],
-            acceleration: [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0],
-            jerk: [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0],
+            position_min: robot::POSITION_MIN_RAD,
+            position_max: robot::POSITION_MAX_RAD,
+            velocity: robot::VELOCITY_RAD_S,
+            acceleration: robot::ACCELERATION_RAD_S2,
+            jerk: robot::JERK_RAD_S3,
             gripper_width_min_m: 0.0,
-            gripper_width_max_m: PANDA_GRIPPER_MAX_WIDTH_M,
+            gripper_width_max_m: robot::GRIPPER_MAX_WIDTH_M,
         }
     }
 

@@ -8,7 +8,8 @@ use std::path::Path;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::request::{PlanRequest, Step, TransportStep};
-use super::task::{tcp_rotation, HOME};
+use super::task::tcp_rotation;
+use crate::robot::HOME;
 use crate::scene::{QueryError, SceneError, SceneIndex};
 
 /// Why the reference candidate cannot be built from a scene file.

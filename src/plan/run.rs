@@ -2,7 +2,8 @@
 //! reason, time per stage, and the exports (`DIR/plans/candidate_NNN.{json,csv}`, `DIR/summary.json`).
 //!
 //! A failure inside one candidate (no path, a collision, a solver failure, a Python exception) is counted
-//! with its reason and the run goes on; only Ctrl-C stops it early, and the summary is still written.
+//! with its reason and the run goes on; only Ctrl-C (an interrupted backend call, or the cancel check the
+//! caller passes in [`RunSettings::interrupted`]) stops it early, and the summary is still written.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,7 +16,9 @@ use serde::Serialize;
 use super::check::{check_trajectory, CheckOptions};
 use super::limits::JointLimits;
 use super::request::PlanRequest;
-use super::task::{plan_task, TaskBackend, TaskPlan, TaskPlanOptions};
+use super::task::{
+    plan_task, FailureReason, PlanFailure, PlanSegment, TaskBackend, TaskPlan, TaskPlanOptions,
+};
 
 /// One candidate's outcome.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -192,18 +195,8 @@ pub fn write_summary(dir: &Path, summary: &PlanSummary) -> Result<(), ExportErro
     crate::fsutil::write_atomic(&path, text.as_bytes()).map_err(io_err(&path))
 }
 
-/// Why one candidate has no complete plan.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlanFailure {
-    /// `segment:reason` from the planner, or `check:limits` from the independent checker.
-    pub key: String,
-    pub detail: Option<String>,
-    /// The user pressed Ctrl-C: the run should stop.
-    pub interrupted: bool,
-}
-
-/// One candidate planned: the checked plan or why not, the wall time, the planner's time per stage and
-/// its collision evaluations.
+/// One candidate planned: the checked plan or why not (the planner's failure, or `check:limits` from the
+/// independent checker), the wall time, the planner's time per stage and its collision evaluations.
 #[derive(Debug, Clone)]
 pub struct PlanAttempt {
     pub result: Result<TaskPlan, PlanFailure>,
@@ -236,9 +229,10 @@ pub fn plan_one<B: TaskBackend>(
                 Ok(plan)
             } else {
                 Err(PlanFailure {
-                    key: "check:limits".into(),
+                    subtask: String::new(),
+                    segment: PlanSegment::Check,
+                    reason: FailureReason::Limits,
                     detail: Some(report.to_string()),
-                    interrupted: false,
                 })
             };
             PlanAttempt {
@@ -249,11 +243,7 @@ pub fn plan_one<B: TaskBackend>(
             }
         }
         Err(f) => PlanAttempt {
-            result: Err(PlanFailure {
-                key: f.key(),
-                detail: f.detail.clone(),
-                interrupted: f.reason == super::task::INTERRUPTED,
-            }),
+            result: Err(f),
             planning_s,
             time_s: BTreeMap::new(),
             checks: 0,
@@ -270,6 +260,8 @@ pub struct RunSettings<'a> {
     pub seed: u64,
     /// Where complete plans and `summary.json` go (`None`: nothing written).
     pub out: Option<&'a Path>,
+    /// Whether the run is to stop (the user's Ctrl-C), asked before each item.
+    pub interrupted: fn() -> bool,
 }
 
 /// Plans every item; calls `progress(done, total, complete)` after each; exports complete plans to
@@ -295,7 +287,7 @@ pub fn plan_run<B: TaskBackend>(
     let mut planned = Vec::new();
     let mut planning_times = Vec::new();
     for (done, item) in items.iter().enumerate() {
-        if knowdemo_ffi::interrupted() {
+        if (settings.interrupted)() {
             summary.interrupted = true;
             summary.candidates = done;
             break;
@@ -347,11 +339,13 @@ pub fn plan_run<B: TaskBackend>(
                         summary.outcomes.push(outcome);
                     }
                     Err(f) => {
-                        *summary.failures.entry(f.key.clone()).or_default() += 1;
-                        outcome.failure = Some(f.key);
+                        let key = f.key();
+                        *summary.failures.entry(key.clone()).or_default() += 1;
+                        outcome.failure = Some(key);
+                        let interrupted = f.is_interrupt();
                         outcome.detail = f.detail;
                         summary.outcomes.push(outcome);
-                        if f.interrupted {
+                        if interrupted {
                             summary.interrupted = true;
                             summary.candidates = done + 1;
                             break;
@@ -375,8 +369,9 @@ mod tests {
     use super::*;
     use crate::plan::freespace::ArmQ;
     use crate::plan::request::{Step, TransportStep};
-    use crate::plan::task::{WorldState, HOME};
+    use crate::plan::task::WorldState;
     use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSolver};
+    use crate::robot::HOME;
     use nalgebra::Isometry3;
 
     /// A backend whose behaviour depends on the candidate: 0 reaches nothing (IK never converges), 1 raises
@@ -395,43 +390,55 @@ mod tests {
         }
     }
 
+    /// A Python-like exception of the test backend.
+    #[derive(Debug)]
+    struct PyFault(&'static str);
+
+    impl std::fmt::Display for PyFault {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(self.0)
+        }
+    }
+
     impl TaskBackend for Faulty {
-        type Error = String;
-        fn open(&mut self, request: &PlanRequest) -> Result<(), String> {
+        type Error = PyFault;
+        fn open(&mut self, request: &PlanRequest) -> Result<(), PyFault> {
             self.candidate = request.candidate;
             self.opened.push(request.candidate);
             if request.candidate == 1 {
-                return Err("Traceback (most recent call last): ValueError: bad scene".into());
+                return Err(PyFault(
+                    "Traceback (most recent call last): ValueError: bad scene",
+                ));
             }
             Ok(())
         }
-        fn set_state(&mut self, _: &WorldState) -> Result<(), String> {
+        fn set_state(&mut self, _: &WorldState) -> Result<(), PyFault> {
             Ok(())
         }
-        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, String> {
+        fn free(&mut self, qs: &[ArmQ]) -> Result<Vec<bool>, PyFault> {
             if self.candidate == 2 {
-                return Err("RuntimeError: checker failed".into());
+                return Err(PyFault("RuntimeError: checker failed"));
             }
             Ok(vec![true; qs.len()])
         }
-        fn free_moving(&mut self, qs: &[ArmQ], _: &str, _: &[f64]) -> Result<Vec<bool>, String> {
+        fn free_moving(&mut self, qs: &[ArmQ], _: &str, _: &[f64]) -> Result<Vec<bool>, PyFault> {
             self.free(qs)
         }
-        fn tcp(&mut self, qs: &[ArmQ]) -> Result<Vec<Isometry3<f64>>, String> {
+        fn tcp(&mut self, qs: &[ArmQ]) -> Result<Vec<Isometry3<f64>>, PyFault> {
             Ok(vec![Isometry3::translation(0.4, 0.0, 0.4); qs.len()])
         }
         fn ik_sequence(
             &mut self,
             targets: &[Isometry3<f64>],
             seed: &ArmQ,
-        ) -> Result<Vec<(ArmQ, bool)>, String> {
+        ) -> Result<Vec<(ArmQ, bool)>, PyFault> {
             Ok(vec![(*seed, false); targets.len()])
         }
         fn ik_seeds(
             &mut self,
             _: &Isometry3<f64>,
             seeds: &[ArmQ],
-        ) -> Result<Vec<(ArmQ, bool)>, String> {
+        ) -> Result<Vec<(ArmQ, bool)>, PyFault> {
             // Candidate 2 "reaches" the pre-grasp, so that its collision query raises.
             Ok(seeds.iter().map(|s| (*s, self.candidate == 2)).collect())
         }
@@ -491,6 +498,7 @@ mod tests {
             options: &options,
             seed: 0,
             out: None,
+            interrupted: || false,
         };
         let mut calls = 0;
         let (summary, planned) =

@@ -2,7 +2,7 @@
 //! command and an optional segment label each, and their JSON and CSV forms.
 //!
 //! Units: seconds, radians, rad/s, rad/s², metres. Joint arrays are ordered as
-//! [`JOINT_NAMES`](super::limits::JOINT_NAMES). End-effector poses in the CSV are `world_from_tcp` (the
+//! [`JOINT_NAMES`](crate::robot::JOINT_NAMES). End-effector poses in the CSV are `world_from_tcp` (the
 //! `panda_hand_tcp` frame in the world frame `W` = `panda_link0`): position in metres and a unit quaternion.
 
 use std::fmt::Write as _;
@@ -10,7 +10,8 @@ use std::fmt::Write as _;
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
-use super::limits::{JointVector, ARM_DOF, PANDA_GRIPPER_MAX_WIDTH_M};
+use super::limits::JointVector;
+use crate::robot::{ARM_DOF, GRIPPER_MAX_WIDTH_M};
 
 /// What the gripper is told to do at a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -25,12 +26,12 @@ pub enum GripperCommand {
 }
 
 impl GripperCommand {
-    /// The commanded opening, m: [`PANDA_GRIPPER_MAX_WIDTH_M`] for `Open`, 0 for `Close`. This is the number
+    /// The commanded opening, m: [`GRIPPER_MAX_WIDTH_M`] for `Open`, 0 for `Close`. This is the number
     /// in the CSV's `gripper` column.
     pub fn width_m(&self) -> f64 {
         match self {
             GripperCommand::Width { width_m } => *width_m,
-            GripperCommand::Open => PANDA_GRIPPER_MAX_WIDTH_M,
+            GripperCommand::Open => GRIPPER_MAX_WIDTH_M,
             GripperCommand::Close => 0.0,
         }
     }

@@ -51,7 +51,7 @@ impl GripperModel {
     /// The Franka Panda hand with its standard fingers.
     pub fn panda() -> GripperModel {
         GripperModel {
-            max_aperture_m: 0.08,
+            max_aperture_m: crate::robot::GRIPPER_MAX_WIDTH_M,
             aperture_margin_m: 0.005,
             min_width_m: 0.002,
             hand_center_tcp: Vector3::new(0.0, -0.0018, -0.0834),

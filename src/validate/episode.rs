@@ -42,7 +42,7 @@ pub fn episode_from_rollout(
             time_s: f.time_s,
             joint_positions_rad: f.q,
             joint_velocities_rad_s: f.qd,
-            gripper_width_m: width.clamp(0.0, 0.08),
+            gripper_width_m: width.clamp(0.0, crate::robot::GRIPPER_MAX_WIDTH_M),
             gripper_velocity_m_s,
             world_from_tcp: f.world_from_tcp,
             world_from_objects: f

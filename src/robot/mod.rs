@@ -1,0 +1,68 @@
+//! The Franka Panda's constants: the arm's joints and their limits, the TCP frame, the gripper and the
+//! home configuration. The lowest layer (it imports nothing from the crate): Rust reads them from here,
+//! and the backend sends the ones the Python bridge needs with its requests, so the bridge keeps no
+//! copies of its own.
+//!
+//! Limits are from Franka's datasheet ("Robot and interface specifications", the limits libfranka checks)
+//! and agree with the Panda URDF's position and velocity limits. Units: radians, rad/s, rad/s², rad/s³,
+//! metres. Arrays are indexed by arm joint, `panda_joint1` first.
+
+/// Degrees of freedom of the Panda's arm (the gripper is separate).
+pub const ARM_DOF: usize = 7;
+
+/// The URDF names of the arm joints, in the order of every per-joint array.
+pub const JOINT_NAMES: [&str; ARM_DOF] = [
+    "panda_joint1",
+    "panda_joint2",
+    "panda_joint3",
+    "panda_joint4",
+    "panda_joint5",
+    "panda_joint6",
+    "panda_joint7",
+];
+
+/// Lower position limit per joint, rad.
+pub const POSITION_MIN_RAD: [f64; ARM_DOF] = [
+    -2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973,
+];
+/// Upper position limit per joint, rad.
+pub const POSITION_MAX_RAD: [f64; ARM_DOF] =
+    [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973];
+/// Velocity limit per joint, rad/s.
+pub const VELOCITY_RAD_S: [f64; ARM_DOF] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
+/// Acceleration limit per joint, rad/s².
+pub const ACCELERATION_RAD_S2: [f64; ARM_DOF] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+/// Jerk limit per joint, rad/s³.
+pub const JERK_RAD_S3: [f64; ARM_DOF] = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0];
+
+/// The TCP frame (`panda_hand_tcp`) relative to `panda_hand`, m along the hand's z axis.
+pub const HAND_TO_TCP_M: f64 = 0.1034;
+/// Each finger's opening when the gripper is open, m.
+pub const FINGERS_OPEN_M: f64 = 0.04;
+/// The gripper's largest opening (distance between the fingers), m.
+pub const GRIPPER_MAX_WIDTH_M: f64 = 0.08;
+
+/// The Panda's ready configuration, rad.
+pub const HOME: [f64; ARM_DOF] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_constants_agree_with_each_other() {
+        assert_eq!(2.0 * FINGERS_OPEN_M, GRIPPER_MAX_WIDTH_M);
+        for i in 0..ARM_DOF {
+            assert!(POSITION_MIN_RAD[i] < HOME[i] && HOME[i] < POSITION_MAX_RAD[i]);
+        }
+        assert_eq!(JOINT_NAMES[ARM_DOF - 1], "panda_joint7");
+    }
+}
