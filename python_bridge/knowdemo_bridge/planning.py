@@ -94,8 +94,9 @@ def _pose7(values):
 
 def open_world(request: dict) -> dict:
     """Builds (or reuses) the planning world of ``request["scene"]`` and sets ``request["layout"]`` (the
-    Rust ``Layout`` JSON; the scene's nominal state when absent). Every entity is a floating body in the
-    planning plant, so a new layout only changes positions, never the plant; entities absent from the
+    Rust ``Layout`` JSON; the scene's nominal state when absent) with the fingers at
+    ``request["fingers_open_m"]`` (the robot's open fingers, from Rust). Every entity is a floating body in
+    the planning plant, so a new layout only changes positions, never the plant; entities absent from the
     layout are parked far below the world. Returns ``{"world": id, "positions": n, "entities": [...],
     "joints": [...]}``."""
     from . import scene as scene_mod
@@ -108,7 +109,7 @@ def open_world(request: dict) -> dict:
         _BY_SCENE[key] = wid
     world = _WORLDS[wid]
     layout = request.get("layout") or scene_mod.nominal_layout(spec)
-    _set_layout(world, spec, layout)
+    _set_layout(world, spec, layout, float(request["fingers_open_m"]))
     return {
         "world": wid,
         "positions": int(world.plant.num_positions()),
@@ -204,7 +205,8 @@ def _set_free(q: np.ndarray, start: int, X) -> None:
     q[start + 4 : start + 7] = X.translation()
 
 
-def _set_layout(world: World, spec, layout: dict) -> None:
+def _set_layout(world: World, spec, layout: dict, fingers_m: float) -> None:
+    """Moves the world's bodies and joints to ``layout``, each finger ``fingers_m`` open."""
     q = np.zeros(world.plant.num_positions())
     poses = layout.get("world_from_entity", {})
     for eid, start in world.free_index.items():
@@ -218,7 +220,7 @@ def _set_layout(world: World, spec, layout: dict) -> None:
             if key not in world.joint_index:
                 raise ValueError(f"layout joint {key!r} is not in the scene")
             q[world.joint_index[key]] = float(value)
-    q[world.finger_index] = 0.04
+    q[world.finger_index] = fingers_m
     world.layout = layout
     world.base_q = q
     world.state = {"q": q.copy()}
@@ -292,7 +294,7 @@ def set_state(request: dict) -> dict:
         if eid not in world.free_index:
             raise ValueError(f"unknown entity {eid!r} in poses")
         _set_free(q, world.free_index[eid], _pose7(pose))
-    fingers = float(request.get("fingers", 0.04))
+    fingers = float(request["fingers"])
     q[world.finger_index] = fingers
     gripper = [plant.GetBodyByName(n, world.robot) for n in GRIPPER_BODIES]
     if attached and keep:

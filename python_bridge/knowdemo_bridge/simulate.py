@@ -21,7 +21,8 @@ the arm holds its last configuration for ``settle_s`` (default 1 s).
 A diverging simulation (NaN, a body flying off, a Drake exception) is ``status: "diverged"`` with its
 ``reason``; the frames recorded so far are returned.
 
-Request keys besides the trajectory: ``scene``, ``layout``, ``rate_hz``, ``render``, ``camera``,
+Request keys besides the trajectory: ``scene``, ``layout``, ``gripper_max_width_m`` (the gripper's largest
+opening, from Rust's robot constants: width commands are clamped to it), ``rate_hz``, ``render``, ``camera``,
 ``time_step`` (2e-3), ``control_dt`` (4e-3), ``settle_s``, ``grasp_force_n``, ``sap_near_rigid_threshold``
 (0), ``joint_damping``, ``finger_pads`` (true: the compliant fingertip pads, :func:`add_finger_pads`), ``contact_model`` (the scene builder's ``hydroelastic_with_fallback`` unless given,
 e.g. ``point``).
@@ -392,6 +393,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     settle = float(request.get("settle_s", 1.0))
     force = float(request.get("grasp_force_n", 50.0))
     control_dt = float(request.get("control_dt", 4e-3))
+    max_width = float(request["gripper_max_width_m"])
     b = sim.built
     plant = b.plant
     # x0: the newly built plant's context at the layout, the robot at the trajectory's start
@@ -399,7 +401,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     ctx = b.plant_context
     for j, q in zip(sim.arm, qs[0]):
         j.set_angle(ctx, float(q))
-    w0 = 0.0 if closes[0] else min(max(widths[0], 0.0), 0.08)
+    w0 = 0.0 if closes[0] else min(max(widths[0], 0.0), max_width)
     for j in sim.fingers:
         j.set_translation(ctx, w0 / 2)
     camera = None
@@ -435,7 +437,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
         k = sample[i]
         now = [float(qpos[p]) for p in finger_q]
         measured = now[0] + now[1]
-        target = min(max(widths[k], 0.0), 0.08)
+        target = min(max(widths[k], 0.0), max_width)
         # A Franka-style grasp: `close` starts a force grasp; it lasts through width commands narrower than
         # the fingers' opening (the object is in the way) and ends with a wider command (open, release).
         if closes[k]:

@@ -17,24 +17,26 @@ sys.path.insert(0, str(ROOT / "python_bridge"))
 from knowdemo_bridge import planning, scene  # noqa: E402
 
 SCENE = ROOT / "models" / "tasks" / "cup_to_cabinet" / "scene.json"
-#: The planner's sweep bounds (src/plan/freespace.rs SWEEP_RADII_M) and dense step.
+#: The planner's sweep bounds (src/plan/freespace/mod.rs SWEEP_RADII_M) and dense step.
 RADII = np.array([1.2, 1.2, 1.0, 0.85, 0.55, 0.45, 0.3])
 STEP = 0.005
 HOME = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
 LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]) + 0.01
 UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]) - 0.01
+#: Each finger's opening when open (Rust's `robot::FINGERS_OPEN_M`, which the requests carry).
+FINGERS_OPEN_M = 0.04
 #: The hand low and forward, by the drawer and the cup.
 NEAR_DRAWER = np.array([0.0, 0.4, 0.0, -2.0, 0.0, 2.4, 0.785])
 
 
 @pytest.fixture(scope="module")
 def world():
-    out = planning.open_world({"scene": str(SCENE)})
+    out = planning.open_world({"scene": str(SCENE), "fingers_open_m": FINGERS_OPEN_M})
     return out["world"]
 
 
 def reset(wid, **state):
-    planning.set_state({"world": wid, "fingers": 0.04, "attached": None, "allowed": [], **state})
+    planning.set_state({"world": wid, "fingers": FINGERS_OPEN_M, "attached": None, "allowed": [], **state})
 
 
 class Recorder:
@@ -374,7 +376,7 @@ def test_environment_pair_filters_change_no_robot_result():
     ids = []
     for exclude in (True, False):
         wid = planning._build_world(spec, 0.01, exclude_environment=exclude)
-        planning._set_layout(planning._world(wid), spec, layout)
+        planning._set_layout(planning._world(wid), spec, layout, FINGERS_OPEN_M)
         ids.append(wid)
     rng = np.random.default_rng(4)
     qs = np.clip(HOME + rng.uniform(-1.2, 1.2, size=(150, 7)), LOWER, UPPER)

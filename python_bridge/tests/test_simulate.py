@@ -16,6 +16,8 @@ from knowdemo_bridge import scene, simulate
 SCENE = str(scene.PROJECT_ROOT / "models" / "tasks" / "cup_in_drawer" / "scene.json")
 DATA = Path(__file__).resolve().parent / "data"
 HOME = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
+#: The gripper's largest opening (Rust's `robot::GRIPPER_MAX_WIDTH_M`, which the requests carry).
+GRIPPER_MAX_WIDTH_M = 0.08
 
 
 def hold(duration=0.3, close_from=None, q=HOME):
@@ -33,7 +35,7 @@ pytestmark = pytest.mark.skipif(not scene.robot_available(), reason="the prepare
 
 
 def test_holding_home_records_frames_and_leaves_the_scene_at_rest():
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.3), "settle_s": 0.2, "rate_hz": 10})
+    out = simulate.simulate({"scene": SCENE, "gripper_max_width_m": GRIPPER_MAX_WIDTH_M, "trajectory": hold(0.3), "settle_s": 0.2, "rate_hz": 10})
     assert out["status"] == "ok", out["reason"]
     assert len(out["time_s"]) == 6  # 0.0 .. 0.5 s at 10 Hz
     q = np.array(out["q"])
@@ -45,7 +47,7 @@ def test_holding_home_records_frames_and_leaves_the_scene_at_rest():
 
 
 def test_close_squeezes_the_fingers_shut_with_nothing_between():
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
+    out = simulate.simulate({"scene": SCENE, "gripper_max_width_m": GRIPPER_MAX_WIDTH_M, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
     assert out["status"] == "ok", out["reason"]
     assert out["grasping"][-1]
     assert max(out["fingers_m"][-1]) < 0.005
@@ -54,7 +56,7 @@ def test_close_squeezes_the_fingers_shut_with_nothing_between():
 def test_a_non_finite_command_is_a_divergence_status_not_an_exception():
     traj = hold(0.2)
     traj["q"] = [[float("nan")] * 7] * len(traj["time_s"])
-    out = simulate.simulate({"scene": SCENE, "trajectory": traj, "settle_s": 0.0})
+    out = simulate.simulate({"scene": SCENE, "gripper_max_width_m": GRIPPER_MAX_WIDTH_M, "trajectory": traj, "settle_s": 0.0})
     assert out["status"] == "diverged"
     assert out["reason"]
 
@@ -62,7 +64,7 @@ def test_a_non_finite_command_is_a_divergence_status_not_an_exception():
 def test_images_cross_as_base64_rgb8_of_the_camera_size():
     cam = scene.camera_from_spec(scene.load_scene(SCENE))
     cam.update(width=32, height=24, fx=30.0, fy=30.0, cx=16.0, cy=12.0)
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.1), "settle_s": 0.0, "render": True, "camera": cam})
+    out = simulate.simulate({"scene": SCENE, "gripper_max_width_m": GRIPPER_MAX_WIDTH_M, "trajectory": hold(0.1), "settle_s": 0.0, "render": True, "camera": cam})
     assert out["status"] == "ok", out["reason"]
     assert (out["image_width"], out["image_height"]) == (32, 24)
     assert len(out["images"]) == len(out["time_s"])
@@ -72,7 +74,7 @@ def test_images_cross_as_base64_rgb8_of_the_camera_size():
 
 
 def test_shut_fingers_close_fully_their_pads_filtered_against_each_other():
-    out = simulate.simulate({"scene": SCENE, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
+    out = simulate.simulate({"scene": SCENE, "gripper_max_width_m": GRIPPER_MAX_WIDTH_M, "trajectory": hold(0.4, close_from=0.0), "settle_s": 0.2})
     assert out["status"] == "ok", out["reason"]
     # unfiltered, the two pads (1 mm proud each) met and held each finger 1 mm open
     assert max(out["fingers_m"][-1]) < 5e-4
@@ -104,6 +106,7 @@ def _push_request(name: str) -> dict:
     with gzip.open(DATA / name, "rt") as f:
         request = json.load(f)
     request["scene"] = str(scene.PROJECT_ROOT / request["scene"])
+    request.setdefault("gripper_max_width_m", GRIPPER_MAX_WIDTH_M)
     return request
 
 
@@ -194,7 +197,7 @@ def test_the_desired_arm_state_is_the_step_by_step_interpolation_bit_for_bit():
 
 def test_dumped_requests_replay_to_the_same_rollout(tmp_path, monkeypatch):
     monkeypatch.setenv("KNOWDEMO_DUMP_ROLLOUTS", str(tmp_path))
-    request = {"scene": SCENE, "trajectory": hold(0.2, close_from=0.1), "settle_s": 0.1}
+    request = {"scene": SCENE, "gripper_max_width_m": GRIPPER_MAX_WIDTH_M, "trajectory": hold(0.2, close_from=0.1), "settle_s": 0.1}
     first = simulate.simulate(request)
     (dump,) = tmp_path.glob("rollout_*.json")
     monkeypatch.delenv("KNOWDEMO_DUMP_ROLLOUTS")

@@ -89,7 +89,11 @@ impl TaskBackend for DrakeTaskBackend {
             "planning.open_world",
             "planning",
             "open_world",
-            &serde_json::json!({"scene": request.scene, "layout": request.layout}),
+            &serde_json::json!({
+                "scene": request.scene,
+                "layout": request.layout,
+                "fingers_open_m": crate::robot::FINGERS_OPEN_M,
+            }),
         )?;
         self.world = out["world"].as_u64();
         self.world()?;

@@ -81,6 +81,7 @@ pub fn request_json(request: &SimulationRequest) -> serde_json::Value {
     let mut v = json!({
         "scene": scene.to_string_lossy(),
         "layout": request.layout,
+        "gripper_max_width_m": crate::robot::GRIPPER_MAX_WIDTH_M,
         "trajectory": trajectory_json(&request.trajectory),
         "rate_hz": request.rate_hz,
         "render": request.render,
