@@ -201,11 +201,7 @@ mod tests {
 
     #[test]
     fn pose7_has_a_unit_quaternion() {
-        let pose = Isometry3::new(
-            nalgebra::Vector3::new(0.1, -0.2, 0.3),
-            nalgebra::Vector3::new(0.4, 0.5, -0.6),
-        );
-        let p = pose7(&pose);
+        let p = pose7(&Isometry3::rotation(nalgebra::Vector3::new(0.4, 0.5, -0.6)));
         assert!((p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6] - 1.0).abs() < 1e-12);
     }
 }

@@ -144,34 +144,22 @@ impl<B: TaskBackend> Planner<'_, B> {
         Ok(self.last_collision.is_none())
     }
 
-    /// Sequential IK along Cartesian targets from the current configuration; checks continuity.
+    /// Sequential IK along Cartesian targets from the current configuration (the path starts there);
+    /// checks continuity ([`Planner::chain`]).
     pub(super) fn follow(
         &mut self,
         subtask: &str,
         segment: PlanSegment,
         targets: &[Isometry3<f64>],
     ) -> Result<Vec<ArmQ>, PlanFailure> {
-        let t = Instant::now();
-        let sols = self
-            .backend
-            .ik_sequence(targets, &self.q)
-            .map_err(|e| self.fault(subtask, segment, e))?;
-        self.add_time("ik", t);
-        let mut path = vec![self.q];
-        for (q, ok) in sols {
-            if !ok {
-                return Err(fail(subtask, segment, FailureReason::Ik));
-            }
-            let prev = path.last().copied().unwrap_or(q);
-            let jump = (0..7).map(|i| (q[i] - prev[i]).abs()).fold(0.0, f64::max);
-            if jump > self.options.max_ik_jump_rad {
-                return Err(fail(subtask, segment, FailureReason::IkDiscontinuity));
-            }
-            path.push(q);
+        let start = self.q;
+        match self.chain(subtask, segment, targets, &start)? {
+            Ok(qs) => Ok(std::iter::once(start).chain(qs).collect()),
+            Err(reason) => Err(fail(subtask, segment, reason)),
         }
-        Ok(path)
     }
 
+    /// Commits a segment under the current state; the next one starts at its last waypoint.
     pub(super) fn push(
         &mut self,
         subtask: &str,
@@ -195,6 +183,7 @@ impl<B: TaskBackend> Planner<'_, B> {
         });
     }
 
+    /// Commits a hold at the current configuration (the gripper closing or opening).
     pub(super) fn hold(&mut self, subtask: &str, gripper: GripperCommand) {
         let q = self.q;
         self.push(subtask, SegmentKind::Hold, vec![q], gripper, None);
