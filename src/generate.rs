@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::backend::interrupted;
 use crate::backend::simulation::SimulationBackendError;
 use crate::backend::workers::{Simulator, WorkerError};
 use crate::dataset::{
@@ -24,6 +25,7 @@ use crate::dataset::{
 };
 use crate::knowledge::Knowledge;
 use crate::plan::limits::JointLimits;
+use crate::plan::metrics::{joint_path_length_rad, max_jerk_rad_s3};
 use crate::plan::request::PlanRequest;
 use crate::plan::run::{plan_one, quantile, RunItem};
 use crate::plan::task::{TaskBackend, TaskPlanOptions};
@@ -44,7 +46,7 @@ pub struct GenerateSettings {
     pub sim: SimulationOptions,
     /// The dataset rate (frames per second).
     pub rate_hz: f64,
-    /// Side of the square RGB images from the task's fixed camera; `None`: no images.
+    /// Side of the square RGB images from the task's fixed camera, pixels; `None`: no images.
     pub image_size: Option<u32>,
     /// The run seed (planner randomness per candidate derives from it and the candidate index).
     pub seed: u64,
@@ -248,8 +250,29 @@ pub struct Progress {
     pub total: usize,
     pub planned: usize,
     pub verified: usize,
-    /// What the current attempt is doing (`planning`, `simulating`, ...), or `done`.
-    pub stage: &'static str,
+    /// What the current attempt is doing.
+    pub stage: Stage,
+}
+
+/// What an attempt is doing, for progress displays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    Planning,
+    /// Waiting for a simulation (its own or an earlier attempt's).
+    Simulating,
+    /// An attempt just finished (recorded or failed).
+    Done,
+}
+
+impl Stage {
+    /// The stage's name in progress displays.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Planning => "planning",
+            Stage::Simulating => "simulating",
+            Stage::Done => "done",
+        }
+    }
 }
 
 /// Errors that stop a run: the dataset cannot be written, a simulation worker cannot be started.
@@ -265,6 +288,7 @@ fn sim_reason(e: &SimulationBackendError) -> String {
     match e {
         SimulationBackendError::Bridge(b) => b.reason(),
         SimulationBackendError::Reply(_) => "reply".into(),
+        SimulationBackendError::Scene(_) => "scene".into(),
         SimulationBackendError::EmptyTrajectory => "empty_trajectory".into(),
         SimulationBackendError::BadOption { field, .. } => format!("bad_option:{field}"),
         SimulationBackendError::Worker { reason, .. } => reason.clone(),
@@ -305,7 +329,7 @@ impl Finished<'_> {
         entry: Option<&EpisodeEntry>,
     ) -> Result<(), GenerateError> {
         self.done += 1;
-        if record.outcome.failure.is_some() && knowdemo_ffi::interrupted() {
+        if record.outcome.failure.is_some() && interrupted() {
             self.summary.interrupted = true;
             return Ok(());
         }
@@ -397,28 +421,19 @@ impl Recorder<'_> {
             Vec::new()
         };
         record.add_time("verification", t.elapsed().as_secs_f64());
+        for f in &label_failures {
+            *record.predicate_failures.entry(f.key()).or_default() += 1;
+        }
         for (stage, failures) in [("verify", &verdict.failures), ("labels", &label_failures)] {
             let Some(first) = failures.first() else {
                 continue;
             };
-            if stage == "labels" {
-                for f in failures {
-                    *record
-                        .predicate_failures
-                        .entry(format!("{}/{}", f.subtask, f.predicate))
-                        .or_default() += 1;
-                }
-            }
             let detail = failures
                 .iter()
                 .map(ToString::to_string)
                 .collect::<Vec<_>>()
                 .join("; ");
-            return finished.fail(
-                record,
-                format!("{stage}:{}/{}", first.subtask, first.predicate),
-                Some(detail),
-            );
+            return finished.fail(record, format!("{stage}:{}", first.key()), Some(detail));
         }
 
         // record
@@ -500,7 +515,7 @@ pub fn generate<B: TaskBackend>(
         ),
     };
     let mut in_flight: std::collections::VecDeque<InFlight<'_>> = Default::default();
-    let mut report = |finished: &Finished<'_>, stage: &'static str| {
+    let mut report = |finished: &Finished<'_>, stage: Stage| {
         progress(&Progress {
             done: earlier + finished.done,
             total,
@@ -510,7 +525,7 @@ pub fn generate<B: TaskBackend>(
         })
     };
     for item in items {
-        if knowdemo_ffi::interrupted() {
+        if interrupted() {
             finished.summary.interrupted = true;
             break;
         }
@@ -521,7 +536,7 @@ pub fn generate<B: TaskBackend>(
                     r.key.clone(),
                     Some(r.detail.clone()),
                 )?;
-                report(&finished, "done");
+                report(&finished, Stage::Done);
                 continue;
             }
             RunItem::Plan(request) => request,
@@ -534,7 +549,7 @@ pub fn generate<B: TaskBackend>(
         record.candidate = true;
 
         // plan
-        report(&finished, "planning");
+        report(&finished, Stage::Planning);
         let attempt = plan_one(
             backend,
             request,
@@ -551,26 +566,24 @@ pub fn generate<B: TaskBackend>(
             Ok(plan) => plan,
             Err(f) => {
                 finished.fail(record, format!("plan:{}", f.key()), f.detail)?;
-                report(&finished, "done");
+                report(&finished, Stage::Done);
                 continue;
             }
         };
         record.planned = true;
         record.outcome.duration_s = Some(plan.trajectory.duration_s());
-        record.outcome.path_length_rad = Some(crate::study::metrics::joint_path_length_rad(
-            &plan.trajectory,
-        ));
-        record.outcome.max_jerk = Some(crate::study::metrics::max_jerk_rad_s3(&plan.trajectory));
+        record.outcome.path_length_rad = Some(joint_path_length_rad(&plan.trajectory));
+        record.outcome.max_jerk = Some(max_jerk_rad_s3(&plan.trajectory));
 
         // simulate: make room, then start (or run) this attempt's simulation
         while in_flight.len() >= simulator.capacity() {
             let Some(oldest) = in_flight.pop_front() else {
                 break;
             };
-            report(&finished, "simulating");
+            report(&finished, Stage::Simulating);
             let result = simulator.take(oldest.ticket)?;
             recorder.finish(&mut finished, dataset, oldest, result)?;
-            report(&finished, "done");
+            report(&finished, Stage::Done);
         }
         let mut sim = SimulationRequest::new(
             request.scene.clone(),
@@ -588,27 +601,27 @@ pub fn generate<B: TaskBackend>(
             record,
             started: Instant::now(),
         };
-        report(&finished, "simulating");
+        report(&finished, Stage::Simulating);
         match simulator.start(flight.ticket, sim)? {
             Some(result) => {
                 recorder.finish(&mut finished, dataset, flight, result)?;
-                report(&finished, "done");
+                report(&finished, Stage::Done);
             }
             None => in_flight.push_back(flight),
         }
     }
     // the simulations still running: finished unless interrupted (then they are dropped, not counted)
     while let Some(oldest) = in_flight.pop_front() {
-        if finished.summary.interrupted || knowdemo_ffi::interrupted() {
+        if finished.summary.interrupted || interrupted() {
             finished.summary.interrupted = true;
             break;
         }
         let result = simulator.take(oldest.ticket)?;
         recorder.finish(&mut finished, dataset, oldest, result)?;
-        report(&finished, "done");
+        report(&finished, Stage::Done);
     }
     let mut summary = finished.summary;
-    if knowdemo_ffi::interrupted() {
+    if interrupted() {
         summary.interrupted = true;
     }
     summary.finish(run_start.elapsed().as_secs_f64());

@@ -14,24 +14,24 @@ ROOT = Path(__file__).resolve().parents[2]
 # This checkout's bridge, ahead of any other installed copy.
 sys.path.insert(0, str(ROOT / "python_bridge"))
 
+from bridge_data import ROBOT, bundled_scene  # noqa: E402
 from knowdemo_bridge import planning, scene  # noqa: E402
 
-SCENE = ROOT / "models" / "tasks" / "cup_to_cabinet" / "scene.json"
+SCENE = bundled_scene("cup_to_cabinet")
 #: The planner's sweep bounds (src/plan/freespace/mod.rs SWEEP_RADII_M) and dense step.
 RADII = np.array([1.2, 1.2, 1.0, 0.85, 0.55, 0.45, 0.3])
 STEP = 0.005
-HOME = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
-LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]) + 0.01
-UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]) - 0.01
-#: Each finger's opening when open (Rust's `robot::FINGERS_OPEN_M`, which the requests carry).
-FINGERS_OPEN_M = 0.04
+HOME = np.array(ROBOT["home"])
+LOWER = np.array(ROBOT["position_min_rad"]) + 0.01
+UPPER = np.array(ROBOT["position_max_rad"]) - 0.01
+FINGERS_OPEN_M = ROBOT["fingers_open_m"]
 #: The hand low and forward, by the drawer and the cup.
 NEAR_DRAWER = np.array([0.0, 0.4, 0.0, -2.0, 0.0, 2.4, 0.785])
 
 
 @pytest.fixture(scope="module")
 def world():
-    out = planning.open_world({"scene": str(SCENE), "fingers_open_m": FINGERS_OPEN_M})
+    out = planning.open_world({"scene": SCENE, "fingers_open_m": FINGERS_OPEN_M})
     return out["world"]
 
 
@@ -371,7 +371,7 @@ def test_clearances_are_cached_per_state_only(world):
 def test_environment_pair_filters_change_no_robot_result():
     """The world built with SceneGraph's environment pairs filtered gives the same checks and clearances
     as one without, over random configurations, with and without a carried cup."""
-    spec = scene.load_scene(SCENE)
+    spec = scene.scene_spec(SCENE)
     layout = scene.nominal_layout(spec)
     ids = []
     for exclude in (True, False):
