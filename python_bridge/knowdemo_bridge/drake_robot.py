@@ -10,9 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from . import paths
-from .robot import ARM_JOINTS, panda
+from .robot import ARM_JOINTS, FINGER_JOINTS, panda
 
-FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 
 
 def add_panda(plant, parser=None, urdf=None, base_link: str = "panda_link0"):

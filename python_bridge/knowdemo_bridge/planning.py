@@ -29,9 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .robot import ARM_JOINTS
+from .robot import ARM_JOINTS, FINGER_JOINTS
 
-FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 GRIPPER_BODIES = ["panda_hand", "panda_leftfinger", "panda_rightfinger"]
 PARK_Z = -50.0
 #: How deep (m) a carried object may touch its support while leaving or reaching it.

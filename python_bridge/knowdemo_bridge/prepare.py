@@ -28,6 +28,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from . import paths
+from .robot import ARM_JOINTS, FINGER_JOINTS
 
 #: Bump when the outputs change for the same inputs.
 PREPARE_VERSION = 6
@@ -37,9 +38,6 @@ PREPARE_VERSION = 6
 #: faster (1/32 began to blur the hand).
 VISUAL_KEEP_FRACTION = 0.0625
 VISUAL_MIN_FACES = 150
-
-ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
-FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 
 
 def _digest(files: list[Path]) -> str:

@@ -1,8 +1,8 @@
 """The prepared Franka Panda in Pinocchio (kinematics) and coal (collision).
 
 Configurations are ``(N, 9)`` float64 arrays in Pinocchio's joint order: ``panda_joint1..7`` then the two
-finger joints (each finger's opening in metres, 0..0.04). ``(N, 7)`` arrays are accepted everywhere and
-get the fingers fully open (0.04 each).
+finger joints (each finger's opening in metres, from 0 to the URDF's upper limit). ``(N, 7)`` arrays are
+accepted everywhere and get the fingers fully open (at that upper limit).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from . import paths
 
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
-FINGER_OPEN = 0.04
+FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
 TCP_FRAME = "panda_hand_tcp"
 
 
@@ -70,7 +70,7 @@ class Panda:
         if not np.all(np.isfinite(q)):
             raise ValueError("configurations contain NaN or infinite values")
         if q.shape[1] == 7:
-            q = np.hstack([q, np.full((q.shape[0], self.nq - 7), FINGER_OPEN)])
+            q = np.hstack([q, np.tile(self.upper[7:], (q.shape[0], 1))])
         return np.ascontiguousarray(q)
 
 

@@ -4,7 +4,8 @@ The scene comes from Rust as data, the ``scene`` of every request (``knowdemo::b
 ``file`` (an identity, never opened), ``entities`` (``id``, ``urdf`` an absolute path, ``fixed``,
 ``world_from_entity`` the nominal pose as a row-major 4x4 list, ``joints`` the nominal joint positions,
 ``parts`` with their ``link`` and ``link_from_region`` 4x4 or null), ``camera`` (the request camera format)
-and ``robot`` (``urdf``, ``base_link``, ``home``, ``fingers``) or null. This module reads no scene file:
+and ``robot`` (``urdf``, ``base_link``, ``home``, ``fingers``: Rust fills in the Panda's where the scene file
+leaves them out) or null (then a request for the robot is an error). This module reads no scene file:
 every entity's asset URDF goes through Drake's ``Parser`` (model instance named after the entity id), fixed
 entities are welded at their poses, movable objects are free bodies, articulated joints come from the URDF;
 each part with a region gets a ``FixedOffsetFrame`` named ``part:<name>`` on its link. A layout (the Rust
@@ -24,7 +25,6 @@ Calls offered to Rust through the JSON API (``knowdemo_ffi::json::call``): :func
 
 from __future__ import annotations
 
-import math
 import struct
 import zlib
 from dataclasses import dataclass
@@ -32,10 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
+from .robot import ARM_JOINTS, FINGER_JOINTS
 
-ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
-FINGER_JOINTS = ["panda_finger_joint1", "panda_finger_joint2"]
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -155,7 +154,9 @@ def _add_robot(plant, scene_graph, spec):
     urdf = robot_urdf(spec)
     if not urdf.is_file():
         raise FileNotFoundError(f"the prepared Panda URDF is missing: {urdf} (fix: run scripts/setup)")
-    base = (spec.robot or {}).get("base_link", "panda_link0")
+    if spec.robot is None:
+        raise ValueError(f"{spec.file}: the scene has no robot block")
+    base = spec.robot["base_link"]
     instance = add_panda(plant, urdf=urdf, base_link=base)
     pairs_file = urdf.parent / "disabled_pairs.json"
     if pairs_file.is_file():
@@ -311,13 +312,12 @@ def set_layout(built: Built, layout: dict) -> None:
         for name, q in joints.get(e.id, {}).items():
             _set_joint(plant.GetJointByName(name, inst), ctx, float(q))
     if built.robot is not None:
-        r = built.spec.robot or {}
-        home = r.get("home") or [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
-        for name, q in zip(ARM_JOINTS, home):
+        r = built.spec.robot
+        for name, q in zip(ARM_JOINTS, r["home"]):
             _set_joint(plant.GetJointByName(name, built.robot), ctx, float(q))
         for name in FINGER_JOINTS:
             if plant.HasJointNamed(name, built.robot):
-                _set_joint(plant.GetJointByName(name, built.robot), ctx, float(r.get("fingers", 0.04)))
+                _set_joint(plant.GetJointByName(name, built.robot), ctx, float(r["fingers"]))
 
 
 def _geometry_label(built: Built, gid) -> str:

@@ -10,7 +10,7 @@ use crate::plan::request::PlanRequest;
 use crate::plan::task::{TaskBackend, WorldState};
 use crate::plan::timing::{SolverFailure, ToppraRequest, ToppraResponse, ToppraSolver};
 
-const TCP: &str = "panda_hand_tcp";
+const TCP: &str = crate::robot::TCP_FRAME;
 
 /// [`TaskBackend`] on the real stack. One planning world per scene file is kept open in Python and reused
 /// for every candidate (a new layout only moves bodies). The TCP's forward kinematics and IK run in Rust

@@ -61,7 +61,7 @@ pub struct BridgeRobot {
     pub urdf: PathBuf,
     /// The base link, welded at the world origin.
     pub base_link: String,
-    /// The arm's home configuration (rad; empty: the bridge's Panda home).
+    /// The arm's home configuration (rad).
     pub home: Vec<f64>,
     /// The finger opening at home (m, each finger).
     pub fingers: f64,

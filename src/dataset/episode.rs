@@ -15,7 +15,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Frame id of the end-effector (tool centre point) frame.
-pub const TCP_FRAME_ID: &str = "panda_hand_tcp";
+pub const TCP_FRAME_ID: &str = crate::robot::TCP_FRAME;
 /// Frame id of the world (= robot base) frame.
 pub const WORLD_FRAME_ID: &str = "world";
 /// Default frame id of the task's fixed camera (optical convention).
@@ -214,7 +214,7 @@ pub struct Frame {
     pub joint_positions_rad: [f64; 7],
     /// Arm joint velocities, rad/s.
     pub joint_velocities_rad_s: [f64; 7],
-    /// Gripper width (distance between the fingers), metres, 0-0.08.
+    /// Gripper width (distance between the fingers), metres, 0 to [`crate::robot::GRIPPER_MAX_WIDTH_M`].
     pub gripper_width_m: f64,
     /// Rate of change of the gripper width, m/s.
     pub gripper_velocity_m_s: f64,

@@ -35,7 +35,12 @@ pub const ACCELERATION_RAD_S2: [f64; ARM_DOF] = [15.0, 7.5, 10.0, 12.5, 15.0, 20
 /// Jerk limit per joint, rad/s³.
 pub const JERK_RAD_S3: [f64; ARM_DOF] = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0];
 
-/// The TCP frame (`panda_hand_tcp`) relative to `panda_hand`, m along the hand's z axis.
+/// The arm's base link, welded at the world origin.
+pub const BASE_LINK: &str = "panda_link0";
+
+/// The URDF frame of the tool centre point, between the finger pads.
+pub const TCP_FRAME: &str = "panda_hand_tcp";
+/// The TCP frame ([`TCP_FRAME`]) relative to `panda_hand`, m along the hand's z axis.
 pub const HAND_TO_TCP_M: f64 = 0.1034;
 /// Each finger's opening when the gripper is open, m.
 pub const FINGERS_OPEN_M: f64 = 0.04;

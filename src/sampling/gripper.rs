@@ -1,6 +1,7 @@
 //! The parallel-jaw gripper as the samplers see it: its usable aperture and a few oriented boxes (hand body,
 //! two fingers) in the TCP frame (`panda_hand_tcp`: z = approach, from the gripper towards the object; y =
-//! closing direction; origin between the finger pads, 0.1034 m beyond `panda_hand`). Metres.
+//! closing direction; origin between the finger pads, [`crate::robot::HAND_TO_TCP_M`] beyond
+//! `panda_hand`). Metres.
 //!
 //! The Panda numbers come from the bounding boxes of the collision meshes of example-robot-data's
 //! `panda.urdf` (`hand.obj`: x +-0.0316, y -0.104..0.1004, z -0.026..0.066 in `panda_hand`; `finger.obj`:
@@ -15,7 +16,7 @@ use super::collide::Obb;
 /// Aperture and collision boxes of a parallel-jaw gripper (defaults: the Franka Panda hand).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GripperModel {
-    /// Largest finger opening, metres (Panda: 0.08).
+    /// Largest finger opening, metres (Panda: [`crate::robot::GRIPPER_MAX_WIDTH_M`]).
     pub max_aperture_m: f64,
     /// Kept free of the largest opening (m): grasp widths must be `<= max_aperture_m - aperture_margin_m`.
     pub aperture_margin_m: f64,

@@ -22,7 +22,7 @@ pub(crate) struct SceneFile {
 }
 
 /// `robot`: the robot URDF (not read by the index), its base link, home configuration (rad) and finger
-/// opening (m, each finger).
+/// opening (m, each finger); the ones it leaves out are the Panda's ([`crate::robot`]).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RobotBlock {

@@ -17,15 +17,10 @@ use super::json::{self, values, Document, Finite, Record};
 use super::layout::{Layout, PoseVariation, PresenceGroup, Variation};
 use super::parts::suggestion;
 use crate::knowledge::push_key;
+use crate::robot;
 
 /// Default rejection-sampling attempts for a layout.
 pub const DEFAULT_MAX_ATTEMPTS: usize = 200;
-
-/// The finger opening (m, each finger) when the robot block gives none.
-const DEFAULT_FINGERS_M: f64 = 0.04;
-
-/// The robot's base link when the robot block names none.
-const DEFAULT_BASE_LINK: &str = "panda_link0";
 
 fn resolve(dir: &Path, p: &str) -> PathBuf {
     let path = Path::new(p);
@@ -153,9 +148,13 @@ fn robot_spec(dir: &Path, r: RobotBlock, issues: &mut Vec<Issue>) -> Option<Robo
     let urdf = non_empty(r.urdf, "robot.urdf", issues)?;
     Some(RobotSpec {
         urdf: resolve(dir, &urdf),
-        base_link: r.base_link.unwrap_or_else(|| DEFAULT_BASE_LINK.to_string()),
-        home: r.home.iter().map(|x| x.0).collect(),
-        fingers: r.fingers.map_or(DEFAULT_FINGERS_M, |f| f.0),
+        base_link: r.base_link.unwrap_or_else(|| robot::BASE_LINK.to_string()),
+        home: if r.home.is_empty() {
+            robot::HOME.to_vec()
+        } else {
+            r.home.iter().map(|x| x.0).collect()
+        },
+        fingers: r.fingers.map_or(robot::FINGERS_OPEN_M, |f| f.0),
     })
 }
 

@@ -272,7 +272,7 @@ pub struct RolloutFrame {
     /// Arm joint positions (rad) and velocities (rad/s), `panda_joint1..7`.
     pub q: [f64; 7],
     pub qd: [f64; 7],
-    /// Each finger's position (m, 0 = closed, 0.04 = open).
+    /// Each finger's position (m, 0 = closed, [`crate::robot::FINGERS_OPEN_M`] = open).
     pub finger_positions_m: [f64; 2],
     /// The command of the trajectory sample at (or last before) this time.
     pub gripper: GripperCommand,
