@@ -585,13 +585,11 @@ fn report(what: &str, violations: &[String]) {
 }
 
 #[test]
-#[ignore = "enabled once the restructuring lands"]
 fn imports_follow_the_layer_order() {
     report("the module import graph", &layer_violations(&sources()));
 }
 
 #[test]
-#[ignore = "enabled once the restructuring lands"]
 fn only_the_backend_names_the_ffi_crate() {
     let mut out = Vec::new();
     for s in sources() {
@@ -608,7 +606,6 @@ fn only_the_backend_names_the_ffi_crate() {
 }
 
 #[test]
-#[ignore = "enabled once the restructuring lands"]
 fn no_source_file_exceeds_the_line_limit() {
     let out: Vec<String> = sources()
         .iter()
