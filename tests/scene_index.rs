@@ -404,7 +404,7 @@ fn the_bridge_tests_build_from_what_rust_sends() {
     // from (python_bridge/tests/data/bridge/, paths relative to the project), so that the bridge's tests
     // cannot drift from what Rust sends.
     use knowdemo::backend::scene::{bridge_scene, SceneCallSettings};
-    use knowdemo::backend::simulation::options_json;
+    use knowdemo::backend::simulation::{options_json, robot_json};
     use knowdemo::robot;
     use knowdemo::validate::SimulationOptions;
 
@@ -417,7 +417,7 @@ fn the_bridge_tests_build_from_what_rust_sends() {
             (format!("{task}.json"), scene.replace(&absolute, "\""))
         })
         .collect();
-    let settings = serde_json::json!({
+    let mut settings = serde_json::json!({
         "scene": SceneCallSettings::default().to_json(),
         "simulate": options_json(&SimulationOptions::default()),
         "robot": {
@@ -425,9 +425,11 @@ fn the_bridge_tests_build_from_what_rust_sends() {
             "position_min_rad": robot::POSITION_MIN_RAD,
             "position_max_rad": robot::POSITION_MAX_RAD,
             "fingers_open_m": robot::FINGERS_OPEN_M,
-            "gripper_max_width_m": robot::GRIPPER_MAX_WIDTH_M,
         },
     });
+    for (key, value) in robot_json() {
+        settings["robot"][key] = value;
+    }
     files.push((
         "settings.json".into(),
         serde_json::to_string_pretty(&settings).unwrap(),

@@ -172,12 +172,12 @@ def chain(request: dict) -> dict:
     """The arm's kinematic chain as Pinocchio built it from the prepared URDF, for the planner's own
     forward kinematics and IK in Rust (``knowdemo::plan::kinematics``): the placement of each arm joint in
     its parent joint's frame at zero angle, its unit axis in its own frame and its position limits, then
-    the placement of ``request["frame"]`` (default the TCP) in the last arm joint's frame. Placements are
-    row-major 4x4 lists. Raises ValueError when the arm is not a serial chain of revolute joints ending in
-    that frame."""
+    the placement of ``request["frame"]`` (Rust's ``robot::TCP_FRAME``) in the last arm joint's frame.
+    Placements are row-major 4x4 lists. Raises ValueError when the arm is not a serial chain of revolute
+    joints ending in that frame."""
     robot = panda()
     model = robot.model
-    frame = str(request.get("frame", "panda_hand_tcp"))
+    frame = str(request["frame"])
     fid = robot.frame_id(frame)
     joints = []
     for k, name in enumerate(ARM_JOINTS, start=1):

@@ -30,8 +30,9 @@ Every setting is a request key from Rust's ``SimulationOptions`` (this module ha
 ``sap_near_rigid_threshold``, ``max_speed``, ``max_penetration_m``, ``grasp_release_margin_m``,
 ``finger_speed_m_s``, ``joint_damping``, the gains, ``finger_pads`` and ``plant`` (see
 :mod:`knowdemo_bridge.scene`); besides them ``scene``, ``layout``, ``trajectory``, ``rate_hz``, ``render``,
-``camera`` (optional: the scene's camera) and ``gripper_max_width_m`` (the gripper's largest opening, from
-Rust's robot constants: width commands are clamped to it).
+``camera`` (optional: the scene's camera), and from Rust's robot constants ``gripper_max_width_m`` (the
+gripper's largest opening: width commands are clamped to it) and ``effort_limits`` (``arm``: N m per arm
+joint, ``finger``: N, for actuators this module adds when the URDF's transmissions give none).
 
 JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``). With the environment variable
 ``KNOWDEMO_DUMP_ROLLOUTS=DIR`` every request is also written to ``DIR/rollout_<pid>_<n>.json`` (to replay it:
@@ -49,11 +50,7 @@ import time
 import numpy as np
 
 from . import scene as scene_mod
-
-TCP_FRAME = "panda_hand_tcp"
-#: Effort limits (N m, N) of actuators this module adds (the Panda's datasheet values).
-EFFORT_LIMITS = {**{f"panda_joint{i}": 87.0 for i in range(1, 5)}, **{f"panda_joint{i}": 12.0 for i in range(5, 8)}}
-EFFORT_LIMITS.update({"panda_finger_joint1": 100.0, "panda_finger_joint2": 100.0})
+from .robot import TCP_FRAME
 
 
 def _configure(request: dict):
@@ -61,6 +58,7 @@ def _configure(request: dict):
     pads, the PD gains, the assets' joint damping (all from the request)."""
     joint_damping = float(request["joint_damping"])
     pads = request["finger_pads"]
+    arm_effort, finger_effort = request["effort_limits"]["arm"], float(request["effort_limits"]["finger"])
 
     def configure(plant, scene_graph, robot, instances):
         from pydrake.multibody.tree import PdControllerGains
@@ -70,10 +68,11 @@ def _configure(request: dict):
             add_finger_pads(plant, scene_graph, robot, pads)
         kp, kd = request["arm_kp"], request["arm_kd"]
         for i, name in enumerate(scene_mod.ARM_JOINTS):
-            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=float(kp[i]), d=float(kd[i])))
+            actuator = _actuator_of(plant, robot, name, float(arm_effort[i]))
+            actuator.set_controller_gains(PdControllerGains(p=float(kp[i]), d=float(kd[i])))
         finger = PdControllerGains(p=float(request["finger_kp"]), d=float(request["finger_kd"]))
         for name in scene_mod.FINGER_JOINTS:
-            _actuator_of(plant, robot, name).set_controller_gains(finger)
+            _actuator_of(plant, robot, name, finger_effort).set_controller_gains(finger)
         for inst in instances.values():
             for j in plant.GetJointIndices(inst):
                 joint = plant.get_joint(j)
@@ -140,7 +139,9 @@ def add_finger_pad(plant, scene_graph, finger, pads: dict) -> int:
     return added
 
 
-def _actuator_of(plant, robot, joint_name: str):
+def _actuator_of(plant, robot, joint_name: str, effort_limit: float):
+    """The joint's actuator; when the URDF's transmissions were not parsed as actuators, a new one with
+    ``effort_limit`` (N m or N)."""
     joint = plant.GetJointByName(joint_name, robot)
     if plant.HasJointActuatorNamed(f"{joint_name}_motor", robot):
         return plant.GetJointActuatorByName(f"{joint_name}_motor", robot)
@@ -148,9 +149,7 @@ def _actuator_of(plant, robot, joint_name: str):
         act = plant.get_joint_actuator(a)
         if act.joint().index() == joint.index():
             return act
-    # the URDF's transmissions were not parsed as actuators: add one with the joint's effort limit
-    limit = EFFORT_LIMITS.get(joint_name, 100.0)
-    return plant.AddJointActuator(f"{joint_name}_motor", joint, limit)
+    return plant.AddJointActuator(f"{joint_name}_motor", joint, effort_limit)
 
 
 class _Sim:

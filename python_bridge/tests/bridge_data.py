@@ -15,8 +15,8 @@ _SETTINGS = json.loads((DATA / "settings.json").read_text())
 SCENE_SETTINGS: dict = _SETTINGS["scene"]
 #: The request keys of Rust's default ``SimulationOptions``.
 SIMULATE_SETTINGS: dict = _SETTINGS["simulate"]
-#: Rust's Panda constants (``src/robot``): ``home`` and the joint limits (rad), ``fingers_open_m`` and
-#: ``gripper_max_width_m`` (the last two are request keys of the planning and simulation calls).
+#: Rust's Panda constants (``src/robot``): ``home`` and the joint limits (rad), ``fingers_open_m`` (a request
+#: key of the planning world), ``gripper_max_width_m`` and ``effort_limits`` (request keys of the simulation).
 ROBOT: dict = _SETTINGS["robot"]
 
 
@@ -44,5 +44,6 @@ def simulate_request(scene: dict, **keys) -> dict:
         "rate_hz": 10.0,
         "render": False,
         "gripper_max_width_m": ROBOT["gripper_max_width_m"],
+        "effort_limits": ROBOT["effort_limits"],
         **keys,
     }

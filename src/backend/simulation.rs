@@ -101,9 +101,21 @@ pub fn options_json(options: &SimulationOptions) -> serde_json::Value {
     })
 }
 
+/// The Panda's constants the simulation reads from its request ([`crate::robot`]): the gripper's largest
+/// opening and the effort limits of actuators the bridge adds.
+pub fn robot_json() -> [(&'static str, serde_json::Value); 2] {
+    use crate::robot::{EFFORT_N_M, FINGER_EFFORT_N, GRIPPER_MAX_WIDTH_M};
+    [
+        ("gripper_max_width_m", json!(GRIPPER_MAX_WIDTH_M)),
+        (
+            "effort_limits",
+            json!({"arm": EFFORT_N_M, "finger": FINGER_EFFORT_N}),
+        ),
+    ]
+}
+
 /// The request as the bridge reads it: the scene as Rust resolved it ([`super::scene::bridge_scene_of`]),
-/// the layout, the trajectory, the recording, [`options_json`] and the gripper's largest opening
-/// ([`crate::robot::GRIPPER_MAX_WIDTH_M`]).
+/// the layout, the trajectory, the recording, [`options_json`] and [`robot_json`].
 ///
 /// Errors: [`SimulationBackendError::Scene`] when the request's scene file does not load.
 pub fn request_json(
@@ -115,7 +127,9 @@ pub fn request_json(
     v["trajectory"] = trajectory_json(&request.trajectory);
     v["rate_hz"] = json!(request.rate_hz);
     v["render"] = json!(request.render);
-    v["gripper_max_width_m"] = json!(crate::robot::GRIPPER_MAX_WIDTH_M);
+    for (key, value) in robot_json() {
+        v[key] = value;
+    }
     if let Some(camera) = &request.camera {
         v["camera"] = camera.to_json();
     }

@@ -32,6 +32,10 @@ pub const POSITION_MAX_RAD: [f64; ARM_DOF] =
 pub const VELOCITY_RAD_S: [f64; ARM_DOF] = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61];
 /// Acceleration limit per joint, rad/s².
 pub const ACCELERATION_RAD_S2: [f64; ARM_DOF] = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+/// Effort limit per joint, N m.
+pub const EFFORT_N_M: [f64; ARM_DOF] = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0];
+/// Effort limit of each finger joint, N.
+pub const FINGER_EFFORT_N: f64 = 100.0;
 /// Jerk limit per joint, rad/s³.
 pub const JERK_RAD_S3: [f64; ARM_DOF] = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0];
 
