@@ -102,7 +102,7 @@ fn first_complete_plan(task: &str, budget: usize) -> knowdemo::plan::task::TaskP
                 assert!(report.is_ok(), "{task}: {report}");
                 return plan;
             }
-            Err(f) => failures.push(format!("{}: {:?}", f.key, f.detail)),
+            Err(f) => failures.push(format!("{}: {:?}", f.key(), f.detail)),
         }
     }
     panic!("{task}: no complete plan in {budget} candidates: {failures:?}");
@@ -161,7 +161,8 @@ fn two_fruit_placement_plans_both_transports_within_limits() {
 fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
     use knowdemo::attempt::{generate_candidates, CandidateConfig, Outcome};
     use knowdemo::plan::freespace::interpolate;
-    use knowdemo::plan::task::{TaskBackend, HAND_TO_TCP_M};
+    use knowdemo::plan::task::TaskBackend;
+    use knowdemo::robot::HAND_TO_TCP_M;
     use nalgebra::{Isometry3, Vector3};
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/cup_to_cabinet");
     let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
@@ -193,7 +194,7 @@ fn cup_to_cabinet_transfer_keeps_the_cup_upright() {
     );
     let plan = match planned.result {
         Ok(p) => p,
-        Err(f) => panic!("candidate 0 did not plan: {} {:?}", f.key, f.detail),
+        Err(f) => panic!("candidate 0 did not plan: {} {:?}", f.key(), f.detail),
     };
     let transfers: Vec<_> = plan
         .segments
@@ -320,7 +321,7 @@ fn cup_in_drawer_narrow_release_and_toppra_fallback_plan() {
         );
         let plan = match planned.result {
             Ok(p) => p,
-            Err(f) => panic!("candidate {candidate}: {} {:?}", f.key, f.detail),
+            Err(f) => panic!("candidate {candidate}: {} {:?}", f.key(), f.detail),
         };
         let report = check_trajectory(&plan.trajectory, &limits, &CheckOptions::default());
         assert!(report.is_ok(), "{report}");

@@ -399,11 +399,13 @@ fn overlap_detection_separates_near_misses_and_catches_real_overlaps() {
 
 #[test]
 fn the_bridge_tests_build_from_what_rust_sends() {
-    // The scenes Rust sends the bridge for the bundled tasks and the default settings of the scene calls
-    // and the simulation are the data python_bridge/tests builds from (python_bridge/tests/data/bridge/,
-    // paths relative to the project), so that the bridge's tests cannot drift from what Rust sends.
+    // What Rust sends the bridge (the scenes of the bundled tasks, the default settings of the scene calls
+    // and the simulation, the robot constants the requests carry) is the data python_bridge/tests builds
+    // from (python_bridge/tests/data/bridge/, paths relative to the project), so that the bridge's tests
+    // cannot drift from what Rust sends.
     use knowdemo::backend::scene::{bridge_scene, SceneCallSettings};
-    use knowdemo::backend::simulation::options_json;
+    use knowdemo::backend::simulation::{options_json, robot_json};
+    use knowdemo::robot;
     use knowdemo::validate::SimulationOptions;
 
     let root = std::fs::canonicalize(env!("CARGO_MANIFEST_DIR")).unwrap();
@@ -415,10 +417,19 @@ fn the_bridge_tests_build_from_what_rust_sends() {
             (format!("{task}.json"), scene.replace(&absolute, "\""))
         })
         .collect();
-    let settings = serde_json::json!({
+    let mut settings = serde_json::json!({
         "scene": SceneCallSettings::default().to_json(),
         "simulate": options_json(&SimulationOptions::default()),
+        "robot": {
+            "home": robot::HOME,
+            "position_min_rad": robot::POSITION_MIN_RAD,
+            "position_max_rad": robot::POSITION_MAX_RAD,
+            "fingers_open_m": robot::FINGERS_OPEN_M,
+        },
     });
+    for (key, value) in robot_json() {
+        settings["robot"][key] = value;
+    }
     files.push((
         "settings.json".into(),
         serde_json::to_string_pretty(&settings).unwrap(),

@@ -29,8 +29,10 @@ Every setting is a request key from Rust's ``SimulationOptions`` (this module ha
 ``time_step``, ``control_dt``, ``settle_s``, ``grasp_force_n``, ``contact_model``,
 ``sap_near_rigid_threshold``, ``max_speed``, ``max_penetration_m``, ``grasp_release_margin_m``,
 ``finger_speed_m_s``, ``joint_damping``, the gains, ``finger_pads`` and ``plant`` (see
-:mod:`knowdemo_bridge.scene`); besides them ``scene``, ``layout``, ``trajectory``, ``rate_hz``, ``render``
-and ``camera`` (optional: the scene's camera).
+:mod:`knowdemo_bridge.scene`); besides them ``scene``, ``layout``, ``trajectory``, ``rate_hz``, ``render``,
+``camera`` (optional: the scene's camera), and from Rust's robot constants ``gripper_max_width_m`` (the
+gripper's largest opening: width commands are clamped to it) and ``effort_limits`` (``arm``: N m per arm
+joint, ``finger``: N, for actuators this module adds when the URDF's transmissions give none).
 
 JSON call: :func:`simulate` (``knowdemo_ffi::json::call``, module ``simulate``). With the environment variable
 ``KNOWDEMO_DUMP_ROLLOUTS=DIR`` every request is also written to ``DIR/rollout_<pid>_<n>.json`` (to replay it:
@@ -48,11 +50,7 @@ import time
 import numpy as np
 
 from . import scene as scene_mod
-
-TCP_FRAME = "panda_hand_tcp"
-#: Effort limits (N m, N) of actuators this module adds (the Panda's datasheet values).
-EFFORT_LIMITS = {**{f"panda_joint{i}": 87.0 for i in range(1, 5)}, **{f"panda_joint{i}": 12.0 for i in range(5, 8)}}
-EFFORT_LIMITS.update({"panda_finger_joint1": 100.0, "panda_finger_joint2": 100.0})
+from .robot import TCP_FRAME
 
 
 def _configure(request: dict):
@@ -60,6 +58,7 @@ def _configure(request: dict):
     pads, the PD gains, the assets' joint damping (all from the request)."""
     joint_damping = float(request["joint_damping"])
     pads = request["finger_pads"]
+    arm_effort, finger_effort = request["effort_limits"]["arm"], float(request["effort_limits"]["finger"])
 
     def configure(plant, scene_graph, robot, instances):
         from pydrake.multibody.tree import PdControllerGains
@@ -69,10 +68,11 @@ def _configure(request: dict):
             add_finger_pads(plant, scene_graph, robot, pads)
         kp, kd = request["arm_kp"], request["arm_kd"]
         for i, name in enumerate(scene_mod.ARM_JOINTS):
-            _actuator_of(plant, robot, name).set_controller_gains(PdControllerGains(p=float(kp[i]), d=float(kd[i])))
+            actuator = _actuator_of(plant, robot, name, float(arm_effort[i]))
+            actuator.set_controller_gains(PdControllerGains(p=float(kp[i]), d=float(kd[i])))
         finger = PdControllerGains(p=float(request["finger_kp"]), d=float(request["finger_kd"]))
         for name in scene_mod.FINGER_JOINTS:
-            _actuator_of(plant, robot, name).set_controller_gains(finger)
+            _actuator_of(plant, robot, name, finger_effort).set_controller_gains(finger)
         for inst in instances.values():
             for j in plant.GetJointIndices(inst):
                 joint = plant.get_joint(j)
@@ -139,7 +139,9 @@ def add_finger_pad(plant, scene_graph, finger, pads: dict) -> int:
     return added
 
 
-def _actuator_of(plant, robot, joint_name: str):
+def _actuator_of(plant, robot, joint_name: str, effort_limit: float):
+    """The joint's actuator; when the URDF's transmissions were not parsed as actuators, a new one with
+    ``effort_limit`` (N m or N)."""
     joint = plant.GetJointByName(joint_name, robot)
     if plant.HasJointActuatorNamed(f"{joint_name}_motor", robot):
         return plant.GetJointActuatorByName(f"{joint_name}_motor", robot)
@@ -147,9 +149,7 @@ def _actuator_of(plant, robot, joint_name: str):
         act = plant.get_joint_actuator(a)
         if act.joint().index() == joint.index():
             return act
-    # the URDF's transmissions were not parsed as actuators: add one with the joint's effort limit
-    limit = EFFORT_LIMITS.get(joint_name, 100.0)
-    return plant.AddJointActuator(f"{joint_name}_motor", joint, limit)
+    return plant.AddJointActuator(f"{joint_name}_motor", joint, effort_limit)
 
 
 class _Sim:
@@ -384,6 +384,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     max_speed = float(request["max_speed"])
     max_penetration = float(request["max_penetration_m"])
     release_margin = float(request["grasp_release_margin_m"])
+    max_width = float(request["gripper_max_width_m"])
     b = sim.built
     plant = b.plant
     # x0: the newly built plant's context at the layout, the robot at the trajectory's start
@@ -391,7 +392,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     ctx = b.plant_context
     for j, q in zip(sim.arm, qs[0]):
         j.set_angle(ctx, float(q))
-    w0 = 0.0 if closes[0] else min(max(widths[0], 0.0), 0.08)
+    w0 = 0.0 if closes[0] else min(max(widths[0], 0.0), max_width)
     for j in sim.fingers:
         j.set_translation(ctx, w0 / 2)
     camera = None
@@ -427,7 +428,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
         k = sample[i]
         now = [float(qpos[p]) for p in finger_q]
         measured = now[0] + now[1]
-        target = min(max(widths[k], 0.0), 0.08)
+        target = min(max(widths[k], 0.0), max_width)
         # A Franka-style grasp: `close` starts a force grasp; it lasts through width commands narrower than
         # the fingers' opening (the object is in the way) and ends with a wider command (open, release).
         if closes[k]:

@@ -1,5 +1,5 @@
-"""What Rust sends the bridge, for the bridge's own tests: the resolved scenes of the bundled tasks and the
-default settings, as tests/scene_index.rs writes them (``data/bridge/``, paths relative to the project;
+"""What Rust sends the bridge, for the bridge's own tests: the resolved scenes of the bundled tasks, the
+default settings and the robot constants, as tests/scene_index.rs writes them (``data/bridge/``, paths relative to the project;
 regenerate with ``KNOWDEMO_UPDATE_GOLDEN=1 cargo test --test scene_index``)."""
 
 from __future__ import annotations
@@ -15,6 +15,9 @@ _SETTINGS = json.loads((DATA / "settings.json").read_text())
 SCENE_SETTINGS: dict = _SETTINGS["scene"]
 #: The request keys of Rust's default ``SimulationOptions``.
 SIMULATE_SETTINGS: dict = _SETTINGS["simulate"]
+#: Rust's Panda constants (``src/robot``): ``home`` and the joint limits (rad), ``fingers_open_m`` (a request
+#: key of the planning world), ``gripper_max_width_m`` and ``effort_limits`` (request keys of the simulation).
+ROBOT: dict = _SETTINGS["robot"]
 
 
 def bundled_scene(task: str) -> dict:
@@ -35,4 +38,12 @@ def scene_request(scene: dict, **keys) -> dict:
 
 def simulate_request(scene: dict, **keys) -> dict:
     """A simulation request: ``scene`` with the default settings and ``keys`` (``trajectory`` at least)."""
-    return {**SIMULATE_SETTINGS, "scene": scene, "rate_hz": 10.0, "render": False, **keys}
+    return {
+        **SIMULATE_SETTINGS,
+        "scene": scene,
+        "rate_hz": 10.0,
+        "render": False,
+        "gripper_max_width_m": ROBOT["gripper_max_width_m"],
+        "effort_limits": ROBOT["effort_limits"],
+        **keys,
+    }

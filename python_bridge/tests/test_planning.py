@@ -14,28 +14,29 @@ ROOT = Path(__file__).resolve().parents[2]
 # This checkout's bridge, ahead of any other installed copy.
 sys.path.insert(0, str(ROOT / "python_bridge"))
 
-from bridge_data import bundled_scene  # noqa: E402
+from bridge_data import ROBOT, bundled_scene  # noqa: E402
 from knowdemo_bridge import planning, scene  # noqa: E402
 
 SCENE = bundled_scene("cup_to_cabinet")
-#: The planner's sweep bounds (src/plan/freespace.rs SWEEP_RADII_M) and dense step.
+#: The planner's sweep bounds (src/plan/freespace/mod.rs SWEEP_RADII_M) and dense step.
 RADII = np.array([1.2, 1.2, 1.0, 0.85, 0.55, 0.45, 0.3])
 STEP = 0.005
-HOME = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
-LOWER = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]) + 0.01
-UPPER = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]) - 0.01
+HOME = np.array(ROBOT["home"])
+LOWER = np.array(ROBOT["position_min_rad"]) + 0.01
+UPPER = np.array(ROBOT["position_max_rad"]) - 0.01
+FINGERS_OPEN_M = ROBOT["fingers_open_m"]
 #: The hand low and forward, by the drawer and the cup.
 NEAR_DRAWER = np.array([0.0, 0.4, 0.0, -2.0, 0.0, 2.4, 0.785])
 
 
 @pytest.fixture(scope="module")
 def world():
-    out = planning.open_world({"scene": SCENE})
+    out = planning.open_world({"scene": SCENE, "fingers_open_m": FINGERS_OPEN_M})
     return out["world"]
 
 
 def reset(wid, **state):
-    planning.set_state({"world": wid, "fingers": 0.04, "attached": None, "allowed": [], **state})
+    planning.set_state({"world": wid, "fingers": FINGERS_OPEN_M, "attached": None, "allowed": [], **state})
 
 
 class Recorder:
@@ -375,7 +376,7 @@ def test_environment_pair_filters_change_no_robot_result():
     ids = []
     for exclude in (True, False):
         wid = planning._build_world(spec, 0.01, exclude_environment=exclude)
-        planning._set_layout(planning._world(wid), spec, layout)
+        planning._set_layout(planning._world(wid), spec, layout, FINGERS_OPEN_M)
         ids.append(wid)
     rng = np.random.default_rng(4)
     qs = np.clip(HOME + rng.uniform(-1.2, 1.2, size=(150, 7)), LOWER, UPPER)

@@ -4,19 +4,18 @@ integration test tests/validate_sim.rs)."""
 import base64
 import gzip
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from bridge_data import SIMULATE_SETTINGS, bundled_scene, simulate_request
+from bridge_data import ROBOT, SIMULATE_SETTINGS, bundled_scene, simulate_request
 from knowdemo_bridge import scene, simulate
 
 
 SCENE = bundled_scene("cup_in_drawer")
 DATA = Path(__file__).resolve().parent / "data"
-HOME = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
+HOME = ROBOT["home"]
 
 
 def hold(duration=0.3, close_from=None, q=HOME):
@@ -25,7 +24,7 @@ def hold(duration=0.3, close_from=None, q=HOME):
         "time_s": times,
         "q": [list(q)] * len(times),
         "qd": [[0.0] * 7] * len(times),
-        "gripper_width_m": [0.08] * len(times),
+        "gripper_width_m": [ROBOT["gripper_max_width_m"]] * len(times),
         "gripper_close": [close_from is not None and t >= close_from for t in times],
     }
 
@@ -42,7 +41,7 @@ def test_holding_home_records_frames_and_leaves_the_scene_at_rest():
     cup = np.array(out["entities"]["cup"]).reshape(-1, 4, 4)
     assert np.linalg.norm(cup[-1][:3, 3] - cup[0][:3, 3]) < 0.002
     assert "cabinet/drawer_joint" in out["joints"]
-    assert np.allclose(out["fingers_m"][-1], [0.04, 0.04], atol=1e-3)
+    assert np.allclose(out["fingers_m"][-1], [ROBOT["fingers_open_m"]] * 2, atol=1e-3)
 
 
 def test_close_squeezes_the_fingers_shut_with_nothing_between():

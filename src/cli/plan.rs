@@ -124,6 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             options: &options,
             seed: args.seed,
             out: args.out.as_deref(),
+            interrupted: crate::backend::interrupted,
         },
         |done, total, complete| {
             progress.set(done, format!("{complete} complete"));

@@ -15,13 +15,13 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Frame id of the end-effector (tool centre point) frame.
-pub const TCP_FRAME_ID: &str = "panda_hand_tcp";
+pub const TCP_FRAME_ID: &str = crate::robot::TCP_FRAME;
 /// Frame id of the world (= robot base) frame.
 pub const WORLD_FRAME_ID: &str = "world";
 /// Default frame id of the task's fixed camera (optical convention).
 pub const CAMERA_FRAME_ID: &str = "camera";
 /// Names of the arm joints, in the order of [`Frame::joint_positions_rad`].
-pub const ARM_JOINT_NAMES: [&str; 7] = crate::plan::limits::JOINT_NAMES;
+pub const ARM_JOINT_NAMES: [&str; 7] = crate::robot::JOINT_NAMES;
 /// Name under which the gripper width (distance between the fingers, metres) is recorded as a joint.
 pub const GRIPPER_JOINT_NAME: &str = "panda_gripper_width";
 
@@ -214,7 +214,7 @@ pub struct Frame {
     pub joint_positions_rad: [f64; 7],
     /// Arm joint velocities, rad/s.
     pub joint_velocities_rad_s: [f64; 7],
-    /// Gripper width (distance between the fingers), metres, 0-0.08.
+    /// Gripper width (distance between the fingers), metres, 0 to [`crate::robot::GRIPPER_MAX_WIDTH_M`].
     pub gripper_width_m: f64,
     /// Rate of change of the gripper width, m/s.
     pub gripper_velocity_m_s: f64,
