@@ -5,6 +5,7 @@
 pub mod planning;
 pub mod scene;
 pub mod simulation;
+pub mod track;
 pub mod workers;
 
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};

@@ -7,6 +7,7 @@
 pub mod backend;
 pub mod cli;
 pub mod dataset;
+pub mod extract;
 pub mod fsutil;
 pub mod generate;
 pub mod geometry;

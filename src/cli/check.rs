@@ -9,7 +9,7 @@ use anyhow::Context;
 
 use crate::cli::InputError;
 use crate::knowledge::{summary, Knowledge, KNOWLEDGE_FILE};
-use crate::motion::load_task_motions;
+use crate::motion::{load_task_motions, MotionClip};
 
 /// Rate at which motion clips are sampled for the summary, hertz.
 const CLIP_RATE_HZ: f64 = 30.0;
@@ -41,15 +41,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             ))
         })
         .map_err(anyhow::Error::new)?;
-    let (knowledge, mut errors) = Knowledge::parse_and_check(&text, &file);
-    let mut lines: Vec<String> = errors.drain(..).map(|e| e.to_string()).collect();
-    let mut clips = Vec::new();
-    if let Some(k) = &knowledge {
-        match load_task_motions(&dir, k, CLIP_RATE_HZ) {
-            Ok((_, c)) => clips = c,
-            Err(es) => lines.extend(es.iter().map(|e| e.to_string())),
-        }
-    }
+    let (knowledge, clips, lines) = check_text(&text, &file, &dir);
     if !lines.is_empty() {
         let n = lines.len();
         let mut msg = format!(
@@ -85,6 +77,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     println!("\nvalid: {}", file.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Runs every check of `knowdemo check` on the knowledge text of `file` in the task folder `dir`: the
+/// knowledge, its tracks and motion clips. Returns the knowledge (when it parsed), the clips and every error.
+pub(crate) fn check_text(
+    text: &str,
+    file: &std::path::Path,
+    dir: &std::path::Path,
+) -> (Option<Knowledge>, Vec<MotionClip>, Vec<String>) {
+    let (knowledge, mut errors) = Knowledge::parse_and_check(text, file);
+    let mut lines: Vec<String> = errors.drain(..).map(|e| e.to_string()).collect();
+    let mut clips = Vec::new();
+    if let Some(k) = &knowledge {
+        match load_task_motions(dir, k, CLIP_RATE_HZ) {
+            Ok((_, c)) => clips = c,
+            Err(es) => lines.extend(es.iter().map(|e| e.to_string())),
+        }
+    }
+    (knowledge, clips, lines)
 }
 
 /// Three decimals without a sign on zero (`-0.000` reads as noise in a summary).

@@ -12,12 +12,15 @@ mod candidates;
 mod check;
 mod dataset;
 mod doctor;
+mod evidence;
+mod extract;
 mod generate;
 mod plan;
 mod scene;
 mod schema;
 mod study;
 mod study_modes;
+mod track;
 
 /// Error kinds the CLI maps to exit codes.
 #[derive(Debug, thiserror::Error)]
@@ -112,6 +115,13 @@ enum Command {
     SimWorker,
     /// The paper's experiments: `study grasp` (the grasp-guidance ablation, Table 2) and `study modes` (verified execution modes, Table 1).
     Study(study::Args),
+    /// Pose tracks of marker-carrying objects from a video (or, with --calibrate, a camera file from a
+    /// checkerboard video).
+    Track(track::Args),
+    /// Motion evidence of a task's pose tracks: relative motion spans and contact candidates.
+    Evidence(evidence::Args),
+    /// Knowledge from a video through an OpenAI-compatible vision-language endpoint, checked and re-queried.
+    Extract(extract::Args),
 }
 
 /// Parses the command line, runs the command, maps errors to exit codes and prints them.
@@ -131,6 +141,9 @@ pub fn main() -> ExitCode {
                 .map(|()| ExitCode::SUCCESS)
         }
         Command::Study(args) => study::run(args),
+        Command::Track(args) => track::run(args),
+        Command::Evidence(args) => evidence::run(args),
+        Command::Extract(args) => extract::run(args),
     };
     match result {
         Ok(code) => code,

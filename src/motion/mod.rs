@@ -17,6 +17,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::knowledge::{Knowledge, MotionReference, SourceMap};
 
+pub mod evidence;
+
 /// The value of [`PoseTrackFile::format`].
 pub const TRACK_FORMAT: &str = "knowdemo.pose_track/1";
 
@@ -36,7 +38,8 @@ pub struct PoseTrackFile {
     /// The rigid part followed, if not the whole object.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub part: Option<String>,
-    /// The frame poses are expressed in; always `camera` (the source camera `C`).
+    /// The frame poses are expressed in: `camera` (the source camera `C`) or `world` (the task's world, when
+    /// the tracker knew the camera's pose); every track of a task uses the same one.
     pub frame: String,
     /// Who produced the track (informative).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -44,6 +47,25 @@ pub struct PoseTrackFile {
     /// Edge lengths of the tracked mesh's bounding box in its own frame, in the tracker's units.
     pub extent_m: [f64; 3],
     pub samples: Vec<PoseSampleFile>,
+    /// Runs of video frames in which the object was not seen (no sample is invented for them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gaps: Vec<TrackGap>,
+}
+
+/// A run of video frames without a pose: from `start_s` to `end_s` (the first and last frame without one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrackGap {
+    /// Seconds of the first frame without a pose.
+    pub start_s: f64,
+    /// Seconds of the last frame without a pose (>= `start_s`).
+    pub end_s: f64,
+    /// Index of the first frame without a pose (informative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_frame: Option<u64>,
+    /// Index of the last frame without a pose (informative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_frame: Option<u64>,
 }
 
 /// One tracked pose: `camera_from_object` at time `t_s`.
@@ -62,6 +84,9 @@ pub struct PoseSampleFile {
     /// Rotation camera-from-object as `[w, x, y, z]`.
     #[serde(deserialize_with = "nan_array4")]
     pub quaternion_wxyz: [f64; 4],
+    /// RMS reprojection error of the measured pose, pixels (informative; written by `knowdemo track`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reprojection_px: Option<f64>,
 }
 
 // Python's `json` writes NaN and infinities as bare `NaN`/`Infinity` tokens, which JSON does not allow. Track
@@ -180,7 +205,7 @@ fn at(position: &Option<(usize, usize)>) -> String {
 pub enum SampleProblem {
     #[error("unsupported format {found:?}; expected {TRACK_FORMAT:?}")]
     Format { found: String },
-    #[error("poses must be in the `camera` frame, found {found:?}")]
+    #[error("poses must be in the `camera` or `world` frame, found {found:?}")]
     Frame { found: String },
     #[error("the track has no samples; expected at least one")]
     Empty,
@@ -192,6 +217,17 @@ pub enum SampleProblem {
     NonUnitQuaternion { norm: f64 },
     #[error("extent must be positive on every axis, found {extent:?}")]
     BadExtent { extent: [f64; 3] },
+    #[error("{value} is not a valid reprojection error; expected a finite number of pixels >= 0")]
+    BadReprojection { value: f64 },
+    #[error("the gap [{start_s}, {end_s}] s is not a time span; expected finite start_s <= end_s")]
+    BadGap { start_s: f64, end_s: f64 },
+    #[error("track {track:?} is in the {found:?} frame but track {first:?} in {expected:?}; every track of a task must use one frame")]
+    MixedFrames {
+        track: String,
+        found: String,
+        first: String,
+        expected: String,
+    },
 }
 
 /// A validated pose track: `camera_from_object` over time.
@@ -200,10 +236,14 @@ pub struct PoseTrack {
     pub id: String,
     pub object: String,
     pub part: Option<String>,
+    /// The frame of the poses: `camera` or `world` ([`PoseTrackFile::frame`]).
+    pub frame: String,
     /// Source extent (bounding-box edges in the object's frame), tracker units.
     pub extent_m: Vector3<f64>,
-    /// `camera_from_object` samples.
+    /// `camera_from_object` samples (`world_from_object` when `frame` is `world`).
     pub camera_from_object: PoseSeries,
+    /// Runs of frames without a pose, `(start_s, end_s)`.
+    pub gaps: Vec<(f64, f64)>,
 }
 
 impl PoseSeries {
@@ -438,7 +478,7 @@ impl PoseTrack {
                 },
             );
         }
-        if f.frame != "camera" {
+        if f.frame != "camera" && f.frame != "world" {
             err(
                 "$.frame".into(),
                 SampleProblem::Frame {
@@ -454,6 +494,17 @@ impl PoseTrack {
         }
         if f.samples.is_empty() {
             err("$.samples".into(), SampleProblem::Empty);
+        }
+        for (i, g) in f.gaps.iter().enumerate() {
+            if !(g.start_s.is_finite() && g.end_s.is_finite() && g.start_s <= g.end_s) {
+                err(
+                    format!("$.gaps[{i}]"),
+                    SampleProblem::BadGap {
+                        start_s: g.start_s,
+                        end_s: g.end_s,
+                    },
+                );
+            }
         }
         let mut samples = Vec::with_capacity(f.samples.len());
         let mut previous: Option<f64> = None;
@@ -486,6 +537,12 @@ impl PoseTrack {
                     );
                     ok = false;
                 }
+            }
+            if let Some(r) = s.reprojection_px.filter(|r| !(r.is_finite() && *r >= 0.0)) {
+                err(
+                    format!("{base}.reprojection_px"),
+                    SampleProblem::BadReprojection { value: r },
+                );
             }
             let [w, x, y, z] = s.quaternion_wxyz;
             let mut rotation = None;
@@ -529,8 +586,10 @@ impl PoseTrack {
             id: f.id,
             object: f.object,
             part: f.part,
+            frame: f.frame,
             extent_m: Vector3::from(f.extent_m),
             camera_from_object: series,
+            gaps: f.gaps.iter().map(|g| (g.start_s, g.end_s)).collect(),
         })
     }
 
@@ -541,7 +600,7 @@ impl PoseTrack {
             id: self.id.clone(),
             object: self.object.clone(),
             part: self.part.clone(),
-            frame: "camera".to_string(),
+            frame: self.frame.clone(),
             tracker,
             extent_m: [self.extent_m.x, self.extent_m.y, self.extent_m.z],
             samples: self
@@ -556,7 +615,18 @@ impl PoseTrack {
                         frame: None,
                         translation: [t.x, t.y, t.z],
                         quaternion_wxyz: [q.w, q.i, q.j, q.k],
+                        reprojection_px: None,
                     }
+                })
+                .collect(),
+            gaps: self
+                .gaps
+                .iter()
+                .map(|&(start_s, end_s)| TrackGap {
+                    start_s,
+                    end_s,
+                    start_frame: None,
+                    end_frame: None,
                 })
                 .collect(),
         }
@@ -662,6 +732,28 @@ pub fn load_task_motions(
                 tracks.push(t);
             }
             Err(e) => errors.extend(e),
+        }
+    }
+    if let Some(first) = tracks.first() {
+        for t in tracks.iter().filter(|t| t.frame != first.frame) {
+            errors.push(MotionError::Sample {
+                file: task_dir.join(
+                    knowledge
+                        .references
+                        .tracks
+                        .iter()
+                        .find(|r| r.id == t.id)
+                        .map_or("", |r| r.file.as_str()),
+                ),
+                position: None,
+                path: "$.frame".into(),
+                problem: SampleProblem::MixedFrames {
+                    track: t.id.clone(),
+                    found: t.frame.clone(),
+                    first: first.id.clone(),
+                    expected: first.frame.clone(),
+                },
+            });
         }
     }
     let mut clips = Vec::new();
@@ -830,12 +922,12 @@ mod tests {
 
     #[test]
     fn empty_tracks_and_bad_frames_are_rejected() {
-        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"world",
+        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"table",
 "extent_m":[0.1,0.0,0.1],"samples":[]}"#;
         let errors = PoseTrack::from_json_str(empty, Path::new("e.json")).unwrap_err();
         let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
         assert_eq!(text.len(), 3, "{text:?}");
-        assert!(text[0].contains("$.frame: poses must be in the `camera` frame"));
+        assert!(text[0].contains("$.frame: poses must be in the `camera` or `world` frame"));
         assert!(text[1].contains("$.extent_m: extent must be positive"));
         assert!(text[2].contains("$.samples: the track has no samples"));
         let malformed =
