@@ -219,9 +219,27 @@ mod tests {
                 let (mut s, _) = listener.accept().unwrap();
                 let mut buf = vec![0u8; 1 << 16];
                 let mut got = Vec::new();
-                while !String::from_utf8_lossy(&got).contains("\r\n\r\n") {
+                // Read the head and the whole body (Content-Length) before answering.
+                loop {
                     let n = s.read(&mut buf).unwrap();
                     got.extend_from_slice(&buf[..n]);
+                    let text = String::from_utf8_lossy(&got).to_string();
+                    if let Some(head_end) = text.find("\r\n\r\n") {
+                        let length: usize = text[..head_end]
+                            .lines()
+                            .find_map(|l| {
+                                let (k, v) = l.split_once(':')?;
+                                k.eq_ignore_ascii_case("content-length")
+                                    .then(|| v.trim().parse().ok())?
+                            })
+                            .unwrap_or(0);
+                        if got.len() >= head_end + 4 + length {
+                            break;
+                        }
+                    }
+                    if n == 0 {
+                        break;
+                    }
                 }
                 let reply = format!(
                     "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
