@@ -155,7 +155,7 @@ pub enum EvidenceError {
     #[error("{}: no pose tracks (*.json) found", dir.display())]
     NoTracks { dir: std::path::PathBuf },
     #[error("{0}")]
-    Track(MotionError),
+    Track(Box<MotionError>),
     #[error("two tracks have the id {id:?} ({} and {})", first.display(), second.display())]
     DuplicateId {
         id: String,
@@ -221,7 +221,7 @@ pub fn load_tracks(dir: &Path) -> Result<Vec<(std::path::PathBuf, PoseTrack)>, V
                 }
                 out.push((f, t));
             }
-            Err(es) => errors.extend(es.into_iter().map(EvidenceError::Track)),
+            Err(es) => errors.extend(es.into_iter().map(|e| EvidenceError::Track(Box::new(e)))),
         }
     }
     if let Some((_, first)) = out.first() {
@@ -604,7 +604,7 @@ impl std::fmt::Display for Evidence {
         } else {
             writeln!(
                 f,
-                "  {:<14} {:<14} {:>7} {:>7} {:>9} {:>8}  moving apart",
+                "  {:<14} {:<14} {:>7} {:>7} {:>9} {:>8}  relative motion",
                 "track", "other", "start_s", "end_s", "closest_s", "min m"
             )?;
         }

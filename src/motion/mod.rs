@@ -221,12 +221,10 @@ pub enum SampleProblem {
     BadReprojection { value: f64 },
     #[error("the gap [{start_s}, {end_s}] s is not a time span; expected finite start_s <= end_s")]
     BadGap { start_s: f64, end_s: f64 },
-    #[error("track {track:?} is in the {found:?} frame but track {first:?} in {expected:?}; every track of a task must use one frame")]
+    #[error("poses are in the {found:?} frame but the task's first track is in {expected:?}; every track of a task must use one frame")]
     MixedFrames {
-        track: String,
-        found: String,
-        first: String,
-        expected: String,
+        found: &'static str,
+        expected: &'static str,
     },
 }
 
@@ -697,6 +695,15 @@ pub fn link_motion(
     })
 }
 
+/// The static name of a validated track frame (`camera` or `world`).
+fn frame_name(frame: &str) -> &'static str {
+    if frame == "world" {
+        "world"
+    } else {
+        "camera"
+    }
+}
+
 /// Loads every track a (validated) knowledge references from `task_dir` and links every motion reference,
 /// sampled at `rate_hz`. Every problem is returned: unreadable or invalid track files, a track whose id or
 /// object does not match its record, clips not covered by their tracks.
@@ -748,10 +755,8 @@ pub fn load_task_motions(
                 position: None,
                 path: "$.frame".into(),
                 problem: SampleProblem::MixedFrames {
-                    track: t.id.clone(),
-                    found: t.frame.clone(),
-                    first: first.id.clone(),
-                    expected: first.frame.clone(),
+                    found: frame_name(&t.frame),
+                    expected: frame_name(&first.frame),
                 },
             });
         }
