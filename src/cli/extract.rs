@@ -19,6 +19,7 @@ use serde_json::{json, Value};
 
 use crate::backend::track::FrameRequest;
 use crate::backend::Backend;
+use crate::cli::progress::ProgressDisplay;
 use crate::cli::InputError;
 use crate::extract::answer::{self, AmbiguousSpan};
 use crate::extract::client::{self, ClientError, ClientOptions};
@@ -357,6 +358,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut exchanges: Vec<Exchange> = Vec::new();
     let knowledge_file = staging.dir.join(KNOWLEDGE_FILE);
     let mut accepted: Option<Knowledge> = None;
+    let progress = ProgressDisplay::new(
+        args.max_retries as usize + 1,
+        "extract",
+        "{prefix} [{bar:24}] {pos}/{len} requests, {msg} ({elapsed})",
+    );
     for attempt in 1..=args.max_retries + 1 {
         let request_name = format!("request-{attempt}.json");
         write(
@@ -431,7 +437,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let dense = dense_clip(&backend, &args.video, &concerned, args.fps, duration_s)?;
         exchange.dense_frames = dense.iter().map(|f| f.index).collect();
         exchanges.push(exchange);
-        crate::cli::progress_line(&format!(
+        progress.set(
+            attempt as usize,
+            format!(
+                "{} error(s), {} ambiguous span(s)",
+                errors.len(),
+                spans.len()
+            ),
+        );
+        progress.line(&format!(
             "extract: answer {attempt}: {} error(s), {} ambiguous span(s); asking again with {} denser frames",
             errors.len(),
             spans.len(),
@@ -439,7 +453,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ));
         request = prompt::requery(&request, &completion.content, &errors, &spans, &dense);
     }
-    crate::cli::progress_done();
+    progress.finish();
     let Some(knowledge) = accepted else {
         return Err(input("no answer was accepted".into()));
     };

@@ -9,10 +9,12 @@ use std::time::Instant;
 
 use anyhow::Context;
 
+use crate::attempt::{run_items, CandidateConfig};
 use crate::backend::planning::DrakeTaskBackend;
+use crate::backend::Backend;
+use crate::cli::progress::ProgressDisplay;
 use crate::plan::limits::JointLimits;
-use crate::plan::run::{plan_run, run_items, PlanSummary};
-use crate::resolve::CandidateConfig;
+use crate::plan::run::{plan_run, PlanSummary};
 
 /// Arguments of `knowdemo plan`.
 #[derive(Debug, clap::Args)]
@@ -72,9 +74,9 @@ pub(crate) fn print_summary(summary: &PlanSummary) {
 }
 
 /// Prints the calls into Python by name: count and seconds (the time spent crossing into Python).
-pub(crate) fn print_bridge_stats(bridge: &knowdemo_ffi::Bridge) {
+pub(crate) fn print_bridge_stats(backend: &Backend) {
     println!("calls into Python (name: calls, seconds):");
-    for (name, stat) in bridge.stats() {
+    for (name, stat) in backend.call_stats() {
         println!("  {name:<36} {:>8} {:>9.3}", stat.calls, stat.total_s);
     }
 }
@@ -107,6 +109,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let mut backend = DrakeTaskBackend::start().context("starting the Python bridge")?;
     let limits = JointLimits::panda();
+    let progress = ProgressDisplay::new(
+        items.len(),
+        "planning",
+        "{prefix} [{bar:24}] {pos}/{len} candidates, {msg} ({elapsed})",
+    );
     let (mut summary, _) = plan_run(
         &mut backend,
         &run.task,
@@ -118,13 +125,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             out: args.out.as_deref(),
         },
         |done, total, complete| {
-            super::progress_line(&format!(
+            progress.set(done, format!("{complete} complete"));
+            progress.line(&format!(
                 "planning {done}/{total} candidates, {complete} complete"
             ));
         },
     )
     .context("planning")?;
-    super::progress_done();
+    progress.finish();
     summary.time_s.insert("sampling".into(), sampling_s);
     summary
         .time_s
@@ -134,6 +142,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
     }
     print_summary(&summary);
-    print_bridge_stats(backend.backend().bridge());
+    print_bridge_stats(backend.backend());
     Ok(ExitCode::SUCCESS)
 }
