@@ -32,15 +32,55 @@ fn text(o: &Output) -> String {
     )
 }
 
-/// Renders the demo (640x360, 15 fps, 3 s) into `dir`; returns the truth: per track, (t_s, world position).
+/// Renders the demo (640x360, 15 fps, 3 s) into `dir`; returns the truth: per track, [t_s, world_from_object
+/// as 16 numbers, row by row].
 fn demo(dir: &Path) -> serde_json::Value {
     let script = format!(
         "import json\nfrom knowdemo_bridge import marker_video\n\
 d = marker_video.demo({:?}, 640, 360, 15.0, 3.0)\n\
-print(json.dumps({{k: [[t, [float(x) for x in X[:3, 3]]] for t, X in v] for k, v in d['truth'].items()}}))\n",
+print(json.dumps({{k: [[t, [float(x) for x in X.reshape(-1)]] for t, X in v] for k, v in d['truth'].items()}}))\n",
         dir.to_str().unwrap()
     );
     serde_json::from_str(python(&script).trim()).unwrap()
+}
+
+/// The median position (m) and rotation (degrees) errors of a track's samples against the truth at the
+/// same times.
+fn median_errors(track: &PoseTrack, truth: &serde_json::Value) -> (f64, f64) {
+    let (mut position, mut rotation): (Vec<f64>, Vec<f64>) = track
+        .camera_from_object
+        .samples()
+        .iter()
+        .map(|s| {
+            let row = truth
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|r| (r[0].as_f64().unwrap() - s.t_s).abs() < 1e-3)
+                .unwrap();
+            let m: Vec<f64> = row[1]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let x = nalgebra::Matrix4::from_row_slice(&m);
+            let r = nalgebra::Rotation3::from_matrix_unchecked(x.fixed_view::<3, 3>(0, 0).into());
+            let p = nalgebra::Vector3::new(m[3], m[7], m[11]);
+            (
+                (s.pose.translation.vector - p).norm(),
+                s.pose
+                    .rotation
+                    .angle_to(&nalgebra::UnitQuaternion::from_rotation_matrix(&r)),
+            )
+        })
+        .unzip();
+    position.sort_by(f64::total_cmp);
+    rotation.sort_by(f64::total_cmp);
+    (
+        position[position.len() / 2],
+        rotation[rotation.len() / 2].to_degrees(),
+    )
 }
 
 fn track(dir: &Path, out: &Path, extra: &[&str]) -> Output {
@@ -77,26 +117,34 @@ fn track_writes_checked_tracks_that_follow_the_truth_and_feed_the_evidence() {
     );
     let samples = box_track.camera_from_object.samples();
     assert!(samples.iter().all(|s| !(1.4..1.7).contains(&s.t_s)));
-    let truth_box = truth["box"].as_array().unwrap();
-    let mut errors: Vec<f64> = samples
+    // Every visible frame has a sample: 45 frames less the occluded ones.
+    let missing: usize = box_track
+        .gaps
         .iter()
-        .map(|s| {
-            let row = truth_box
-                .iter()
-                .find(|r| (r[0].as_f64().unwrap() - s.t_s).abs() < 1e-3)
-                .unwrap();
-            let p: Vec<f64> = row[1]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect();
-            (s.pose.translation.vector - nalgebra::Vector3::new(p[0], p[1], p[2])).norm()
-        })
-        .collect();
-    errors.sort_by(f64::total_cmp);
-    let median = errors[errors.len() / 2];
-    assert!(median < 0.005, "median position error {median} m");
+        .map(|&(a, b)| ((b - a) * 15.0).round() as usize + 1)
+        .sum();
+    assert_eq!(samples.len() + missing, 45, "{:?}", box_track.gaps);
+    // The truth moves, so that an idle tracker cannot pass.
+    let at = |k: usize| truth["box"][k][1].as_array().unwrap().clone();
+    let (first, last) = (at(0), at(44));
+    let travel = (3..12)
+        .step_by(4)
+        .map(|i| (first[i].as_f64().unwrap() - last[i].as_f64().unwrap()).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(travel > 0.15, "the box travels {travel} m");
+    for id in ["box", "cabinet", "drawer"] {
+        let t = PoseTrack::load(&out.join(format!("{id}.json"))).unwrap();
+        let (position, rotation) = median_errors(&t, &truth[id]);
+        assert!(
+            position <= 0.005,
+            "{id}: median position error {position} m"
+        );
+        assert!(
+            rotation <= 2.0,
+            "{id}: median rotation error {rotation} degrees"
+        );
+    }
     let raw: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("box.json")).unwrap()).unwrap();
     assert!(raw["samples"][0]["reprojection_px"].as_f64().unwrap() < 2.0);

@@ -162,7 +162,8 @@ def render_video(path, bodies: list, poses, camera: dict, fps: float, n_frames: 
     """Renders ``n_frames`` frames at ``fps`` (frame k at k / fps s) and encodes them as MP4 at ``path``.
     ``poses(t_s) -> {body name: world_from_body 4x4}``; ``camera``: Drake's ``width, height, fx, fy, cx, cy``
     and ``world_from_camera`` (4x4); ``world_decals``: :class:`Decal` fixed in the world (a table top).
-    Returns the ground truth: per frame ``{"t_s", "poses"}``."""
+    Returns the ground truth: per frame ``{"t_s", "poses"}``. A frame whose poses equal the previous frame's
+    reuses its image (the renderer is deterministic)."""
     from . import scene
     from .video import write_mp4
 
@@ -173,13 +174,18 @@ def render_video(path, bodies: list, poses, camera: dict, fps: float, n_frames: 
     truth = []
 
     def images():
+        previous, image = None, None
         for k in range(n_frames):
             t = k / fps
-            frame_poses = poses(t)
-            for name, X in frame_poses.items():
-                rig.pose(name, X)
-            truth.append({"t_s": t, "poses": {n: np.asarray(X, dtype=float) for n, X in frame_poses.items()}})
-            yield scene.render_rgb(rig, cam, CLIP_M)
+            frame_poses = {n: np.asarray(X, dtype=float) for n, X in poses(t).items()}
+            truth.append({"t_s": t, "poses": frame_poses})
+            same = previous is not None and previous.keys() == frame_poses.keys() and all(np.array_equal(previous[n], X) for n, X in frame_poses.items())
+            if not same:
+                for name, X in frame_poses.items():
+                    rig.pose(name, X)
+                image = scene.render_rgb(rig, cam, CLIP_M)
+            previous = frame_poses
+            yield image
 
     try:
         write_mp4(path, images(), fps)
