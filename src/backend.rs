@@ -6,6 +6,7 @@ pub mod export;
 pub mod planning;
 pub mod scene;
 pub mod simulation;
+pub mod track;
 pub mod workers;
 
 use std::collections::BTreeMap;

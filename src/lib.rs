@@ -11,6 +11,7 @@ pub mod backend;
 pub mod cli;
 pub mod dataset;
 pub mod export;
+pub mod extract;
 pub mod fsutil;
 pub mod generate;
 pub mod geometry;

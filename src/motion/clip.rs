@@ -73,6 +73,15 @@ pub fn link_motion(
     })
 }
 
+/// The static name of a validated track frame (`camera` or `world`).
+fn frame_name(frame: &str) -> &'static str {
+    if frame == "world" {
+        "world"
+    } else {
+        "camera"
+    }
+}
+
 /// Loads every track a (validated) knowledge references from `task_dir` and links every motion reference,
 /// sampled at `rate_hz`. Every problem is returned: unreadable or invalid track files, a track whose id or
 /// object does not match its record, clips not covered by their tracks.
@@ -108,6 +117,26 @@ pub fn load_task_motions(
                 tracks.push(t);
             }
             Err(e) => errors.extend(e),
+        }
+    }
+    if let Some(first) = tracks.first() {
+        for t in tracks.iter().filter(|t| t.frame != first.frame) {
+            errors.push(MotionError::Sample {
+                file: task_dir.join(
+                    knowledge
+                        .references
+                        .tracks
+                        .iter()
+                        .find(|r| r.id == t.id)
+                        .map_or("", |r| r.file.as_str()),
+                ),
+                position: None,
+                path: "$.frame".into(),
+                problem: SampleProblem::MixedFrames {
+                    found: frame_name(&t.frame),
+                    expected: frame_name(&first.frame),
+                },
+            });
         }
     }
     let mut clips = Vec::new();

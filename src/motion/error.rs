@@ -56,7 +56,7 @@ fn at(position: &Option<(usize, usize)>) -> String {
 pub enum SampleProblem {
     #[error("unsupported format {found:?}; expected {TRACK_FORMAT:?}")]
     Format { found: String },
-    #[error("poses must be in the `camera` frame, found {found:?}")]
+    #[error("poses must be in the `camera` or `world` frame, found {found:?}")]
     Frame { found: String },
     #[error("the track has no samples; expected at least one")]
     Empty,
@@ -68,4 +68,13 @@ pub enum SampleProblem {
     NonUnitQuaternion { norm: f64 },
     #[error("extent must be positive on every axis, found {extent:?}")]
     BadExtent { extent: [f64; 3] },
+    #[error("{value} is not a valid reprojection error; expected a finite number of pixels >= 0")]
+    BadReprojection { value: f64 },
+    #[error("the gap [{start_s}, {end_s}] s is not a time span; expected finite start_s <= end_s")]
+    BadGap { start_s: f64, end_s: f64 },
+    #[error("poses are in the {found:?} frame but the task's first track is in {expected:?}; every track of a task must use one frame")]
+    MixedFrames {
+        found: &'static str,
+        expected: &'static str,
+    },
 }

@@ -10,10 +10,13 @@
 
 mod clip;
 mod error;
+pub mod evidence;
 mod series;
 mod track;
 
 pub use clip::{link_motion, load_task_motions, MotionClip};
 pub use error::{MotionError, SampleProblem};
 pub use series::{interpolate, relative_motion, uniform_times, PoseSeries, TimedPose};
-pub use track::{PoseSampleFile, PoseTrack, PoseTrackFile, QUATERNION_TOLERANCE, TRACK_FORMAT};
+pub use track::{
+    PoseSampleFile, PoseTrack, PoseTrackFile, TrackGap, QUATERNION_TOLERANCE, TRACK_FORMAT,
+};

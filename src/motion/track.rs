@@ -29,7 +29,8 @@ pub struct PoseTrackFile {
     /// The rigid part followed, if not the whole object.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub part: Option<String>,
-    /// The frame poses are expressed in; always `camera` (the source camera `C`).
+    /// The frame poses are expressed in: `camera` (the source camera `C`) or `world` (the task's world, when
+    /// the tracker knew the camera's pose); every track of a task uses the same one.
     pub frame: String,
     /// Who produced the track (informative).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -37,6 +38,25 @@ pub struct PoseTrackFile {
     /// Edge lengths of the tracked mesh's bounding box in its own frame, in the tracker's units.
     pub extent_m: [f64; 3],
     pub samples: Vec<PoseSampleFile>,
+    /// Runs of video frames in which the object was not seen (no sample is invented for them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gaps: Vec<TrackGap>,
+}
+
+/// A run of video frames without a pose: from `start_s` to `end_s` (the first and last frame without one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TrackGap {
+    /// Seconds of the first frame without a pose.
+    pub start_s: f64,
+    /// Seconds of the last frame without a pose (>= `start_s`).
+    pub end_s: f64,
+    /// Index of the first frame without a pose (informative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_frame: Option<u64>,
+    /// Index of the last frame without a pose (informative).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_frame: Option<u64>,
 }
 
 /// One tracked pose: `camera_from_object` at time `t_s`.
@@ -55,6 +75,9 @@ pub struct PoseSampleFile {
     /// Rotation camera-from-object as `[w, x, y, z]`.
     #[serde(deserialize_with = "nan_array4")]
     pub quaternion_wxyz: [f64; 4],
+    /// RMS reprojection error of the measured pose, pixels (informative; written by `knowdemo track`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reprojection_px: Option<f64>,
 }
 
 // Python's `json` writes NaN and infinities as bare `NaN`/`Infinity` tokens, which JSON does not allow. Track
@@ -113,10 +136,14 @@ pub struct PoseTrack {
     pub id: String,
     pub object: String,
     pub part: Option<String>,
+    /// The frame of the poses: `camera` or `world` ([`PoseTrackFile::frame`]).
+    pub frame: String,
     /// Source extent (bounding-box edges in the object's frame), tracker units.
     pub extent_m: Vector3<f64>,
-    /// `camera_from_object` samples.
+    /// `camera_from_object` samples (`world_from_object` when `frame` is `world`).
     pub camera_from_object: PoseSeries,
+    /// Runs of frames without a pose, `(start_s, end_s)`.
+    pub gaps: Vec<(f64, f64)>,
 }
 
 impl PoseTrack {
@@ -176,7 +203,7 @@ impl PoseTrack {
                 },
             );
         }
-        if f.frame != "camera" {
+        if f.frame != "camera" && f.frame != "world" {
             err(
                 "$.frame".into(),
                 SampleProblem::Frame {
@@ -192,6 +219,17 @@ impl PoseTrack {
         }
         if f.samples.is_empty() {
             err("$.samples".into(), SampleProblem::Empty);
+        }
+        for (i, g) in f.gaps.iter().enumerate() {
+            if !(g.start_s.is_finite() && g.end_s.is_finite() && g.start_s <= g.end_s) {
+                err(
+                    format!("$.gaps[{i}]"),
+                    SampleProblem::BadGap {
+                        start_s: g.start_s,
+                        end_s: g.end_s,
+                    },
+                );
+            }
         }
         let mut samples = Vec::with_capacity(f.samples.len());
         let mut previous: Option<f64> = None;
@@ -224,6 +262,12 @@ impl PoseTrack {
                     );
                     ok = false;
                 }
+            }
+            if let Some(r) = s.reprojection_px.filter(|r| !(r.is_finite() && *r >= 0.0)) {
+                err(
+                    format!("{base}.reprojection_px"),
+                    SampleProblem::BadReprojection { value: r },
+                );
             }
             let [w, x, y, z] = s.quaternion_wxyz;
             let mut rotation = None;
@@ -267,8 +311,10 @@ impl PoseTrack {
             id: f.id,
             object: f.object,
             part: f.part,
+            frame: f.frame,
             extent_m: Vector3::from(f.extent_m),
             camera_from_object: series,
+            gaps: f.gaps.iter().map(|g| (g.start_s, g.end_s)).collect(),
         })
     }
 
@@ -279,7 +325,7 @@ impl PoseTrack {
             id: self.id.clone(),
             object: self.object.clone(),
             part: self.part.clone(),
-            frame: "camera".to_string(),
+            frame: self.frame.clone(),
             tracker,
             extent_m: [self.extent_m.x, self.extent_m.y, self.extent_m.z],
             samples: self
@@ -294,7 +340,18 @@ impl PoseTrack {
                         frame: None,
                         translation: [t.x, t.y, t.z],
                         quaternion_wxyz: [q.w, q.i, q.j, q.k],
+                        reprojection_px: None,
                     }
+                })
+                .collect(),
+            gaps: self
+                .gaps
+                .iter()
+                .map(|&(start_s, end_s)| TrackGap {
+                    start_s,
+                    end_s,
+                    start_frame: None,
+                    end_frame: None,
                 })
                 .collect(),
         }
@@ -359,12 +416,12 @@ mod tests {
 
     #[test]
     fn empty_tracks_and_bad_frames_are_rejected() {
-        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"world",
+        let empty = r#"{"format":"knowdemo.pose_track/1","id":"a","object":"a","frame":"table",
 "extent_m":[0.1,0.0,0.1],"samples":[]}"#;
         let errors = PoseTrack::from_json_str(empty, Path::new("e.json")).unwrap_err();
         let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
         assert_eq!(text.len(), 3, "{text:?}");
-        assert!(text[0].contains("$.frame: poses must be in the `camera` frame"));
+        assert!(text[0].contains("$.frame: poses must be in the `camera` or `world` frame"));
         assert!(text[1].contains("$.extent_m: extent must be positive"));
         assert!(text[2].contains("$.samples: the track has no samples"));
         let malformed =
