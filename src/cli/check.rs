@@ -33,7 +33,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|| PathBuf::from("."));
         (args.task.clone(), dir)
     };
-    let text = std::fs::read_to_string(&file)
+    let text = crate::fsutil::read_input(&file)
         .map_err(|e| {
             InputError(format!(
                 "{}: cannot read the knowledge: {e}",

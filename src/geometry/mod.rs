@@ -96,7 +96,7 @@ impl TriMesh {
     /// Reads the `v` and `f` records of an OBJ file (polygons are fanned into triangles; texture and normal
     /// indices are ignored; negative indices count from the end, as the format allows).
     pub fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
-        let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
+        let text = crate::fsutil::read_input(path).map_err(|source| MeshError::Io {
             path: path.to_path_buf(),
             source,
         })?;

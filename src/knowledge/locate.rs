@@ -4,13 +4,25 @@
 //! places its error (path, position, a "did you mean" for a near miss of a known name); the knowledge and
 //! scene readers both read their records through it.
 
+use std::collections::HashMap;
+
 use serde::de::DeserializeOwned;
 
-/// Spans of the values of one JSON document, in document order.
+/// The deepest nesting of arrays and objects a document may have: the deepest serde_json reads, so that
+/// a document the map scans is one serde can read, and a deeper one is serde's error, not a stack overflow.
+pub const MAX_DEPTH: usize = 127;
+
+/// Spans of the values of one JSON document. Lookups by path are hashed and lookups by position are a
+/// binary search, so placing every record's error of a document stays linear in its size.
 #[derive(Debug, Clone, Default)]
 pub struct SourceMap {
-    /// (JSON path, byte start, byte end exclusive) of every value.
-    spans: Vec<(String, usize, usize)>,
+    /// (JSON path, byte start, byte end exclusive, index of the enclosing value) of every value, sorted by
+    /// start (an enclosing value starts before the values inside it).
+    spans: Vec<(String, usize, usize, Option<usize>)>,
+    /// The index in `spans` of every path.
+    by_path: HashMap<String, usize>,
+    /// Whether the document nests deeper than [`MAX_DEPTH`] (the map then stops at the first such value).
+    too_deep: bool,
     /// The JSON paths of keys given a second time in the same object, in document order.
     duplicates: Vec<String>,
     /// Byte offsets at which lines start.
@@ -30,17 +42,48 @@ impl SourceMap {
         let mut scanner = Scanner {
             bytes: text.as_bytes(),
             pos: 0,
+            depth: 0,
+            too_deep: false,
             spans: Vec::new(),
             duplicates: Vec::new(),
         };
         let mut path = String::from("$");
         // A failed scan leaves the spans found so far, which is all a partial map needs.
-        let _ = scanner.value(&mut path);
+        let _ = scanner.value(&mut path, None);
+        // A failed scan leaves values it never closed (the ones it failed inside, and so all their
+        // enclosing values): only closed values are kept.
+        let mut renumbered = Vec::with_capacity(scanner.spans.len());
+        let mut next = 0;
+        for s in &scanner.spans {
+            renumbered.push((s.2 != OPEN).then_some(next));
+            next += usize::from(s.2 != OPEN);
+        }
+        let spans: Vec<(String, usize, usize, Option<usize>)> = scanner
+            .spans
+            .into_iter()
+            .filter(|s| s.2 != OPEN)
+            .map(|(p, s, e, parent)| {
+                let parent = parent.and_then(|q| renumbered.get(q).copied().flatten());
+                (p, s, e, parent)
+            })
+            .collect();
+        // A key given twice has two values at one path: the first is the one found.
+        let mut by_path = HashMap::with_capacity(spans.len());
+        for (i, s) in spans.iter().enumerate() {
+            by_path.entry(s.0.clone()).or_insert(i);
+        }
         SourceMap {
-            spans: scanner.spans,
+            spans,
+            by_path,
+            too_deep: scanner.too_deep,
             duplicates: scanner.duplicates,
             line_starts,
         }
+    }
+
+    /// Whether the document nests arrays and objects deeper than [`MAX_DEPTH`].
+    pub fn too_deep(&self) -> bool {
+        self.too_deep
     }
 
     /// The JSON paths of keys given twice in the same object (`$.entities[0].pose`), in document order.
@@ -51,10 +94,8 @@ impl SourceMap {
 
     /// The byte span of the value at `path`.
     pub fn span(&self, path: &str) -> Option<(usize, usize)> {
-        self.spans
-            .iter()
-            .find(|(p, _, _)| p == path)
-            .map(|(_, s, e)| (*s, *e))
+        let (_, start, end, _) = self.spans.get(*self.by_path.get(path)?)?;
+        Some((*start, *end))
     }
 
     /// The 1-based line and column of the value at `path`, or of its nearest existing ancestor (a missing
@@ -74,11 +115,16 @@ impl SourceMap {
     pub fn path_at(&self, line: usize, column: usize) -> Option<&str> {
         let line_start = *self.line_starts.get(line.checked_sub(1)?)?;
         let offset = line_start + column.saturating_sub(1);
-        self.spans
-            .iter()
-            .filter(|(_, s, e)| *s <= offset && offset <= *e)
-            .max_by_key(|(_, s, _)| *s)
-            .map(|(p, _, _)| p.as_str())
+        // The last value starting at or before the offset, or the nearest value enclosing it.
+        let mut at = self.spans.partition_point(|s| s.1 <= offset).checked_sub(1);
+        while let Some(i) = at {
+            let (path, _, end, parent) = self.spans.get(i)?;
+            if offset <= *end {
+                return Some(path.as_str());
+            }
+            at = *parent;
+        }
+        None
     }
 
     /// 1-based line and column of a byte offset.
@@ -93,10 +139,17 @@ impl SourceMap {
     }
 }
 
+/// The end of a value the scan has not closed.
+const OPEN: usize = usize::MAX;
+
 struct Scanner<'a> {
     bytes: &'a [u8],
     pos: usize,
-    spans: Vec<(String, usize, usize)>,
+    /// Arrays and objects open around the current position.
+    depth: usize,
+    too_deep: bool,
+    /// In document order of their starts; ends are [`OPEN`] until the value is closed.
+    spans: Vec<(String, usize, usize, Option<usize>)>,
     duplicates: Vec<String>,
 }
 
@@ -111,10 +164,20 @@ impl Scanner<'_> {
         }
     }
 
-    fn value(&mut self, path: &mut String) -> Option<()> {
+    fn value(&mut self, path: &mut String, parent: Option<usize>) -> Option<()> {
         self.skip_ws();
         let start = self.pos;
-        match self.peek()? {
+        let first = self.peek()?;
+        let me = self.spans.len();
+        if matches!(first, b'{' | b'[') {
+            if self.depth >= MAX_DEPTH {
+                self.too_deep = true;
+                return None;
+            }
+            self.depth += 1;
+        }
+        self.spans.push((path.clone(), start, OPEN, parent));
+        match first {
             b'{' => {
                 self.pos += 1;
                 self.skip_ws();
@@ -135,7 +198,7 @@ impl Scanner<'_> {
                         if !keys.insert(key) {
                             self.duplicates.push(path.clone());
                         }
-                        self.value(path)?;
+                        self.value(path, Some(me))?;
                         path.truncate(len);
                         self.skip_ws();
                         match self.peek()? {
@@ -159,7 +222,7 @@ impl Scanner<'_> {
                     loop {
                         let len = path.len();
                         path.push_str(&format!("[{index}]"));
-                        self.value(path)?;
+                        self.value(path, Some(me))?;
                         path.truncate(len);
                         index += 1;
                         self.skip_ws();
@@ -187,7 +250,12 @@ impl Scanner<'_> {
                 }
             }
         }
-        self.spans.push((path.clone(), start, self.pos));
+        if matches!(first, b'{' | b'[') {
+            self.depth -= 1;
+        }
+        if let Some(span) = self.spans.get_mut(me) {
+            span.2 = self.pos;
+        }
         Some(())
     }
 
@@ -413,10 +481,38 @@ mod tests {
     }
 
     #[test]
+    fn nesting_deeper_than_serde_allows_stops_the_scan() {
+        let deep = format!("{{\"a\": {}1{}}}", "[".repeat(100_000), "]".repeat(100_000));
+        let map = SourceMap::new(&deep);
+        assert!(map.too_deep());
+        assert_eq!(map.span("$"), None);
+        assert!(serde_json::from_str::<serde_json::Value>(&deep).is_err());
+        let ok = format!("{}1{}", "[".repeat(MAX_DEPTH), "]".repeat(MAX_DEPTH));
+        let map = SourceMap::new(&ok);
+        assert!(!map.too_deep());
+        assert!(map.span("$").is_some());
+        assert!(serde_json::from_str::<serde_json::Value>(&ok).is_ok());
+    }
+
+    #[test]
+    fn partial_maps_keep_only_closed_values() {
+        // The scan fails inside `b`: `a` and `b[0]` are closed, `b` and `$` are not.
+        let map = SourceMap::new("{\"a\": 1, \"b\": [2, }");
+        assert_eq!(map.span("$.a"), Some((6, 7)));
+        assert_eq!(map.span("$.b[0]"), Some((15, 16)));
+        assert_eq!(map.span("$.b"), None);
+        assert_eq!(map.path_at(1, 18), None);
+        assert_eq!(map.path_at(1, 7), Some("$.a"));
+    }
+
+    #[test]
     fn path_at_finds_innermost_value() {
         let map = SourceMap::new(TEXT);
         assert_eq!(map.path_at(2, 19), Some("$.a[1].b"));
         assert_eq!(map.path_at(2, 9), Some("$.a[0]"));
         assert_eq!(map.path_at(1, 1), Some("$"));
+        // Between two members: the object holding them.
+        assert_eq!(map.path_at(2, 23), Some("$.a"));
+        assert_eq!(map.path_at(3, 3), Some("$"));
     }
 }

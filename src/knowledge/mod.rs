@@ -62,7 +62,7 @@ impl Knowledge {
     /// Errors: every problem of the file (unreadable, malformed JSON, unresolved critical fields, wrong shapes,
     /// failed structural checks), each with the file, position and JSON path.
     pub fn load(path: &Path) -> Result<Knowledge, KnowledgeErrors> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
+        let text = crate::fsutil::read_input(path).map_err(|e| {
             KnowledgeErrors(vec![KnowledgeError {
                 file: path.to_path_buf(),
                 position: None,

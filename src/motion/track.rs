@@ -122,7 +122,7 @@ pub struct PoseTrack {
 impl PoseTrack {
     /// Reads and validates a track file; every problem of the file is returned.
     pub fn load(file: &Path) -> Result<PoseTrack, Vec<MotionError>> {
-        let text = std::fs::read_to_string(file).map_err(|e| {
+        let text = crate::fsutil::read_input(file).map_err(|e| {
             vec![MotionError::Io {
                 file: file.to_path_buf(),
                 message: e.to_string(),

@@ -178,7 +178,7 @@ impl Asset {
     ///
     /// Errors: [`SceneError`] naming the URDF (its elements) or the sidecar (JSON paths).
     pub fn load(urdf: &Path) -> Result<Asset, SceneError> {
-        let text = std::fs::read_to_string(urdf).map_err(|source| SceneError::Io {
+        let text = crate::fsutil::read_input(urdf).map_err(|source| SceneError::Io {
             file: urdf.to_path_buf(),
             source,
         })?;

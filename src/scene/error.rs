@@ -134,4 +134,13 @@ pub enum LayoutError {
         attempts: usize,
         last_overlap: String,
     },
+    /// A variation range that cannot be sampled (empty, non-finite or too wide); the scene loader rejects
+    /// these, so only a variation built in memory can hold one.
+    #[error("variation {what} of {entity:?}: cannot sample the range [{lower}, {upper}]")]
+    BadRange {
+        entity: String,
+        what: String,
+        lower: f64,
+        upper: f64,
+    },
 }

@@ -35,7 +35,7 @@ impl Document {
     /// Errors: [`SceneError::Io`], [`SceneError::Syntax`] (also for nesting deeper than serde_json's limit),
     /// [`SceneError::Invalid`] listing every duplicate key.
     pub(crate) fn open(file: &Path) -> Result<Document, SceneError> {
-        let text = std::fs::read_to_string(file).map_err(|source| SceneError::Io {
+        let text = crate::fsutil::read_input(file).map_err(|source| SceneError::Io {
             file: file.to_path_buf(),
             source,
         })?;

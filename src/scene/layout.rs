@@ -5,8 +5,9 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
+use rand::distr::uniform::{SampleUniform, UniformSampler};
 use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::error::LayoutError;
@@ -129,13 +130,14 @@ impl SceneIndex {
     /// uniformly in their ranges, rejecting layouts with overlapping entities. Deterministic: the same seed
     /// gives the same layout (ChaCha8, seeded explicitly).
     ///
-    /// Errors: [`LayoutError::Exhausted`] when every attempt overlaps.
+    /// Errors: [`LayoutError::Exhausted`] when every attempt overlaps, [`LayoutError::BadRange`] for a range
+    /// that cannot be sampled.
     pub fn sample_layout(&self, seed: u64) -> Result<Layout, LayoutError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut last = String::new();
         let attempts = self.variation.max_attempts.max(1);
         for _ in 0..attempts {
-            let layout = self.draw(&mut rng, seed);
+            let layout = self.draw(&mut rng, seed)?;
             match self.overlaps(&layout).into_iter().next() {
                 None => return Ok(layout),
                 Some((a, b, what)) => last = format!("{a} and {b}: {what}"),
@@ -148,20 +150,30 @@ impl SceneIndex {
         })
     }
 
-    fn draw(&self, rng: &mut ChaCha8Rng, seed: u64) -> Layout {
+    fn draw(&self, rng: &mut ChaCha8Rng, seed: u64) -> Result<Layout, LayoutError> {
         let mut absent: BTreeSet<&str> = BTreeSet::new();
-        for group in &self.variation.presence {
+        for (g, group) in self.variation.presence.iter().enumerate() {
             let (lo, hi) = group.count;
-            let n = rng.random_range(lo..=hi);
+            let n = uniform(rng, lo, hi).ok_or_else(|| LayoutError::BadRange {
+                entity: group.entities.join(", "),
+                what: format!("presence[{g}].count"),
+                lower: lo as f64,
+                upper: hi as f64,
+            })?;
             let mut names: Vec<&str> = group.entities.iter().map(String::as_str).collect();
             names.shuffle(rng);
             absent.extend(names.iter().skip(n).copied());
         }
-        let mut sample = |(lo, hi): (f64, f64)| {
+        let mut sample = |entity: &str, what: &str, (lo, hi): (f64, f64)| {
             if lo < hi {
-                rng.random_range(lo..=hi)
+                uniform(rng, lo, hi).ok_or_else(|| LayoutError::BadRange {
+                    entity: entity.to_string(),
+                    what: what.to_string(),
+                    lower: lo,
+                    upper: hi,
+                })
             } else {
-                lo
+                Ok(lo)
             }
         };
         let mut world_from_entity = BTreeMap::new();
@@ -171,8 +183,10 @@ impl SceneIndex {
             // others' draws.
             let pose = match self.variation.poses.get(&e.id) {
                 Some(v) => {
-                    let (dx, dy, dz, dyaw) =
-                        (sample(v.dx), sample(v.dy), sample(v.dz), sample(v.dyaw));
+                    let dx = sample(&e.id, "dx", v.dx)?;
+                    let dy = sample(&e.id, "dy", v.dy)?;
+                    let dz = sample(&e.id, "dz", v.dz)?;
+                    let dyaw = sample(&e.id, "dyaw", v.dyaw)?;
                     offset_pose(&e.nominal_pose, dx, dy, dz, dyaw)
                 }
                 None => e.nominal_pose,
@@ -180,7 +194,7 @@ impl SceneIndex {
             let mut q = e.nominal_joints.clone();
             if let Some(ranges) = self.variation.joints.get(&e.id) {
                 for (name, r) in ranges {
-                    q.insert(name.clone(), sample(*r));
+                    q.insert(name.clone(), sample(&e.id, name, *r)?);
                 }
             }
             if absent.contains(e.id.as_str()) {
@@ -191,12 +205,18 @@ impl SceneIndex {
                 joint_positions.insert(e.id.clone(), q);
             }
         }
-        Layout {
+        Ok(Layout {
             seed: Some(seed),
             world_from_entity,
             joint_positions,
-        }
+        })
     }
+}
+
+/// A uniform draw from `[lo, hi]` (the draw `Rng::random_range(lo..=hi)` makes), `None` when the range
+/// cannot be sampled.
+fn uniform<T: SampleUniform>(rng: &mut ChaCha8Rng, lo: T, hi: T) -> Option<T> {
+    T::Sampler::sample_single_inclusive(lo, hi, rng).ok()
 }
 
 #[cfg(test)]
@@ -212,6 +232,20 @@ mod tests {
         let q = pose_from_row_major(&matrix_row_major(&p)).unwrap();
         assert!((p.to_homogeneous() - q.to_homogeneous()).norm() < 1e-12);
         assert!(pose_from_row_major(&[0.0; 3]).is_none());
+    }
+
+    #[test]
+    fn uniform_draws_as_random_range_and_refuses_unsampleable_ranges() {
+        use rand::Rng;
+        let mut a = ChaCha8Rng::seed_from_u64(3);
+        let mut b = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..8 {
+            assert_eq!(uniform(&mut a, -0.1, 0.2), Some(b.random_range(-0.1..=0.2)));
+            assert_eq!(uniform(&mut a, 1usize, 3), Some(b.random_range(1usize..=3)));
+        }
+        assert_eq!(uniform(&mut a, -1e308, 1e308), None);
+        assert_eq!(uniform(&mut a, 1.0, -1.0), None);
+        assert_eq!(uniform(&mut a, 3usize, 1), None);
     }
 
     #[test]

@@ -43,14 +43,27 @@ fn read_summary_section(
 fn read_metadata_records(
     path: &Path,
     file: &mut File,
+    size: u64,
     summary: &mcap::Summary,
 ) -> Result<MetadataRecords, DatasetError> {
     let mut records = BTreeMap::new();
     for index in &summary.metadata_indexes {
-        let length = usize::try_from(index.length).map_err(|_| DatasetError::Malformed {
-            path: path.to_path_buf(),
-            reason: format!("metadata `{}` too long", index.name),
-        })?;
+        // A length read from the file is checked against the file before anything is allocated for it.
+        let inside = index
+            .offset
+            .checked_add(index.length)
+            .is_some_and(|end| end <= size);
+        let length = usize::try_from(index.length)
+            .ok()
+            .filter(|_| inside)
+            .ok_or_else(|| DatasetError::Malformed {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "the index of metadata `{}` claims {} bytes at offset {}, past the end of the \
+                     {size}-byte file",
+                    index.name, index.length, index.offset
+                ),
+            })?;
         let mut buf = vec![0u8; length];
         file.seek(SeekFrom::Start(index.offset))
             .map_err(io_err(path))?;
@@ -152,7 +165,7 @@ fn read_summary_and_metadata(
     let mut file = File::open(path).map_err(io_err(path))?;
     let size = file.metadata().map_err(io_err(path))?.len();
     let summary = read_summary_section(path, &mut file, size)?;
-    let records = read_metadata_records(path, &mut file, &summary)?;
+    let records = read_metadata_records(path, &mut file, size, &summary)?;
     let format = meta(path, &records, "episode", "format")?;
     if format != FORMAT {
         return Err(DatasetError::BadMetadata {

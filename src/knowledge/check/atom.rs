@@ -55,7 +55,7 @@ impl<'a> Checker<'a> {
                 ArgKind::JointPart => s.roles.get(role).is_some_and(|b| {
                     b.part
                         .as_deref()
-                        .and_then(|p| self.k.part(&b.object, p))
+                        .and_then(|p| self.part(&b.object, p))
                         .is_some_and(|p| p.joint.is_some())
                 }),
             };

@@ -121,31 +121,45 @@ impl<'a> Checker<'a> {
     }
 }
 
-/// The elementary cycles found by a depth-first search (one per back edge, deduplicated by node set).
+/// The elementary cycles found by a depth-first search (one per back edge, deduplicated by node set). The
+/// search keeps its own stack, so a long dependency chain cannot overflow the thread's.
 fn find_cycles(succ: &[BTreeSet<usize>]) -> Vec<Vec<usize>> {
     let n = succ.len();
     let mut state = vec![0u8; n]; // 0 new, 1 on stack, 2 done
-    let mut stack: Vec<usize> = Vec::new();
+    let mut on_stack: Vec<usize> = Vec::new();
     let mut cycles = Vec::new();
     let mut sets: BTreeSet<Vec<usize>> = BTreeSet::new();
-    fn dfs(
-        v: usize,
-        succ: &[BTreeSet<usize>],
-        state: &mut [u8],
-        stack: &mut Vec<usize>,
-        cycles: &mut Vec<Vec<usize>>,
-        sets: &mut BTreeSet<Vec<usize>>,
-    ) {
-        if let Some(s) = state.get_mut(v) {
+    for root in 0..n {
+        if state.get(root) != Some(&0) {
+            continue;
+        }
+        // (node, its successors not yet visited)
+        let mut frames = vec![(root, succ.get(root).into_iter().flatten())];
+        if let Some(s) = state.get_mut(root) {
             *s = 1;
         }
-        stack.push(v);
-        for &w in succ.get(v).into_iter().flatten() {
+        on_stack.push(root);
+        while let Some((v, next)) = frames.last_mut() {
+            let v = *v;
+            let Some(&w) = next.next() else {
+                frames.pop();
+                on_stack.pop();
+                if let Some(s) = state.get_mut(v) {
+                    *s = 2;
+                }
+                continue;
+            };
             match state.get(w).copied() {
-                Some(0) => dfs(w, succ, state, stack, cycles, sets),
+                Some(0) => {
+                    if let Some(s) = state.get_mut(w) {
+                        *s = 1;
+                    }
+                    on_stack.push(w);
+                    frames.push((w, succ.get(w).into_iter().flatten()));
+                }
                 Some(1) => {
-                    if let Some(at) = stack.iter().position(|&x| x == w) {
-                        let cycle: Vec<usize> = stack.get(at..).unwrap_or(&[]).to_vec();
+                    if let Some(at) = on_stack.iter().position(|&x| x == w) {
+                        let cycle: Vec<usize> = on_stack.get(at..).unwrap_or(&[]).to_vec();
                         let mut key = cycle.clone();
                         key.sort_unstable();
                         if sets.insert(key) {
@@ -155,15 +169,6 @@ fn find_cycles(succ: &[BTreeSet<usize>]) -> Vec<Vec<usize>> {
                 }
                 _ => {}
             }
-        }
-        stack.pop();
-        if let Some(s) = state.get_mut(v) {
-            *s = 2;
-        }
-    }
-    for v in 0..n {
-        if state.get(v) == Some(&0) {
-            dfs(v, succ, &mut state, &mut stack, &mut cycles, &mut sets);
         }
     }
     cycles
@@ -185,5 +190,17 @@ mod tests {
         assert_eq!(c, vec![vec![0, 1, 2]]);
         let dag = vec![BTreeSet::from([1, 2]), BTreeSet::from([2]), BTreeSet::new()];
         assert!(find_cycles(&dag).is_empty());
+    }
+
+    #[test]
+    fn a_long_chain_does_not_overflow_the_stack() {
+        let n = 200_000;
+        let mut chain: Vec<BTreeSet<usize>> = (1..=n).map(|i| BTreeSet::from([i])).collect();
+        if let Some(last) = chain.last_mut() {
+            *last = BTreeSet::from([0]);
+        }
+        let c = find_cycles(&chain);
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].len(), n);
     }
 }

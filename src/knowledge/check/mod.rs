@@ -9,14 +9,32 @@ mod references;
 mod subtask;
 mod time;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, HashMap};
 
 use super::error::Problem;
-use super::types::{Knowledge, Subtask, FORMAT, GRIPPER_ROLE};
+use super::types::{Knowledge, ObjectRecord, Subtask, FORMAT, GRIPPER_ROLE};
 
-/// Runs every check; returns (JSON path, problem) pairs, empty when the knowledge is valid.
+/// The most known names an error lists (a file with thousands of objects does not print them all with
+/// every unknown reference).
+const KNOWN_LISTED: usize = 20;
+
+/// Runs every check; returns (JSON path, problem) pairs, empty when the knowledge is valid. Linear in the
+/// number of records (references are looked up by id in maps built once).
 pub fn check(k: &Knowledge) -> Vec<(String, Problem)> {
-    let mut c = Checker { k, out: Vec::new() };
+    let mut objects = HashMap::with_capacity(k.objects.len());
+    for o in &k.objects {
+        objects.entry(o.id.as_str()).or_insert(o);
+    }
+    let mut subtasks = HashMap::with_capacity(k.subtasks.len());
+    for s in &k.subtasks {
+        subtasks.entry(s.id.as_str()).or_insert(s);
+    }
+    let mut c = Checker {
+        k,
+        objects,
+        subtasks,
+        out: Vec::new(),
+    };
     c.top();
     c.objects();
     c.subtasks();
@@ -29,13 +47,25 @@ pub fn check(k: &Knowledge) -> Vec<(String, Problem)> {
 
 struct Checker<'a> {
     k: &'a Knowledge,
+    /// The first object record of every id.
+    objects: HashMap<&'a str, &'a ObjectRecord>,
+    /// The first subtask of every id.
+    subtasks: HashMap<&'a str, &'a Subtask>,
     out: Vec<(String, Problem)>,
 }
 
 fn known<'a>(items: impl IntoIterator<Item = &'a str>) -> String {
-    let v: Vec<String> = items.into_iter().map(|s| format!("`{s}`")).collect();
+    let mut items = items.into_iter();
+    let v: Vec<String> = items
+        .by_ref()
+        .take(KNOWN_LISTED)
+        .map(|s| format!("`{s}`"))
+        .collect();
+    let more = items.count();
     if v.is_empty() {
         "(none)".to_string()
+    } else if more > 0 {
+        format!("{} and {more} more", v.join(", "))
     } else {
         v.join(", ")
     }
@@ -175,8 +205,18 @@ impl<'a> Checker<'a> {
         }
     }
 
+    /// A part of an object's designator (the object looked up in the index).
+    fn part(&self, object: &str, part: &str) -> Option<&'a crate::knowledge::PartDesignator> {
+        self.objects
+            .get(object)?
+            .designator
+            .parts
+            .iter()
+            .find(|p| p.name == part)
+    }
+
     fn object_known(&mut self, object: &str, path: String) -> bool {
-        if self.k.object(object).is_some() {
+        if self.objects.contains_key(object) {
             return true;
         }
         let known_objects = known(self.k.objects.iter().map(|o| o.id.as_str()));
@@ -191,7 +231,7 @@ impl<'a> Checker<'a> {
     }
 
     fn part_known(&mut self, object: &str, part: &str, path: String) -> bool {
-        let Some(o) = self.k.object(object) else {
+        let Some(o) = self.objects.get(object).copied() else {
             return false;
         };
         if o.designator.parts.iter().any(|p| p.name == part) {
@@ -229,7 +269,7 @@ impl<'a> Checker<'a> {
 
     fn subtask_known(&mut self, id: &str, path: String) -> Option<&'a Subtask> {
         let k = self.k;
-        let found = k.subtask(id);
+        let found = self.subtasks.get(id).copied();
         if found.is_none() {
             self.push(
                 path,

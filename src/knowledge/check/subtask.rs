@@ -122,7 +122,7 @@ impl<'a> Checker<'a> {
                         let jointed = b
                             .part
                             .as_deref()
-                            .and_then(|p| self.k.part(&b.object, p))
+                            .and_then(|p| self.part(&b.object, p))
                             .is_some_and(|p| p.joint.is_some());
                         if !jointed {
                             self.push(
