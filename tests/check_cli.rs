@@ -274,3 +274,37 @@ fn check_accepts_a_knowledge_file_path() {
     assert!(String::from_utf8_lossy(&out.stdout)
         .contains("cup_into_drawer (place_cup_in_drawer): 217 samples"));
 }
+
+/// Runs `check` on `path`, asserts exit 2 without a panic and returns stderr.
+fn check_rejects(path: &str) -> String {
+    let out = knowdemo(&["check", path]);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{path}: expected exit 2\n{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    stderr
+}
+
+#[test]
+fn deeply_nested_json_is_an_error_not_a_stack_overflow() {
+    let dir = tempfile::tempdir().unwrap();
+    let deep = format!(
+        "{{\"format\": {}{}}}",
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
+    std::fs::write(dir.path().join("knowledge.json"), deep).unwrap();
+    let e = check_rejects(dir.path().to_str().unwrap());
+    assert_has(&e, "knowledge.json:1:");
+    assert_has(&e, "recursion limit exceeded");
+}
+
+#[test]
+fn a_device_is_not_read_as_knowledge() {
+    let e = check_rejects("/dev/zero");
+    assert_has(&e, "/dev/zero");
+    assert_has(&e, "not a regular file (a device)");
+}
