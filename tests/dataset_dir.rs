@@ -185,3 +185,34 @@ fn cli_ls_and_select_on_two_modes() {
     assert_eq!(missing.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("absent"));
 }
+
+#[test]
+fn a_metadata_index_claiming_a_tebibyte_is_an_error_not_an_allocation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let entries = two_mode_dataset(tmp.path());
+    let file = tmp.path().join(&entries[0].file);
+    let mut bytes = std::fs::read(&file).unwrap();
+    let u64_at = |b: &[u8], i: usize| u64::from_le_bytes(b[i..i + 8].try_into().unwrap());
+    // Footer: opcode, length, summary_start, summary_offset_start, summary_crc; then the magic.
+    let footer = bytes.len() - 8 - 29;
+    assert_eq!(bytes[footer], 0x02);
+    let mut at = u64_at(&bytes, footer + 9) as usize;
+    bytes[footer + 25..footer + 29].copy_from_slice(&[0; 4]);
+    let mut patched = 0;
+    while bytes[at] != 0x02 {
+        if bytes[at] == 0x0d {
+            bytes[at + 17..at + 25].copy_from_slice(&(1u64 << 40).to_le_bytes());
+            patched += 1;
+        }
+        at += 9 + u64_at(&bytes, at + 1) as usize;
+    }
+    assert!(patched > 0);
+    std::fs::write(&file, &bytes).unwrap();
+    // `dataset ls` answers from the index; the reader itself must refuse the claim.
+    let err = knowdemo::dataset::read_summary(&file)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(&entries[0].file), "{err}");
+    assert!(err.contains("claims 1099511627776 bytes"), "{err}");
+    assert!(err.contains("past the end of the"), "{err}");
+}
