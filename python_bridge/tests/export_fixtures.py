@@ -197,6 +197,19 @@ def check_meta(ds, lengths: list[int], images: dict[str, tuple]) -> None:
         assert ds.meta.shapes[key] == shape, key
 
 
+def frames(ds, episodes: list[dict], lengths: list[int]):
+    """Yields ``(episode index, frame index, episode, item)`` for every frame of ``ds`` in order, asserting
+    that the item's episode, frame and global indices are those."""
+    index = 0
+    for e, episode in enumerate(episodes):
+        for t in range(lengths[e]):
+            item = ds[index]
+            assert item["episode_index"].item() == e and item["frame_index"].item() == t
+            assert item["index"].item() == index
+            yield e, t, episode, item
+            index += 1
+
+
 def check_loaded(ds, episodes: list[dict], chunk: int, cameras=("front",), subtasks: bool = False) -> None:
     """Asserts that a real ``LeRobotDataset`` ``ds`` gives back ``episodes`` frame by frame.
 
@@ -208,30 +221,24 @@ def check_loaded(ds, episodes: list[dict], chunk: int, cameras=("front",), subta
     check_meta(ds, lengths, {f"observation.images.{camera}": (SIZE, SIZE, 3) for camera in cameras})
     assert ds.meta.names["action"] == ACTION_NAMES
     worst = float("inf")
-    index = 0
-    for e, episode in enumerate(episodes):
-        for t in range(lengths[e]):
-            item = ds[index]
-            assert item["episode_index"].item() == e and item["frame_index"].item() == t
-            assert item["index"].item() == index
-            assert abs(item["timestamp"].item() - t / FPS) < 1e-6
-            assert item["task"] == episode["task"]
-            np.testing.assert_allclose(item["observation.state"].numpy(), episode["observation.state"][t], atol=1e-6)
-            steps = np.minimum(np.arange(t, t + chunk), lengths[e] - 1)
-            assert tuple(item["action"].shape) == (chunk, 8)
-            np.testing.assert_allclose(item["action"].numpy(), episode["action"][steps], atol=1e-6)
-            assert item["action_is_pad"].tolist() == [t + k >= lengths[e] for k in range(chunk)]
-            for label in ("subtask_index", "mode_index", "verified"):
-                assert item[label].item() == episode[label][t]
-            if subtasks:
-                assert item["subtask"] == SUBTASKS[episode["subtask_index"][t]]
-            for camera in cameras:
-                key = f"observation.images.{camera}"
-                image = item[key]
-                assert tuple(image.shape) == (3, SIZE, SIZE)
-                decoded = np.round(image.numpy().transpose(1, 2, 0) * 255)
-                worst = min(worst, psnr(decoded, episode[key][t]))
-            index += 1
+    for e, t, episode, item in frames(ds, episodes, lengths):
+        assert abs(item["timestamp"].item() - t / FPS) < 1e-6
+        assert item["task"] == episode["task"]
+        np.testing.assert_allclose(item["observation.state"].numpy(), episode["observation.state"][t], atol=1e-6)
+        steps = np.minimum(np.arange(t, t + chunk), lengths[e] - 1)
+        assert tuple(item["action"].shape) == (chunk, 8)
+        np.testing.assert_allclose(item["action"].numpy(), episode["action"][steps], atol=1e-6)
+        assert item["action_is_pad"].tolist() == [t + k >= lengths[e] for k in range(chunk)]
+        for label in ("subtask_index", "mode_index", "verified"):
+            assert item[label].item() == episode[label][t]
+        if subtasks:
+            assert item["subtask"] == SUBTASKS[episode["subtask_index"][t]]
+        for camera in cameras:
+            key = f"observation.images.{camera}"
+            image = item[key]
+            assert tuple(image.shape) == (3, SIZE, SIZE)
+            decoded = np.round(image.numpy().transpose(1, 2, 0) * 255)
+            worst = min(worst, psnr(decoded, episode[key][t]))
     assert worst >= 35, f"worst decoded frame PSNR {worst:.1f} dB"
 
 
@@ -284,23 +291,18 @@ def check_cli_export(ds, episodes: list[dict], chunk: int) -> None:
     height, width = episodes[0]["images"].shape[1:3]
     check_meta(ds, lengths, {"observation.images.front": (height, width, 3)})
     worst = float("inf")
-    index = 0
-    for e, episode in enumerate(episodes):
-        for t in range(lengths[e]):
-            item = ds[index]
-            assert item["episode_index"].item() == e and item["frame_index"].item() == t
-            assert item["task"] == episode["task"]
-            np.testing.assert_allclose(item["observation.state"].numpy(), episode["state"][t], atol=1e-6)
-            steps = np.minimum(np.arange(t, t + chunk) + 1, lengths[e] - 1)
-            action = item["action"].numpy()
-            assert action.shape == (chunk, 8)
-            np.testing.assert_allclose(action[:, :7], episode["state"][steps, :7], atol=1e-6)
-            assert set(np.unique(action[:, 7])) <= {0.0, 1.0}
-            assert item["action_is_pad"].tolist() == [t + k >= lengths[e] for k in range(chunk)]
-            assert item["verified"].item()
-            image = item["observation.images.front"]
-            assert tuple(image.shape) == (3, height, width)
-            decoded = np.round(image.numpy().transpose(1, 2, 0) * 255)
-            worst = min(worst, psnr(decoded, episode["images"][t]))
-            index += 1
+    for e, t, episode, item in frames(ds, episodes, lengths):
+        assert item["task"] == episode["task"]
+        np.testing.assert_allclose(item["observation.state"].numpy(), episode["state"][t], atol=1e-6)
+        steps = np.minimum(np.arange(t, t + chunk) + 1, lengths[e] - 1)
+        action = item["action"].numpy()
+        assert action.shape == (chunk, 8)
+        np.testing.assert_allclose(action[:, :7], episode["state"][steps, :7], atol=1e-6)
+        assert set(np.unique(action[:, 7])) <= {0.0, 1.0}
+        assert item["action_is_pad"].tolist() == [t + k >= lengths[e] for k in range(chunk)]
+        assert item["verified"].item()
+        image = item["observation.images.front"]
+        assert tuple(image.shape) == (3, height, width)
+        decoded = np.round(image.numpy().transpose(1, 2, 0) * 255)
+        worst = min(worst, psnr(decoded, episode["images"][t]))
     assert worst >= 35, f"worst decoded frame PSNR {worst:.1f} dB"
