@@ -41,15 +41,18 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--shards-dir", default=None, help="where shard folders go (default: OUT.shards beside OUT)")
     g.add_argument("--max-retries", type=int, default=3, help="retries of a shard whose worker or node died (default 3)")
     g.add_argument("--runtime-env", default=None, help="a Ray runtime environment as JSON (e.g. {\"working_dir\": \".\"})")
-    g.add_argument("generate_args", nargs=argparse.REMAINDER, help="after `--`: more `knowdemo generate` arguments")
     return p
 
 
+def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    """The driver's options and the arguments for `knowdemo generate`: everything after the first `--`,
+    unchanged. The driver's own options may come before or after the task folder."""
+    cut = argv.index("--") if "--" in argv else len(argv)
+    return parser().parse_args(argv[:cut]), argv[cut + 1 :]
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
-    extra = list(args.generate_args)
-    if extra and extra[0] == "--":
-        extra = extra[1:]
+    args, extra = parse(list(sys.argv[1:] if argv is None else argv))
     for forbidden in ("--attempts", "--budget", "--seed", "--out", "--jobs", "--resume", "--append"):
         if forbidden in extra:
             print(f"knowdemo-ray: error: {forbidden} is set by the driver; pass it as a knowdemo-ray option", file=sys.stderr)

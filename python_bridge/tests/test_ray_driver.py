@@ -13,6 +13,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from knowdemo_ray import Shard, plan_shards, run  # noqa: E402
+from knowdemo_ray.cli import main as cli_main, parse  # noqa: E402
 from knowdemo_ray.driver import find_binary  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -55,6 +56,23 @@ def test_plan_shards_covers_the_budget_once():
     assert plan_shards(4, 2, first=10) == [Shard(10, 12), Shard(12, 14)]
     with pytest.raises(ValueError, match="--shard-size"):
         plan_shards(4, 0)
+
+
+def test_options_may_follow_the_task_and_only_what_follows_dashes_goes_to_generate():
+    # the order docs/cluster.md shows: the task first, the driver's options after it
+    args, extra = parse(["generate", "models/tasks/cup_in_drawer", "--budget", "40", "--shard-size", "10",
+                         "--out", "out/x", "--seed", "7", "--", "--no-images", "--image-size", "96"])
+    assert (args.task, args.budget, args.shard_size, args.out, args.seed) == (
+        "models/tasks/cup_in_drawer", 40, 10, "out/x", 7)
+    assert extra == ["--no-images", "--image-size", "96"]
+    args, extra = parse(["generate", "--budget", "4", "--shard-size", "2", "--out", "o", "task"])
+    assert (args.task, args.budget, extra) == ("task", 4, [])
+
+
+def test_settings_the_driver_owns_are_refused_after_dashes(capsys):
+    code = cli_main(["generate", "task", "--budget", "4", "--shard-size", "2", "--out", "o", "--", "--seed", "3"])
+    assert code == 2
+    assert "--seed is set by the driver" in capsys.readouterr().err
 
 
 def test_two_shards_equal_the_single_process_run(cluster, binary, single, tmp_path):
