@@ -15,7 +15,9 @@ use std::path::{Path, PathBuf};
 /// below it.
 const LAYERS: &[&[&str]] = &[
     &["cli"],
-    &["generate", "study", "export", "report", "evaluate"],
+    &[
+        "generate", "study", "export", "report", "evaluate", "extract",
+    ],
     &["backend"],
     &["validate", "dataset"],
     &["attempt"],

@@ -60,10 +60,18 @@ pub struct FrameRequest {
     pub jpeg_quality: u8,
 }
 
+/// One sampled video frame: its index in the video, its time and the JPEG image as a data URL.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VideoFrame {
+    pub index: u64,
+    pub t_s: f64,
+    pub data_url: String,
+}
+
 /// What `knowdemo_bridge.frames.sample` returns.
 #[derive(Debug, Clone, Deserialize)]
 pub struct FrameResponse {
-    pub frames: Vec<crate::extract::VideoFrame>,
+    pub frames: Vec<VideoFrame>,
     /// Time of the video's last frame, seconds.
     pub duration_s: f64,
     pub width: u32,

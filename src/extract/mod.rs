@@ -12,12 +12,4 @@ pub mod answer;
 pub mod client;
 pub mod prompt;
 
-use serde::{Deserialize, Serialize};
-
-/// One sampled video frame: its index in the video, its time and the JPEG image as a data URL.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct VideoFrame {
-    pub index: u64,
-    pub t_s: f64,
-    pub data_url: String,
-}
+pub use crate::backend::track::VideoFrame;
