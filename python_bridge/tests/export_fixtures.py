@@ -197,7 +197,7 @@ def check_meta(ds, lengths: list[int], images: dict[str, tuple]) -> None:
         assert ds.meta.shapes[key] == shape, key
 
 
-def frames(ds, episodes: list[dict], lengths: list[int]):
+def loaded_frames(ds, episodes: list[dict], lengths: list[int]):
     """Yields ``(episode index, frame index, episode, item)`` for every frame of ``ds`` in order, asserting
     that the item's episode, frame and global indices are those."""
     index = 0
@@ -221,7 +221,7 @@ def check_loaded(ds, episodes: list[dict], chunk: int, cameras=("front",), subta
     check_meta(ds, lengths, {f"observation.images.{camera}": (SIZE, SIZE, 3) for camera in cameras})
     assert ds.meta.names["action"] == ACTION_NAMES
     worst = float("inf")
-    for e, t, episode, item in frames(ds, episodes, lengths):
+    for e, t, episode, item in loaded_frames(ds, episodes, lengths):
         assert abs(item["timestamp"].item() - t / FPS) < 1e-6
         assert item["task"] == episode["task"]
         np.testing.assert_allclose(item["observation.state"].numpy(), episode["observation.state"][t], atol=1e-6)
@@ -291,7 +291,7 @@ def check_cli_export(ds, episodes: list[dict], chunk: int) -> None:
     height, width = episodes[0]["images"].shape[1:3]
     check_meta(ds, lengths, {"observation.images.front": (height, width, 3)})
     worst = float("inf")
-    for e, t, episode, item in frames(ds, episodes, lengths):
+    for e, t, episode, item in loaded_frames(ds, episodes, lengths):
         assert item["task"] == episode["task"]
         np.testing.assert_allclose(item["observation.state"].numpy(), episode["state"][t], atol=1e-6)
         steps = np.minimum(np.arange(t, t + chunk) + 1, lengths[e] - 1)
