@@ -111,7 +111,8 @@ fn mcap_seeds(scratch: &Path) -> Result<Vec<PathBuf>, FuzzError> {
     Ok(out)
 }
 
-/// The same episode with uncompressed chunks (the records inside are then in plain sight).
+/// The same episode with uncompressed chunks (the records inside are then in plain sight) and an
+/// attachment.
 fn uncompressed(bytes: &[u8]) -> Result<Vec<u8>, mcap::McapError> {
     use mcap::records::Record;
     let mut writer = mcap::WriteOptions::new()
@@ -145,6 +146,14 @@ fn uncompressed(bytes: &[u8]) -> Result<Vec<u8>, mcap::McapError> {
             _ => {}
         }
     }
+    // An attachment, so that the attachment records and their index are read too.
+    writer.attach(&mcap::Attachment {
+        log_time: 1,
+        create_time: 2,
+        name: "knowledge.json".into(),
+        media_type: "application/json".into(),
+        data: std::borrow::Cow::Borrowed(br#"{"task": "drawer_storage"}"#),
+    })?;
     writer.finish()?;
     Ok(writer.into_inner().into_inner())
 }

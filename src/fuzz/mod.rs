@@ -13,9 +13,12 @@
 //! valid knowledge that does not read back) are failures; any other outcome, accepted or rejected, is a
 //! pass. Failing inputs are saved as `<artifacts>/<reader>/<hash>.bin`, with `<hash>.seed` naming the seed
 //! file whose place the input took (the folder its relative paths resolve against); [`replay`] runs one.
-//! Allocations are not bounded per input: an input that allocates without bound aborts the process
-//! (`scripts/fuzz` limits its address space so that this is an abort, not an exhausted machine).
+//! In a binary that installs [`CountingAlloc`] as its global allocator, the bytes the worker holds are
+//! counted: an input whose peak goes past [`Config::memory_limit`] is a failure too, and the run reports
+//! the largest peak. An input that asks for more than the system gives (`scripts/fuzz` limits the run's
+//! address space) aborts the process after the allocator names the input.
 
+pub mod alloc;
 mod corpus;
 mod mutate;
 mod target;
@@ -33,6 +36,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sha2::{Digest, Sha256};
 
+pub use alloc::CountingAlloc;
 pub use target::Verdict;
 
 /// The readers the harness drives.
@@ -110,7 +114,12 @@ pub struct Config {
     pub artifacts: PathBuf,
     /// A reader stops after this many timeouts (each leaves a worker thread running).
     pub max_timeouts: u64,
+    /// The most bytes one input may hold at once (measured with [`CountingAlloc`] installed).
+    pub memory_limit: u64,
 }
+
+/// [`Config::memory_limit`]'s default: 1 GiB.
+pub const DEFAULT_MEMORY_LIMIT: u64 = 1 << 30;
 
 impl Config {
     /// `inputs` per reader from the files under `root`, seed 0, 2 s per input, artifacts in
@@ -123,6 +132,7 @@ impl Config {
             time_limit: Duration::from_secs(2),
             artifacts: root.join("fuzz").join("artifacts"),
             max_timeouts: 5,
+            memory_limit: DEFAULT_MEMORY_LIMIT,
         }
     }
 }
@@ -136,6 +146,8 @@ pub enum FailureKind {
     Timeout,
     /// The reader returned, but broke one of its promises.
     Invariant,
+    /// The input held more memory at once than [`Config::memory_limit`].
+    Memory,
 }
 
 impl fmt::Display for FailureKind {
@@ -144,6 +156,7 @@ impl fmt::Display for FailureKind {
             FailureKind::Panic => "panic",
             FailureKind::Timeout => "timeout",
             FailureKind::Invariant => "broken invariant",
+            FailureKind::Memory => "memory beyond the bound",
         })
     }
 }
@@ -177,6 +190,11 @@ pub struct Report {
     pub invariants: u64,
     /// Wall-clock time of the run.
     pub elapsed: Duration,
+    /// Inputs that held more memory than the bound.
+    pub memory: u64,
+    /// The largest peak of one input's holdings, in bytes, and that input's index; `None` when the
+    /// allocations were not counted ([`CountingAlloc`] is not the global allocator).
+    pub peak: Option<(u64, u64)>,
     /// The failures with a distinct message (at most 50), each saved.
     pub failures: Vec<Failure>,
 }
@@ -187,9 +205,14 @@ impl Report {
         self.inputs as f64 / self.elapsed.as_secs_f64().max(1e-9)
     }
 
+    /// Inputs that failed.
+    pub fn failed(&self) -> u64 {
+        self.panics + self.timeouts + self.invariants + self.memory
+    }
+
     /// Whether no input failed.
     pub fn clean(&self) -> bool {
-        self.panics == 0 && self.timeouts == 0 && self.invariants == 0
+        self.failed() == 0
     }
 }
 
@@ -285,7 +308,7 @@ struct Job {
 /// A worker thread running inputs of one target.
 struct Worker {
     jobs: mpsc::Sender<Job>,
-    results: mpsc::Receiver<(u64, Outcome)>,
+    results: mpsc::Receiver<(u64, Outcome, u64)>,
 }
 
 impl Worker {
@@ -298,10 +321,13 @@ impl Worker {
             .spawn(move || {
                 PANIC.with(|p| *p.borrow_mut() = Some(None));
                 let mut state = target.state(&scratch);
+                let reader = target.reader().name();
                 while let Ok(job) = job_rx.recv() {
+                    let held = alloc::start_input(reader, job.index);
                     let run = panic::catch_unwind(AssertUnwindSafe(|| {
                         target.exec(&mut state, job.seed, &job.input)
                     }));
+                    let peak = alloc::peak_since(held);
                     let outcome = match run {
                         Ok(Ok(v)) => Outcome::Done(v),
                         Ok(Err(broken)) => Outcome::Invariant(broken),
@@ -311,7 +337,7 @@ impl Worker {
                                 .unwrap_or_else(|| "(no message)".into()),
                         ),
                     };
-                    if result_tx.send((job.index, outcome)).is_err() {
+                    if result_tx.send((job.index, outcome, peak)).is_err() {
                         break;
                     }
                 }
@@ -324,17 +350,35 @@ impl Worker {
         Ok(Worker { jobs, results })
     }
 
-    /// Runs one input; `None` when it did not finish within `limit`.
-    fn run(&self, job: Job, limit: Duration) -> Option<Outcome> {
+    /// Runs one input: its outcome and the peak of the worker's holdings during it; `None` when it did not
+    /// finish within `limit`.
+    fn run(&self, job: Job, limit: Duration) -> Option<(Outcome, u64)> {
         let index = job.index;
         self.jobs.send(job).ok()?;
         loop {
             match self.results.recv_timeout(limit) {
-                Ok((i, outcome)) if i == index => return Some(outcome),
+                Ok((i, outcome, peak)) if i == index => return Some((outcome, peak)),
                 Ok(_) => continue,
                 Err(_) => return None,
             }
         }
+    }
+}
+
+fn memory_message(peak: u64, limit: u64) -> String {
+    format!(
+        "held up to {} at once, beyond the bound of {}",
+        size(peak),
+        size(limit)
+    )
+}
+
+/// `bytes` in MiB, or in KiB below one MiB.
+fn size(bytes: u64) -> String {
+    if bytes < 1 << 20 {
+        format!("{:.1} KiB", bytes as f64 / 1024.0)
+    } else {
+        format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64)
     }
 }
 
@@ -406,7 +450,9 @@ pub fn run(
         panics: 0,
         timeouts: 0,
         invariants: 0,
+        memory: 0,
         elapsed: Duration::ZERO,
+        peak: alloc::installed().then_some((0, 0)),
         failures: Vec::new(),
     };
     let mut seen: BTreeMap<String, ()> = BTreeMap::new();
@@ -417,7 +463,24 @@ pub fn run(
         let kept = input.clone();
         let outcome = worker.run(Job { index, seed, input }, config.time_limit);
         report.inputs += 1;
+        let (outcome, peak) = match outcome {
+            Some((o, p)) => (Some(o), p),
+            None => (None, 0),
+        };
+        if let Some(largest) = &mut report.peak {
+            if peak > largest.0 {
+                *largest = (peak, index);
+            }
+        }
+        let over = report.peak.is_some() && peak > config.memory_limit;
         let failure = match outcome {
+            Some(Outcome::Done(_)) if over => {
+                report.memory += 1;
+                Some((
+                    FailureKind::Memory,
+                    memory_message(peak, config.memory_limit),
+                ))
+            }
             Some(Outcome::Done(Verdict::Accepted)) => {
                 report.accepted += 1;
                 None
@@ -461,7 +524,7 @@ pub fn run(
                     reader,
                     done: index + 1,
                     total: config.inputs,
-                    failures: report.panics + report.timeouts + report.invariants,
+                    failures: report.failed(),
                     elapsed: start.elapsed(),
                     failure: Some(failure.clone()),
                 });
@@ -477,7 +540,7 @@ pub fn run(
                 reader,
                 done: index + 1,
                 total: config.inputs,
-                failures: report.panics + report.timeouts + report.invariants,
+                failures: report.failed(),
                 elapsed: start.elapsed(),
                 failure: None,
             });
@@ -498,6 +561,8 @@ pub struct Replay {
     pub failure: Option<(FailureKind, String)>,
     pub verdict: Option<Verdict>,
     pub elapsed: Duration,
+    /// The peak of the input's holdings in bytes, when allocations are counted.
+    pub peak: Option<u64>,
 }
 
 /// Runs the saved input `file` through `reader` once, in the place of the seed file named by the
@@ -508,6 +573,7 @@ pub fn replay(
     reader: Reader,
     file: &Path,
     time_limit: Duration,
+    memory_limit: u64,
     root: &Path,
 ) -> Result<Replay, FuzzError> {
     let input = std::fs::read(file).map_err(|source| FuzzError::Io {
@@ -540,7 +606,19 @@ pub fn replay(
     let elapsed = start.elapsed();
     drop(worker);
     let _ = std::fs::remove_dir_all(&scratch);
-    let (failure, verdict) = match outcome {
+    let peak = outcome
+        .as_ref()
+        .map(|(_, p)| *p)
+        .filter(|_| alloc::installed());
+    let over = peak.is_some_and(|p| p > memory_limit);
+    let (failure, verdict) = match outcome.map(|(o, _)| o) {
+        Some(Outcome::Done(_)) if over => (
+            Some((
+                FailureKind::Memory,
+                memory_message(peak.unwrap_or(0), memory_limit),
+            )),
+            None,
+        ),
         Some(Outcome::Done(v)) => (None, Some(v)),
         Some(Outcome::Panic(m)) => (Some((FailureKind::Panic, m)), None),
         Some(Outcome::Invariant(m)) => (Some((FailureKind::Invariant, m)), None),
@@ -557,5 +635,26 @@ pub fn replay(
         failure,
         verdict,
         elapsed,
+        peak,
     })
+}
+
+/// Input `index` of `reader` in a run with `config`, saved as a failing input is (under
+/// `<artifacts>/<reader>/`, with the `.seed` note of its seed file); returns the input's path. For an
+/// input that aborted the run (its allocation failed), so that it can be replayed.
+///
+/// Errors: the seeds cannot be prepared, or the input cannot be written.
+pub fn save_input(reader: Reader, config: &Config, index: u64) -> Result<PathBuf, FuzzError> {
+    let scratch = scratch_root().join(format!("save-{}", reader.name()));
+    let target = target::Target::new(reader, &config.root, &scratch)?;
+    let mut rng = input_rng(config.seed, reader, index);
+    let seed = rng.random_range(0..target.seeds());
+    let input = target.mutate(&mut rng, seed);
+    let dir = config.artifacts.join(reader.name());
+    let saved = save(&dir, &input, target.seed_file(seed)).map_err(|source| FuzzError::Io {
+        path: dir.clone(),
+        source,
+    });
+    let _ = std::fs::remove_dir_all(&scratch);
+    saved
 }

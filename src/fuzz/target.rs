@@ -207,6 +207,10 @@ impl Target {
         })
     }
 
+    pub(crate) fn reader(&self) -> Reader {
+        self.reader
+    }
+
     pub(crate) fn seeds(&self) -> usize {
         self.seeds.len()
     }
