@@ -57,6 +57,7 @@ fn rust_reader_sees_exact_schemas_counts_and_metadata() {
     }
     let expected_schemas: BTreeMap<String, (String, String, String)> = [
         ("/joint_states", "foxglove.JointStates"),
+        ("/scene/joint_states", "foxglove.JointStates"),
         ("/tf", "foxglove.FrameTransform"),
         ("/tcp_pose", "foxglove.PoseInFrame"),
         ("/actions", "knowdemo.Action"),
@@ -76,6 +77,7 @@ fn rust_reader_sees_exact_schemas_counts_and_metadata() {
     let objects = 2;
     let expected_counts: BTreeMap<String, u64> = [
         ("/joint_states", n),
+        ("/scene/joint_states", n),     // the drawer's joint
         ("/tf", n * (1 + objects) + 1), // TCP + objects per frame, the camera once
         ("/tcp_pose", n),
         ("/actions", n),
@@ -180,11 +182,17 @@ fn read_episode_round_trips_frames_within_rounding() {
             a.world_from_objects.keys().collect::<Vec<_>>(),
             b.world_from_objects.keys().collect::<Vec<_>>()
         );
+        // The scene's joints come back exactly (JSON numbers round-trip f64).
+        assert_eq!(a.scene_joint_positions, b.scene_joint_positions);
         assert!((a.action.translation_m - b.action.translation_m).norm() < 1e-12);
         assert!((a.action.rotation_vector_rad - b.action.rotation_vector_rad).norm() < 1e-12);
         assert_eq!(a.action.gripper_close, b.action.gripper_close);
         assert_eq!(a.image, b.image);
     }
+    // The drawer moves in the sample, and its joint is read back frame by frame.
+    let drawer =
+        |f: &knowdemo::dataset::Frame| f.scene_joint_positions["drawer_cabinet_1/drawer_joint"];
+    assert!(drawer(&back.frames[0]) > drawer(back.frames.last().unwrap()));
     // The gripper command really varies in the sample (closed in the middle third).
     assert!(back.frames.iter().any(|f| f.action.gripper_close));
     assert!(back.frames.iter().any(|f| !f.action.gripper_close));

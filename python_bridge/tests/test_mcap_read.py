@@ -25,6 +25,7 @@ import foxglove_schemas
 
 EXPECTED_SCHEMAS = {
     "/joint_states": "foxglove.JointStates",
+    "/scene/joint_states": "foxglove.JointStates",
     "/tf": "foxglove.FrameTransform",
     "/tcp_pose": "foxglove.PoseInFrame",
     "/actions": "knowdemo.Action",
@@ -74,6 +75,10 @@ def check_episode(path):
             assert body["timestamp"]["sec"] * 10**9 + body["timestamp"]["nsec"] == message.log_time
             if channel.topic == "/joint_states":
                 assert len(body["joints"]) == 8
+            elif channel.topic == "/scene/joint_states":
+                # the scene's articulated joints, <entity>/<joint>, positions only
+                assert body["joints"] and all("/" in j["name"] and set(j) == {"name", "position"}
+                                              for j in body["joints"]), body["joints"]
             elif channel.topic == "/camera/image":
                 assert body["format"] in ("jpeg", "png"), body["format"]
                 image = Image.open(io.BytesIO(base64.b64decode(body["data"], validate=True)))
@@ -86,6 +91,7 @@ def check_episode(path):
                 assert set(body["rotation"]) == {"x", "y", "z", "w"}
         for topic in ("/joint_states", "/tcp_pose", "/actions"):
             assert counts[topic] == frames, (topic, counts[topic], frames)
+        assert counts["/scene/joint_states"] in (0, frames), counts["/scene/joint_states"]
         assert counts["/camera/image"] == counts["/camera/calibration"] <= frames
         stats = summary.statistics
         assert stats is not None and stats.message_count == sum(counts.values())

@@ -111,6 +111,10 @@ def test_replay_renders_and_follows_the_slider(browser, reports):
     browser.open(reports["ok"] / "episodes" / "episode_000000" / "replay.html")
     browser.wait_for("typeof viewer !== 'undefined' && viewer.animator.actions.length > 0")
     browser.frames(10)
+    # The view looks where the episode's camera looks (the page aims Meshcat's orbit controls at the
+    # camera's target, a point in front of the camera; Meshcat's default target is the origin).
+    target = browser.evaluate("viewer.controls.target.toArray()")
+    assert np.linalg.norm(target) > 0.1, target
     first = scene(browser.screenshot())
     browser.frames(10)
     again = scene(browser.screenshot())

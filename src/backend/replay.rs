@@ -1,6 +1,7 @@
 //! 3-D replays of recorded episodes through the bridge (`knowdemo_bridge.replay.static_html`, a JSON
 //! call): the scene's plant with the Panda, posed frame by frame from an episode's joint states, gripper
-//! width and object poses in Drake's Meshcat, exported as a self-contained static HTML page.
+//! width, object poses and the scene's articulated joints in Drake's Meshcat, exported as a self-contained
+//! static HTML page.
 
 use std::path::Path;
 
@@ -52,11 +53,26 @@ fn frames_json(episode: &Episode) -> Value {
             .collect();
         objects.insert(id, json!(poses));
     }
+    let mut joints = serde_json::Map::new();
+    let names = episode
+        .frames
+        .first()
+        .map(|f| f.scene_joint_positions.keys().cloned().collect::<Vec<_>>())
+        .unwrap_or_default();
+    for name in names {
+        let positions: Vec<f64> = episode
+            .frames
+            .iter()
+            .filter_map(|f| f.scene_joint_positions.get(&name).copied())
+            .collect();
+        joints.insert(name, json!(positions));
+    }
     json!({
         "time_s": episode.frames.iter().map(|f| f.time_s).collect::<Vec<_>>(),
         "q": episode.frames.iter().map(|f| f.joint_positions_rad.to_vec()).collect::<Vec<_>>(),
         "gripper_width_m": episode.frames.iter().map(|f| f.gripper_width_m).collect::<Vec<_>>(),
         "objects": objects,
+        "joints": joints,
     })
 }
 

@@ -222,6 +222,10 @@ pub struct Frame {
     pub world_from_tcp: Isometry3<f64>,
     /// Object poses by scene entity id. Every frame of an episode holds the same entity ids.
     pub world_from_objects: BTreeMap<String, Isometry3<f64>>,
+    /// Positions of the scene's articulated joints (a drawer's slide in metres, a door's hinge in radians)
+    /// by `<entity id>/<joint name>`. Every frame of an episode holds the same names; empty for a scene
+    /// without articulated joints.
+    pub scene_joint_positions: BTreeMap<String, f64>,
     /// The action taken at this frame (see [`Action`]).
     pub action: Action,
     /// The fixed camera's RGB image at this frame, if rendered.
@@ -464,6 +468,32 @@ pub(crate) fn frame_issues(
             push(
                 "world_from_objects",
                 "entity ids differ from the previous frame's".into(),
+            );
+        }
+        if !frame
+            .scene_joint_positions
+            .keys()
+            .eq(prev.scene_joint_positions.keys())
+        {
+            push(
+                "scene_joint_positions",
+                "joint names differ from the previous frame's".into(),
+            );
+        }
+    }
+    for (name, q) in &frame.scene_joint_positions {
+        if !name
+            .split_once('/')
+            .is_some_and(|(e, j)| !e.is_empty() && !j.is_empty())
+        {
+            push(
+                "scene_joint_positions",
+                format!("joint `{name}` is not named <entity>/<joint>"),
+            );
+        } else if !q.is_finite() {
+            push(
+                &format!("scene_joint_positions.{name}"),
+                "not finite".into(),
             );
         }
     }

@@ -162,6 +162,11 @@ pub fn drawer_storage_episode(frames: usize, closure: Closure, width: u32, heigh
                 gripper_velocity_m_s: 0.0,
                 world_from_tcp: *pose,
                 world_from_objects: objects,
+                // The drawer slides shut over the episode.
+                scene_joint_positions: BTreeMap::from([(
+                    "drawer_cabinet_1/drawer_joint".to_string(),
+                    0.3 * (1.0 - k as f64 / n.max(1.0)),
+                )]),
                 action: *action,
                 image,
             }

@@ -22,6 +22,9 @@ pub const ACTION: &str = "knowdemo.Action";
 
 /// Topic of `foxglove.JointStates` messages (one per frame).
 pub const TOPIC_JOINT_STATES: &str = "/joint_states";
+/// Topic of `foxglove.JointStates` messages of the scene's articulated joints, named `<entity>/<joint>`
+/// (one per frame, in scenes that have such joints).
+pub const TOPIC_SCENE_JOINT_STATES: &str = "/scene/joint_states";
 /// Topic of `foxglove.FrameTransform` messages (per frame: the TCP and every object; the camera once).
 pub const TOPIC_TF: &str = "/tf";
 /// Topic of `foxglove.PoseInFrame` messages (the TCP pose, one per frame).
@@ -95,7 +98,7 @@ pub fn schema_text(name: &str) -> Option<String> {
     let value = match name {
         JOINT_STATES => schema(
             JOINT_STATES,
-            "The state of a set of joints: the 7 arm joints (radians), then the gripper width (metres)",
+            "The state of a set of joints: on /joint_states the 7 arm joints (radians), then the gripper width (metres); on /scene/joint_states the scene's articulated joints named <entity>/<joint> (radians or metres, positions only)",
             json!({
                 "timestamp": time("Timestamp of the joint state"),
                 "joints": {

@@ -51,6 +51,15 @@ pub fn episode_from_rollout(
                 .filter(|(id, _)| index.entity(id).is_some_and(|e| !e.fixed))
                 .map(|(id, p)| (id.clone(), *p))
                 .collect(),
+            scene_joint_positions: f
+                .joint_positions
+                .iter()
+                .flat_map(|(entity, joints)| {
+                    joints
+                        .iter()
+                        .map(move |(joint, q)| (format!("{entity}/{joint}"), *q))
+                })
+                .collect(),
             action,
             image: f.image.clone(),
         });

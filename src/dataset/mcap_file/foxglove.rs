@@ -143,6 +143,39 @@ pub(super) fn decode_joint_states(
     Ok(())
 }
 
+/// `foxglove.JointStates` of the scene's articulated joints, named `<entity>/<joint>`: positions only.
+pub(super) fn encode_scene_joint_states(t_ns: u64, frame: &Frame) -> Value {
+    let joints: Vec<Value> = frame
+        .scene_joint_positions
+        .iter()
+        .map(|(name, q)| json!({"name": name, "position": q}))
+        .collect();
+    json!({"timestamp": stamp(t_ns), "joints": joints})
+}
+
+/// Reads an [`encode_scene_joint_states`] message into `frame`'s scene joint positions.
+pub(super) fn decode_scene_joint_states(
+    cx: &MessageContext<'_>,
+    value: &Value,
+    frame: &mut Frame,
+) -> Result<(), DatasetError> {
+    let joints = value
+        .get("joints")
+        .and_then(Value::as_array)
+        .ok_or_else(|| cx.err("missing array `joints`"))?;
+    for joint in joints {
+        let name = joint
+            .get("name")
+            .and_then(Value::as_str)
+            .ok_or_else(|| cx.err("a joint without a `name` string"))?;
+        let position = cx.num(joint, "position")?;
+        frame
+            .scene_joint_positions
+            .insert(name.to_owned(), position);
+    }
+    Ok(())
+}
+
 /// `foxglove.FrameTransform`: `world -> child`.
 pub(super) fn encode_transform(t_ns: u64, child: &str, pose: &Isometry3<f64>) -> Value {
     json!({

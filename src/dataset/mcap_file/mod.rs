@@ -7,6 +7,7 @@
 //! | topic | schema | messages |
 //! |---|---|---|
 //! | `/joint_states` | `foxglove.JointStates` | one per frame (7 arm joints + `panda_gripper_width`) |
+//! | `/scene/joint_states` | `foxglove.JointStates` | one per frame in a scene with articulated joints: each named `<entity>/<joint>`, positions only |
 //! | `/tf` | `foxglove.FrameTransform` | per frame: `world -> panda_hand_tcp` and `world -> <entity id>` for every object; `world -> camera` once |
 //! | `/tcp_pose` | `foxglove.PoseInFrame` | one per frame (frame `world`) |
 //! | `/actions` | `knowdemo.Action` | one per frame |

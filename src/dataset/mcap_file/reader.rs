@@ -286,6 +286,7 @@ fn read_frames(
         gripper_velocity_m_s: 0.0,
         world_from_tcp: Isometry3::identity(),
         world_from_objects: BTreeMap::new(),
+        scene_joint_positions: BTreeMap::new(),
         action: Action {
             translation_m: Vector3::zeros(),
             rotation_vector_rad: Vector3::zeros(),
@@ -308,6 +309,9 @@ fn read_frames(
         let frame = frames.entry(t).or_insert_with(|| blank(t));
         match topic {
             schema::TOPIC_JOINT_STATES => foxglove::decode_joint_states(&cx, &value, frame)?,
+            schema::TOPIC_SCENE_JOINT_STATES => {
+                foxglove::decode_scene_joint_states(&cx, &value, frame)?
+            }
             schema::TOPIC_TF => {
                 let (child, pose) = foxglove::decode_transform(&cx, &value)?;
                 if child == TCP_FRAME_ID || child == camera.frame_id {

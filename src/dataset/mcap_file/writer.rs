@@ -19,6 +19,7 @@ use crate::dataset::{schema, DatasetError};
 #[derive(Debug, Clone, Copy)]
 struct Channels {
     joint_states: u16,
+    scene_joint_states: u16,
     tf: u16,
     tcp_pose: u16,
     actions: u16,
@@ -74,6 +75,7 @@ impl EpisodeWriter {
             writer: None,
             channels: Channels {
                 joint_states: 0,
+                scene_joint_states: 0,
                 tf: 0,
                 tcp_pose: 0,
                 actions: 0,
@@ -111,6 +113,7 @@ impl EpisodeWriter {
         };
         this.channels = Channels {
             joint_states: channel(schema::TOPIC_JOINT_STATES, schema::JOINT_STATES)?,
+            scene_joint_states: channel(schema::TOPIC_SCENE_JOINT_STATES, schema::JOINT_STATES)?,
             tf: channel(schema::TOPIC_TF, schema::FRAME_TRANSFORM)?,
             tcp_pose: channel(schema::TOPIC_TCP_POSE, schema::POSE_IN_FRAME)?,
             actions: channel(schema::TOPIC_ACTIONS, schema::ACTION)?,
@@ -227,6 +230,10 @@ impl EpisodeWriter {
         let t = time_ns(frame.time_s);
         let c = self.channels;
         self.send(c.joint_states, t, &foxglove::encode_joint_states(t, frame))?;
+        if !frame.scene_joint_positions.is_empty() {
+            let message = foxglove::encode_scene_joint_states(t, frame);
+            self.send(c.scene_joint_states, t, &message)?;
+        }
         if self.frames == 0 {
             let camera = self.header.camera.clone();
             let message =
