@@ -54,6 +54,9 @@ pub struct GenerateSettings {
     pub seed: u64,
     /// Keep every complete plan in [`GenerateSummary::plans`] (for the studies' metrics).
     pub keep_plans: bool,
+    /// Record the rollout of every simulated attempt that fails verification as
+    /// `failed/attempt_<attempt>.mcap` (`generate --record-failed`).
+    pub record_failed: bool,
 }
 
 impl Default for GenerateSettings {
@@ -67,6 +70,7 @@ impl Default for GenerateSettings {
             image_size: Some(224),
             seed: 0,
             keep_plans: false,
+            record_failed: false,
         }
     }
 }
@@ -455,32 +459,43 @@ impl Recorder<'_> {
         for f in &label_failures {
             *record.predicate_failures.entry(f.key()).or_default() += 1;
         }
+        let episode_of = |labels: ExecutionLabels| {
+            episode_from_rollout(
+                &rollout,
+                EpisodeContext {
+                    task: task.knowledge.instruction.clone(),
+                    labels,
+                    knowledge: self.knowledge_json.clone(),
+                    bindings: bindings_json(request),
+                    camera: self.calibration.clone(),
+                },
+                task.index,
+            )
+        };
         for (stage, failures) in [("verify", &verdict.failures), ("labels", &label_failures)] {
             let Some(first) = failures.first() else {
                 continue;
             };
-            let detail = failures
+            let mut detail = failures
                 .iter()
                 .map(ToString::to_string)
                 .collect::<Vec<_>>()
                 .join("; ");
+            if self.settings.record_failed {
+                let t = Instant::now();
+                let episode = episode_of(labels.clone());
+                if let Err(e) = dataset.add_failed_attempt(request.candidate as u64, &episode) {
+                    detail.push_str(&format!(" (its rollout was not recorded: {e})"));
+                }
+                record.add_time("recording", t.elapsed().as_secs_f64());
+            }
             return finished.fail(record, format!("{stage}:{}", first.key()), Some(detail));
         }
 
         // record
         let t = Instant::now();
         let mode = labels.mode().id();
-        let episode = episode_from_rollout(
-            &rollout,
-            EpisodeContext {
-                task: task.knowledge.instruction.clone(),
-                labels,
-                knowledge: self.knowledge_json.clone(),
-                bindings: bindings_json(request),
-                camera: self.calibration.clone(),
-            },
-            task.index,
-        );
+        let episode = episode_of(labels);
         let entry = dataset.add_attempt(request.candidate as u64, &episode);
         record.add_time("recording", t.elapsed().as_secs_f64());
         match entry {

@@ -76,6 +76,10 @@ pub struct Args {
     /// The dataset rate (frames per second).
     #[arg(long, default_value_t = 10.0)]
     pub rate: f64,
+    /// Also record the rollout of every simulated attempt that fails verification, as
+    /// `DIR/failed/attempt_<attempt>.mcap` (not part of the dataset; `knowdemo report` replays them).
+    #[arg(long)]
+    pub record_failed: bool,
     #[command(flatten)]
     pub speed: crate::cli::SpeedArgs,
     /// Drake's contact model in simulation (point: about twice as fast as hydroelastic).
@@ -334,6 +338,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         rate_hz: args.rate,
         image_size: (!args.no_images).then_some(args.image_size),
         seed: args.seed,
+        record_failed: args.record_failed,
         ..GenerateSettings::default()
     };
     let mut simulator = super::start_simulator(args.jobs)?;

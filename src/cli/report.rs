@@ -32,6 +32,10 @@ pub struct Args {
     /// Episodes with a 3-D replay, at most (the first of each execution mode first).
     #[arg(long, default_value_t = 10)]
     pub replays: usize,
+    /// Failed attempts with a 3-D replay of their rollout, at most (those `generate --record-failed`
+    /// recorded, in attempt order).
+    #[arg(long, default_value_t = 5)]
+    pub failed_replays: usize,
     /// Images per episode in its strip, at most.
     #[arg(long, default_value_t = 12)]
     pub images: usize,
@@ -122,7 +126,7 @@ pub(crate) fn write(
     mut options: ReportOptions,
 ) -> anyhow::Result<ReportSummary> {
     let mut replayer = None;
-    if options.replays > 0 {
+    if options.replays > 0 || options.failed_replays > 0 {
         match drake_replayer(dir, task) {
             Ok((r, instruction)) => {
                 options.instruction.get_or_insert(instruction);
@@ -157,6 +161,7 @@ fn study(args: &Args) -> anyhow::Result<ExitCode> {
         let options = ReportOptions {
             images: args.images,
             replays: args.replays,
+            failed_replays: args.failed_replays,
             ..ReportOptions::for_dir(&run)
         };
         let summary = write(&run, None, options)?;
@@ -181,6 +186,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         out: args.out.clone().unwrap_or_else(|| args.dir.join("report")),
         images: args.images,
         replays: args.replays,
+        failed_replays: args.failed_replays,
         ..ReportOptions::for_dir(&args.dir)
     };
     let summary = write(&args.dir, args.task.as_deref(), options)?;

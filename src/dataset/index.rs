@@ -18,6 +18,9 @@ use super::{read_summary, DatasetError, Episode, EpisodeHeader, ExecutionLabels}
 
 /// Sub-directory holding the episode files.
 pub const EPISODES_DIR: &str = "episodes";
+/// Folder of the rollouts of failed attempts (`generate --record-failed`): not episodes of the dataset
+/// (not indexed, listed or exported), kept to look at (`knowdemo report` replays them).
+pub const FAILED_DIR: &str = "failed";
 /// File name of the index.
 pub const INDEX_FILE: &str = "index.jsonl";
 
@@ -167,6 +170,11 @@ pub struct DatasetWriter {
     image_format: ImageFormat,
 }
 
+/// The file (relative to the dataset directory) of the rollout of failed attempt `attempt`.
+pub fn failed_attempt_file(attempt: u64) -> String {
+    format!("{FAILED_DIR}/attempt_{attempt:06}.mcap")
+}
+
 /// The episode file (relative to the dataset directory) of a generation run's attempt `attempt`.
 pub fn attempt_file(attempt: u64) -> String {
     format!("{EPISODES_DIR}/episode_{attempt:06}.mcap")
@@ -266,6 +274,23 @@ impl DatasetWriter {
         self.next_index = self.next_index.max(attempt + 1);
         write_index(&self.dir, &self.entries)?;
         Ok(entry)
+    }
+
+    /// Writes the rollout of failed attempt `attempt` as [`failed_attempt_file`] (replacing an earlier one
+    /// of the same attempt: a resumed run reruns it to the same bytes); the index is not touched. Returns
+    /// the file, relative to the dataset directory.
+    ///
+    /// Errors: creating the folder, and those of [`write_episode_as`] (an invalid frame: nothing is left).
+    pub fn add_failed_attempt(
+        &mut self,
+        attempt: u64,
+        episode: &Episode,
+    ) -> Result<String, DatasetError> {
+        let file = failed_attempt_file(attempt);
+        let folder = self.dir.join(FAILED_DIR);
+        std::fs::create_dir_all(&folder).map_err(io_err(&folder))?;
+        write_episode_as(&self.dir.join(&file), episode, self.image_format)?;
+        Ok(file)
     }
 
     /// Starts streaming the next episode; hand the writer back to [`finish_episode`](Self::finish_episode).

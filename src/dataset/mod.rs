@@ -25,7 +25,8 @@ pub use episode::{
     ExecutionMode, Frame, Intrinsics, Issue, RgbImage, SubtaskLabel,
 };
 pub use index::{
-    attempt_file, list_episodes, mode_counts, select_by_mode, DatasetWriter, EpisodeEntry,
+    attempt_file, failed_attempt_file, list_episodes, mode_counts, select_by_mode, DatasetWriter,
+    EpisodeEntry,
 };
 pub use mcap_file::{
     read_episode, read_episode_stored_images, read_summary, write_episode, write_episode_as,

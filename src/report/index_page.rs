@@ -284,18 +284,23 @@ fn episodes_section(data: &RunData, links: &[EpisodeLink]) -> String {
     out
 }
 
-fn failed_attempts_section(data: &RunData) -> String {
+fn failed_attempts_section(data: &RunData, failed_replays: &BTreeMap<u64, String>) -> String {
     let rows: Vec<Vec<Cell>> = data
         .summary
         .outcomes
         .iter()
         .filter_map(|o| {
             let key = o.failure.as_ref()?;
+            let replay = failed_replays.get(&(o.attempt as u64)).map_or_else(
+                || Cell::Text("-".into()),
+                |r| Cell::Html(format!("<a href=\"{}\">3-D replay</a>", escape(r))),
+            );
             Some(vec![
                 Cell::Num(o.attempt.to_string()),
                 Cell::Text(key.clone()),
                 Cell::Text(o.detail.clone().unwrap_or_default()),
                 Cell::Text(o.mode.clone().unwrap_or_default()),
+                replay,
             ])
         })
         .collect();
@@ -303,8 +308,18 @@ fn failed_attempts_section(data: &RunData) -> String {
     if rows.is_empty() {
         out.push_str("<p>No attempt failed.</p>\n");
     } else {
+        out.push_str(
+            "<p>A replay shows the whole simulated rollout of an attempt that failed verification \
+             (recorded with <code>generate --record-failed</code>).</p>\n",
+        );
         out.push_str(&table(
-            &["attempt", "failure key", "detail", "claimed execution mode"],
+            &[
+                "attempt",
+                "failure key",
+                "detail",
+                "claimed execution mode",
+                "replay",
+            ],
             &rows,
         ));
     }
@@ -318,6 +333,7 @@ pub fn index_page(
     data: &RunData,
     instruction: Option<&str>,
     links: &[EpisodeLink],
+    failed_replays: &BTreeMap<u64, String>,
 ) -> Result<String, ReportError> {
     let s = &data.summary;
     let mut body = status_note(data);
@@ -368,7 +384,7 @@ pub fn index_page(
     )?);
     body.push_str(&quality_section(data)?);
     body.push_str(&episodes_section(data, links));
-    body.push_str(&failed_attempts_section(data));
+    body.push_str(&failed_attempts_section(data, failed_replays));
     let title = format!("knowdemo report: {}", s.task);
     Ok(page(
         &title,

@@ -13,9 +13,10 @@
 //! Layout of `OUT` (default `DIR/report`): `index.html`; `episodes/episode_N.html` per episode, with
 //! `episodes/episode_N/` holding its sampled images and, for the replayed episodes, `replay.html`.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::dataset::{read_episode_stored_images, DatasetError, Episode};
+use crate::dataset::{failed_attempt_file, read_episode_stored_images, DatasetError, Episode};
 
 pub mod charts;
 pub mod episode_page;
@@ -66,16 +67,21 @@ pub struct ReportOptions {
     pub images: usize,
     /// Episodes with a 3-D replay, at most ([`replay::choose_replays`]).
     pub replays: usize,
+    /// Failed attempts with a 3-D replay of their recorded rollout (`failed/attempt_N.mcap`), at most: the
+    /// first ones in attempt order.
+    pub failed_replays: usize,
 }
 
 impl ReportOptions {
-    /// The defaults for a dataset directory: `DIR/report`, 12 images, 10 replays.
+    /// The defaults for a dataset directory: `DIR/report`, 12 images, 10 replays of episodes and 5 of
+    /// failed attempts.
     pub fn for_dir(dir: &Path) -> ReportOptions {
         ReportOptions {
             out: dir.join("report"),
             instruction: None,
             images: 12,
             replays: 10,
+            failed_replays: 5,
         }
     }
 }
@@ -183,7 +189,36 @@ pub fn write_report(
             replay: replay_link.map(|r| format!("episodes/{r}")),
         });
     }
-    let index = index_page::index_page(&data, options.instruction.as_deref(), &links)?;
+    let mut failed_links = BTreeMap::new();
+    let recorded_failures = data
+        .summary
+        .outcomes
+        .iter()
+        .filter(|o| o.failure.is_some())
+        .map(|o| o.attempt as u64)
+        .filter(|&a| dir.join(failed_attempt_file(a)).is_file())
+        .take(options.failed_replays);
+    for attempt in recorded_failures {
+        let Some(r) = replayer.as_deref_mut() else {
+            break;
+        };
+        let file = failed_attempt_file(attempt);
+        let made = read_episode_stored_images(&dir.join(&file))
+            .map_err(|e| e.to_string())
+            .and_then(|(episode, _)| r.replay(attempt, &episode));
+        match made {
+            Ok((html, duration_s)) => {
+                let rel = format!("failed/attempt_{attempt:06}/replay.html");
+                let page = replay::replay_page(&html, duration_s);
+                write(&options.out.join(&rel), page.as_bytes())?;
+                failed_links.insert(attempt, rel);
+                replays += 1;
+            }
+            Err(reason) => warnings.push(format!("{file}: no replay: {reason}")),
+        }
+    }
+    let index =
+        index_page::index_page(&data, options.instruction.as_deref(), &links, &failed_links)?;
     let index_path = options.out.join("index.html");
     write(&index_path, index.as_bytes())?;
     Ok(ReportSummary {

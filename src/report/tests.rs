@@ -213,3 +213,47 @@ fn a_folder_without_a_run_is_refused() {
     let err = write_report(tmp.path(), &ReportOptions::for_dir(tmp.path()), None).unwrap_err();
     assert!(matches!(err, ReportError::NotADataset { .. }), "{err}");
 }
+
+#[test]
+fn a_recorded_failed_attempt_gets_a_replay() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    finished_run(&dir);
+    // `generate --record-failed` kept attempt 1's rollout.
+    let mut writer = DatasetWriter::open(&dir).unwrap();
+    let file = writer
+        .add_failed_attempt(1, &drawer_storage_episode(6, Closure::PanelPush, 4, 4))
+        .unwrap();
+    assert_eq!(file, "failed/attempt_000001.mcap");
+    let mut replayer = FakeReplayer(Vec::new());
+    let summary = write_report(&dir, &ReportOptions::for_dir(&dir), Some(&mut replayer)).unwrap();
+    assert_eq!(
+        replayer.0,
+        vec![0, 2, 1],
+        "the episodes, then the failed attempt"
+    );
+    assert_eq!(
+        summary.replays, 2,
+        "episode 0 and failed attempt 1 (episode 2 is refused)"
+    );
+    assert_eq!(
+        summary.episodes, 2,
+        "a failed rollout is no episode of the dataset"
+    );
+    let index = read(&summary.index);
+    assert!(
+        index.contains("<a href=\"failed/attempt_000001/replay.html\">3-D replay</a>"),
+        "{index}"
+    );
+    let page = read(&dir.join("report/failed/attempt_000001/replay.html"));
+    assert!(page.contains("meshcat-pane") && page.contains("id=\"replay-time\""));
+    // With no failed replays asked for, none is made.
+    let mut replayer = FakeReplayer(Vec::new());
+    let options = ReportOptions {
+        failed_replays: 0,
+        out: tmp.path().join("r2"),
+        ..ReportOptions::for_dir(&dir)
+    };
+    write_report(&dir, &options, Some(&mut replayer)).unwrap();
+    assert_eq!(replayer.0, vec![0, 2]);
+}
