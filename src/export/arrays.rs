@@ -64,6 +64,46 @@ pub fn state(episode: &Episode) -> Vec<f32> {
         .collect()
 }
 
+/// The names of `observation.environment_state`'s entries: per object of `ids` (in that order) its
+/// position `<id>.x`, `<id>.y`, `<id>.z` (m) and orientation quaternion `<id>.qx`, `<id>.qy`, `<id>.qz`,
+/// `<id>.qw`.
+pub fn environment_state_names(ids: &[String]) -> Vec<String> {
+    ids.iter()
+        .flat_map(|id| {
+            ["x", "y", "z", "qx", "qy", "qz", "qw"]
+                .iter()
+                .map(move |c| format!("{id}.{c}"))
+        })
+        .collect()
+}
+
+/// `[x, y, z, qx, qy, qz, qw]` of a pose with the quaternion's sign chosen so that `qw >= 0` (one
+/// quaternion per orientation, as the closed loop's observation gives it).
+pub fn pos_quat_xyzw_canonical(pose: &Isometry3<f64>) -> [f64; 7] {
+    let mut v = pos_quat_xyzw(pose);
+    if v[6] < 0.0 {
+        for c in &mut v[3..] {
+            *c = -*c;
+        }
+    }
+    v
+}
+
+/// `[T, 7 n]`: per frame, the poses of the objects `ids` (world frame, [`pos_quat_xyzw_canonical`]); an
+/// object the frame has no pose of (absent from the episode's layout) has all seven entries 0.
+pub fn environment_state(episode: &Episode, ids: &[String]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(episode.frames.len() * 7 * ids.len());
+    for frame in &episode.frames {
+        for id in ids {
+            match frame.world_from_objects.get(id) {
+                Some(pose) => out.extend(pos_quat_xyzw_canonical(pose).iter().map(|v| *v as f32)),
+                None => out.extend([0.0; 7]),
+            }
+        }
+    }
+    out
+}
+
 /// `[T, 8]` or `[T, 7]` (see [`ActionKind`]); the gripper entry is 1.0 (close) or 0.0 (open).
 pub fn action(episode: &Episode, kind: ActionKind) -> Vec<f32> {
     let frames = &episode.frames;

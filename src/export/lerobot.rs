@@ -1,5 +1,7 @@
-//! The LeRobot export: per frame `observation.state` (7 joints + gripper width, with names), `action`
-//! ([`ActionKind`]), `observation.images.front` when the episodes have images, the task string (the
+//! The LeRobot export: per frame `observation.state` (7 joints + gripper width, with names),
+//! `observation.environment_state` (the poses of the objects the episodes record, [`environment_objects`];
+//! zeros for an object absent from an episode's layout),
+//! `action` ([`ActionKind`]), `observation.images.front` when the episodes have images, the task string (the
 //! knowledge's instruction) and the labels `subtask_index` (into the dataset's subtask ids, in order of
 //! first appearance), `mode_index` (into the dataset's execution mode ids, sorted) and `verified`.
 
@@ -38,6 +40,26 @@ pub const LABELS: [&str; 3] = ["subtask_index", "mode_index", "verified"];
 /// `robot_type` in `info.json`.
 pub const ROBOT_TYPE: &str = "panda";
 
+/// The feature of the object poses.
+pub const ENVIRONMENT_STATE: &str = "observation.environment_state";
+
+/// The objects of `observation.environment_state`: every object an episode of `entries` records a pose
+/// of (the scene's movable entities that some layout holds), sorted by id. Reads the episodes without
+/// decoding their images.
+pub fn environment_objects(
+    dir: &Path,
+    entries: &[crate::dataset::EpisodeEntry],
+) -> Result<Vec<String>, ExportError> {
+    let mut ids = BTreeSet::new();
+    for entry in entries {
+        let (episode, _) = crate::dataset::read_episode_stored_images(&dir.join(&entry.file))?;
+        for frame in &episode.frames {
+            ids.extend(frame.world_from_objects.keys().cloned());
+        }
+    }
+    Ok(ids.into_iter().collect())
+}
+
 /// Exports the dataset in `dir` to the LeRobot folder `out`.
 pub fn export(
     backend: &Backend,
@@ -70,11 +92,13 @@ pub fn export(
         .get(crate::dataset::schema::TOPIC_IMAGE)
         .is_some_and(|&n| n > 0);
     let cameras: Vec<&str> = if images { vec![FIXED_CAMERA] } else { vec![] };
+    let objects = environment_objects(dir, &entries)?;
     let dataset = json!({
         "fps": fps,
         "robot_type": ROBOT_TYPE,
         "state_names": arrays::state_names(),
         "action_names": action.names(),
+        "environment_state_names": arrays::environment_state_names(&objects),
         "cameras": cameras,
         "labels": LABELS,
         "subtasks": subtasks,
@@ -97,6 +121,7 @@ pub fn export(
             .into_iter()
             .map(|p| subtask_of.get(p).copied().unwrap_or(0))
             .collect();
+        let environment = arrays::environment_state(&episode, &objects);
         let mode = episode.mode().id();
         let mode_index = modes.iter().position(|m| *m == mode).unwrap_or(0) as i64;
         let width = action.names().len();
@@ -105,6 +130,11 @@ pub fn export(
                 "observation.state",
                 vec![t, 8],
                 Buffer::F32(arrays::state(&episode)),
+            ),
+            Column::new(
+                ENVIRONMENT_STATE,
+                vec![t, 7 * objects.len()],
+                Buffer::F32(environment),
             ),
             Column::new(
                 "action",

@@ -27,6 +27,9 @@ LeRobot input (both versions)
     robot_type     str, e.g. "panda"
     state_names    [str] * S, names of observation.state's entries (e.g. 7 joints + "gripper_width")
     action_names   [str] * A, names of action's entries (8 for joint positions + gripper, 7 for eef_delta)
+    environment_state_names
+                   [str] * E, optional: names of observation.environment_state's entries (object poses,
+                   e.g. "cup.x" ... "cup.qw"); when given, every episode has that column
     cameras        [str], optional: camera names; camera C gives the feature observation.images.C
     labels         [str], optional: extra per-frame columns (e.g. subtask_index, mode_index, verified);
                    no "observation." or "action" prefix, no "/", not a default column
@@ -38,6 +41,8 @@ LeRobot input (both versions)
 
     task                         str, the instruction; tasks are numbered in order of first appearance
     observation.state            [T, S] float (stored float32), units as the names say (rad, m)
+    observation.environment_state
+                                 [T, E] float (stored float32), when dataset.environment_state_names is given
     action                       [T, A] float (stored float32), taken as given
     observation.images.<camera>  [T, H, W, 3] uint8 RGB, H and W even, the same for every episode
     <label>                      [T] bool, integer (stored int64) or float (stored float32)

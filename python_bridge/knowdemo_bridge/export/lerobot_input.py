@@ -16,6 +16,7 @@ from .errors import InputError
 from .video import VideoSettings
 
 STATE = "observation.state"
+ENV_STATE = "observation.environment_state"
 ACTION = "action"
 IMAGE_PREFIX = "observation.images."
 # Columns every LeRobot frame has, filled by the writer.
@@ -32,6 +33,7 @@ class LeRobotSpec:
     robot_type: str
     state_names: tuple[str, ...]
     action_names: tuple[str, ...]
+    environment_state_names: tuple[str, ...]
     cameras: tuple[str, ...]
     labels: tuple[str, ...]
     subtasks: tuple[str, ...] | None
@@ -57,6 +59,7 @@ class LeRobotSpec:
             raise InputError("dataset.robot_type", f"must be a non-empty string, got {robot_type!r}")
         state_names = names("state_names")
         action_names = names("action_names")
+        environment_state_names = names("environment_state_names", required=False)
         cameras = names("cameras", required=False)
         for camera in cameras:
             if "/" in camera or "." in camera:
@@ -76,11 +79,13 @@ class LeRobotSpec:
             video = VideoSettings.from_json(data.get("video"))
         except (TypeError, ValueError) as err:
             raise InputError("dataset.video", str(err)) from err
-        known = {"fps", "robot_type", "state_names", "action_names", "cameras", "labels", "subtasks", "video"}
+        known = {"fps", "robot_type", "state_names", "action_names", "environment_state_names", "cameras", "labels",
+                 "subtasks", "video"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputError("dataset", f"unknown keys {unknown}; known: {sorted(known)}")
-        return LeRobotSpec(fps, robot_type, state_names, action_names, cameras, labels, subtasks, video)
+        return LeRobotSpec(fps, robot_type, state_names, action_names, environment_state_names, cameras, labels,
+                           subtasks, video)
 
     def image_keys(self) -> list[str]:
         return [IMAGE_PREFIX + camera for camera in self.cameras]
@@ -88,7 +93,7 @@ class LeRobotSpec:
 
 @dataclasses.dataclass
 class CheckedEpisode:
-    """One episode's arrays in stored dtypes: float32 state/action, uint8 images, labels by LABEL_DTYPES."""
+    """One episode's arrays in stored dtypes: float32 state/environment state/action, uint8 images, labels by LABEL_DTYPES."""
 
     task: str
     length: int
@@ -102,6 +107,8 @@ def check_episode(spec: LeRobotSpec, episode: Mapping, where: str) -> CheckedEpi
     if not isinstance(task, str) or not task:
         raise InputError(f"{where}.task", f"must be a non-empty string, got {task!r}")
     expected = {"task", STATE, ACTION, *spec.image_keys(), *spec.labels}
+    if spec.environment_state_names:
+        expected.add(ENV_STATE)
     missing = sorted(expected - set(episode))
     if missing:
         raise InputError(where, f"missing keys {missing}")
@@ -140,6 +147,8 @@ def check_episode(spec: LeRobotSpec, episode: Mapping, where: str) -> CheckedEpi
         STATE: vector(STATE, len(spec.state_names)),
         ACTION: vector(ACTION, len(spec.action_names)),
     }
+    if spec.environment_state_names:
+        columns[ENV_STATE] = vector(ENV_STATE, len(spec.environment_state_names))
     images: dict[str, np.ndarray] = {}
     for key in spec.image_keys():
         frames = array(key)
@@ -171,6 +180,9 @@ def features(spec: LeRobotSpec, first: CheckedEpisode, video_infos: dict[str, di
         STATE: {"dtype": "float32", "shape": [len(spec.state_names)], "names": list(spec.state_names)},
         ACTION: {"dtype": "float32", "shape": [len(spec.action_names)], "names": list(spec.action_names)},
     }
+    if spec.environment_state_names:
+        names = list(spec.environment_state_names)
+        out[ENV_STATE] = {"dtype": "float32", "shape": [len(names)], "names": names}
     for key, frames in first.images.items():
         entry = {"dtype": "video", "shape": [int(frames.shape[1]), int(frames.shape[2]), 3],
                  "names": ["height", "width", "channels"]}

@@ -96,3 +96,43 @@ fn homogeneous_matrices_and_quaternions_are_row_major_and_xyzw() {
     assert!((p[5] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
     assert!((p[6] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
 }
+
+#[test]
+fn environment_state_holds_each_objects_pose_with_a_non_negative_qw_and_zeros_when_absent() {
+    let mut episode = drawer_storage_episode(3, Closure::HandleGrasp, 0, 0);
+    let ids: Vec<String> = episode.frames[0]
+        .world_from_objects
+        .keys()
+        .cloned()
+        .collect();
+    assert!(!ids.is_empty());
+    // A half turn and a bit about z: nalgebra's quaternion for it has qw < 0 or > 0 by construction;
+    // the canonical one always has qw >= 0 and the same rotation.
+    let turned = Isometry3::new(
+        nalgebra::Vector3::new(0.1, 0.2, 0.3),
+        nalgebra::Vector3::z() * 3.5,
+    );
+    episode.frames[1]
+        .world_from_objects
+        .insert(ids[0].clone(), turned);
+    let state = environment_state(&episode, &ids);
+    assert_eq!(state.len(), 3 * 7 * ids.len());
+    let row = &state[7 * ids.len()..7 * ids.len() + 7];
+    assert!((row[0] - 0.1).abs() < 1e-6 && (row[2] - 0.3).abs() < 1e-6);
+    assert!(row[6] >= 0.0, "qw {}", row[6]);
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(row[6]),
+        f64::from(row[3]),
+        f64::from(row[4]),
+        f64::from(row[5]),
+    ));
+    assert!(q.angle_to(&turned.rotation) < 1e-6);
+    let names = environment_state_names(&ids);
+    assert_eq!(names.len(), 7 * ids.len());
+    assert_eq!(names[0], format!("{}.x", ids[0]));
+    assert_eq!(names[6], format!("{}.qw", ids[0]));
+    // an object absent from a frame: seven zeros
+    episode.frames[2].world_from_objects.remove(&ids[0]);
+    let state = environment_state(&episode, &ids);
+    assert_eq!(state[14 * ids.len()..14 * ids.len() + 7], [0.0; 7]);
+}
