@@ -313,7 +313,17 @@ fn an_openpi_server_gets_the_documented_observation_and_drives_the_episodes() {
     for obs in &seen {
         assert_eq!(
             obs["keys"],
-            serde_json::json!(["observation/image", "observation/state", "prompt"]),
+            serde_json::json!([
+                "observation/environment_state",
+                "observation/image",
+                "observation/state",
+                "prompt"
+            ]),
+        );
+        // cup, can_1, box_1: position and quaternion each
+        assert_eq!(
+            obs["shapes"]["observation/environment_state"],
+            serde_json::json!([21])
         );
         assert_eq!(obs["shapes"]["observation/state"], serde_json::json!([8]));
         assert_eq!(obs["dtypes"]["observation/state"], "float32");

@@ -11,7 +11,9 @@ grasp; open: the largest opening). Rust drives the session in chunks of steps (:
 monitors on the frames so far, and ends it (:func:`close`).
 
 The observation (the export's openpi mapping, see docs/training.md): ``observation/state`` float32 ``[8]``
-(``panda_joint1..7`` rad, the finger distance m), ``observation/image`` uint8 ``[H, W, 3]`` from the
+(``panda_joint1..7`` rad, the finger distance m), ``observation/environment_state`` float32 ``[7 n]`` (per
+object of ``environment_objects``, in that order: its world position, m, and orientation quaternion x, y, z,
+w with w >= 0; zeros for an object the layout leaves out), ``observation/image`` uint8 ``[H, W, 3]`` from the
 request's camera when ``images`` is set, and ``prompt`` (the task instruction). Actions (``action``):
 ``joint_position`` ``[8]`` (7 joint targets, rad, and ``gripper_close``, >= 0.5 closes) or ``eef_delta``
 ``[7]`` (the TCP's position increment, m, and rotation vector, rad, both in the base frame, from the TCP
@@ -124,6 +126,7 @@ class Session:
         self.max_steps = int(request["max_steps"])
         self.images = bool(request["images"])
         self.prompt = str(request["prompt"])
+        self.environment_objects = [str(e) for e in request.get("environment_objects", [])]
         self.max_width = float(request["gripper_max_width_m"])
         self.max_speed = float(request["max_speed"])
         self.max_penetration = float(request["max_penetration_m"])
@@ -178,9 +181,27 @@ class Session:
         ctx = self.sim.built.plant_context
         return float(sum(j.get_translation(ctx) for j in self.sim.fingers))
 
+    def environment_state(self) -> np.ndarray:
+        """The poses of ``environment_objects``: per object x, y, z (m) and the quaternion x, y, z, w (w >= 0);
+        seven zeros for an object the layout leaves out (the scene's presence variation)."""
+        b = self.sim.built
+        out = []
+        for eid in self.environment_objects:
+            if eid not in b.roots:
+                out.extend([0.0] * 7)
+                continue
+            X = b.plant.EvalBodyPoseInWorld(b.plant_context, b.roots[eid])
+            q = X.rotation().ToQuaternion()
+            quat = np.array([q.x(), q.y(), q.z(), q.w()])
+            if quat[3] < 0:
+                quat = -quat
+            out.extend([*X.translation(), *quat])
+        return np.array(out, dtype=np.float32)
+
     def observation(self) -> dict:
         obs = {
             "observation/state": np.array([*self.arm_q(), self.width()], dtype=np.float32),
+            "observation/environment_state": self.environment_state(),
             "prompt": self.prompt,
         }
         if self.images:

@@ -13,8 +13,16 @@ from knowdemo_bridge import closed_loop, policy_wire, scene
 
 SCENE = bundled_scene("cup_in_drawer")
 HOME = np.array(ROBOT["home"], float)
+#: the scene's movable entities, sorted (what evaluate passes as environment_objects)
+MOVABLE = sorted(e["id"] for e in SCENE["entities"] if not e.get("fixed", False))
 
 pytestmark = pytest.mark.skipif(not scene.robot_available(), reason="the prepared Panda is missing (scripts/setup)")
+
+
+def x0_position(entity: str) -> np.ndarray:
+    """The entity's position in the nominal layout (the scene's ``world_from_entity``), m."""
+    (e,) = [e for e in SCENE["entities"] if e["id"] == entity]
+    return np.asarray(e["world_from_entity"], float).reshape(4, 4)[:3, 3]
 
 
 def request(policy, action="joint_position", **keys):
@@ -28,6 +36,7 @@ def request(policy, action="joint_position", **keys):
         "action": action,
         "images": False,
         "prompt": "put the cup in the drawer",
+        "environment_objects": MOVABLE,
         "max_steps": 50,
         "policy": policy,
         **keys,
@@ -141,7 +150,13 @@ def test_the_server_gets_the_documented_observation_and_its_chunks_are_applied()
     assert reply["end"]["kind"] == "max_steps"
     assert len(server.seen) == 3  # chunks of 4: steps 0, 4, 8
     obs = server.seen[0]
-    assert sorted(obs) == ["observation/image", "observation/state", "prompt"]
+    assert sorted(obs) == ["observation/environment_state", "observation/image", "observation/state", "prompt"]
+    env = obs["observation/environment_state"]
+    assert env.dtype == np.float32 and env.shape == (7 * len(MOVABLE),)
+    # the cup's pose at x0: its nominal position, a unit quaternion with w >= 0
+    cup = env.reshape(-1, 7)[MOVABLE.index("cup")]
+    assert np.allclose(cup[:3], x0_position("cup"), atol=1e-4), cup
+    assert abs(np.linalg.norm(cup[3:]) - 1) < 1e-5 and cup[6] >= 0
     assert obs["observation/state"].dtype == np.float32 and obs["observation/state"].shape == (8,)
     assert np.allclose(obs["observation/state"][:7], HOME, atol=1e-6)
     assert abs(obs["observation/state"][7] - ROBOT["gripper_max_width_m"]) < 1e-6

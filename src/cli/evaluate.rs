@@ -7,11 +7,13 @@
 //!
 //! Policies: `replay:DATASET_DIR` (a generated dataset's recorded actions, open loop, each from its own
 //! attempt's initial state; the dataset's seed, rate, step and contact model are the run's),
-//! `ws://HOST:PORT` (openpi's websocket protocol).
+//! `ws://HOST:PORT` (openpi's websocket protocol), `lerobot:PATH` (a LeRobot checkpoint folder, served by
+//! the train venv's `knowdemo_bridge.lerobot_server` on 127.0.0.1 for the run: [`LeRobotServer`]).
 //!
 //! Exit status: 0 when the run finished (whatever the success rate), 2 for bad input (task folder,
-//! policy URI, a replay dataset of another run, a non-empty `--out`, a flag out of range), 1 when the
-//! bridge cannot start or the output cannot be written, 130 after Ctrl-C (the finished episodes and the
+//! policy URI, a replay dataset of another run, a LeRobot checkpoint that is missing or does not load, a
+//! non-empty `--out`, a flag out of range), 1 when the bridge or the LeRobot policy server (no train venv)
+//! cannot start or the output cannot be written, 130 after Ctrl-C (the finished episodes and the
 //! summary are kept).
 
 use std::path::PathBuf;
@@ -24,7 +26,8 @@ use crate::attempt::CandidateConfig;
 use crate::dataset::journal::RunIdentity;
 use crate::dataset::DatasetWriter;
 use crate::evaluate::{
-    evaluate, EpisodeResult, EvaluateSettings, EvaluateSummary, PolicySource, ReplayDataset,
+    evaluate, EpisodeResult, EvaluateSettings, EvaluateSummary, LeRobotError, LeRobotServer,
+    PolicySource, ReplayDataset,
 };
 use crate::generate::TaskContext;
 use crate::plan::run::RunItem;
@@ -38,7 +41,8 @@ use super::InputError;
 pub struct Args {
     /// A task folder holding knowledge.json and scene.json.
     pub task: PathBuf,
-    /// The policy: `replay:DATASET_DIR` or `ws://HOST:PORT` (openpi's websocket protocol).
+    /// The policy: `replay:DATASET_DIR`, `ws://HOST:PORT` (openpi's websocket protocol) or
+    /// `lerobot:PATH` (a LeRobot checkpoint folder, run on CPU in the train venv).
     #[arg(long)]
     pub policy: String,
     /// Episodes to evaluate, each from the initial state of the next attempt that reaches planning.
@@ -126,15 +130,18 @@ fn policy_source(uri: &str) -> anyhow::Result<PolicySource> {
             uri: uri.to_string(),
         });
     }
-    if uri.starts_with("lerobot:") {
-        return Err(input(format!(
-            "--policy {uri}: LeRobot checkpoints are not loaded here; serve the policy with openpi's \
-             websocket protocol and pass ws://HOST:PORT"
-        )));
-    }
     Err(input(format!(
-        "--policy {uri}: expected replay:DATASET_DIR or ws://HOST:PORT"
+        "--policy {uri}: expected replay:DATASET_DIR, ws://HOST:PORT or lerobot:PATH"
     )))
+}
+
+/// A LeRobot error as the CLI reports it: bad input (exit 2) for the checkpoint's faults.
+fn lerobot_error(uri: &str, e: LeRobotError) -> anyhow::Error {
+    if e.is_input() {
+        input(format!("--policy {uri}: {e}"))
+    } else {
+        anyhow::Error::new(e).context(format!("--policy {uri}"))
+    }
 }
 
 /// A replayed dataset must come from the same run as the evaluated states: the same task and seed, and
@@ -271,13 +278,24 @@ fn show(r: &EpisodeResult) {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     check_args(&args)?;
     let t = Instant::now();
-    let policy = policy_source(&args.policy)?;
+    // a LeRobot checkpoint's server loads while the initial states are sampled
+    let mut server = match args.policy.strip_prefix("lerobot:") {
+        Some(path) => Some(
+            LeRobotServer::spawn(std::path::Path::new(path))
+                .map_err(|e| lerobot_error(&args.policy, e))?,
+        ),
+        None => None,
+    };
+    let policy = match &server {
+        Some(_) => None,
+        None => Some(policy_source(&args.policy)?),
+    };
     let (mut guidance, mut reference_only) = (true, false);
     let knowledge_file = args.task.join(crate::knowledge::KNOWLEDGE_FILE);
     let task_name = crate::knowledge::Knowledge::load(&knowledge_file)
         .map_err(|e| input(e.to_string()))?
         .task;
-    if let PolicySource::Replay(data) = &policy {
+    if let Some(PolicySource::Replay(data)) = &policy {
         if let Some(identity) = &data.identity {
             check_replay(identity, &task_name, &args, &data.dir)?;
             let flag = |k: &str| identity.settings.get(k).is_some_and(|v| v == "true");
@@ -301,6 +319,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     let _backend = crate::backend::Backend::start().context("starting the Python bridge")?;
+    let policy = match (policy, server.as_mut()) {
+        (Some(policy), _) => policy,
+        (None, Some(server)) => PolicySource::Websocket {
+            uri: server
+                .wait_ready(std::time::Duration::from_secs_f64(
+                    crate::evaluate::lerobot::START_TIMEOUT_S,
+                ))
+                .map_err(|e| lerobot_error(&args.policy, e))?,
+        },
+        (None, None) => policy_source(&args.policy)?,
+    };
     let mut dataset = DatasetWriter::open(&args.out)
         .with_context(|| format!("opening the output {}", args.out.display()))?;
     let settings = EvaluateSettings {

@@ -14,6 +14,7 @@
 //! `policy:replay:other_state` when its episode starts from another initial state),
 //! `verify:<subtask>/<predicate>`, `simulate:<reason>` (a Python fault), `record:invalid_episode`.
 
+pub mod lerobot;
 pub mod replay;
 pub mod summary;
 
@@ -30,6 +31,7 @@ use crate::validate::{
     EpisodeContext, MonitorOptions, Rollout, SimStatus, SimulationOptions, Verdict, FINAL_GOAL,
 };
 
+pub use lerobot::{LeRobotError, LeRobotServer};
 pub use replay::{ReplayDataset, ReplayError};
 pub use summary::{EpisodeResult, EvaluateSummary, Rate};
 
@@ -90,6 +92,19 @@ fn x0_difference_m(
                 .map(|o| (o.translation.vector - pose.translation.vector).norm())
         })
         .reduce(f64::max)
+}
+
+/// The objects of the observation's environment state: the scene's movable entities, sorted by id (the
+/// objects whose poses a recorded episode holds, `observation.environment_state` of the export).
+pub fn environment_objects(index: &crate::scene::SceneIndex) -> Vec<String> {
+    let mut ids: Vec<String> = index
+        .entities()
+        .iter()
+        .filter(|e| !e.fixed)
+        .map(|e| e.id.clone())
+        .collect();
+    ids.sort();
+    ids
 }
 
 /// Where the actions come from.
@@ -304,6 +319,7 @@ fn run_episode(
         record_images: camera.is_some(),
         camera,
         prompt: task.knowledge.instruction.clone(),
+        environment_objects: environment_objects(task.index),
         max_steps: settings.max_steps,
         policy: spec,
         options: settings.sim,

@@ -80,6 +80,10 @@ pub struct ClosedLoopRequest {
     pub camera: Option<Camera>,
     /// The task instruction, the observation's `prompt`.
     pub prompt: String,
+    /// The objects whose poses make the observation's `observation/environment_state` (world frame,
+    /// position and x, y, z, w quaternion with w >= 0 each, in this order): the scene's movable entities
+    /// sorted by id, the objects a recorded episode holds poses of.
+    pub environment_objects: Vec<String>,
     /// Policy steps after which the session ends.
     pub max_steps: usize,
     pub policy: PolicySpec,
