@@ -101,6 +101,18 @@ fn a_generated_dataset_exports_to_lerobot_and_robomimic() {
     for label in ["subtask_index", "mode_index", "verified"] {
         assert!(features[label].is_object(), "{label} missing: {features}");
     }
+    // the object poses: every object an episode records, sorted, seven entries each
+    let objects: Vec<String> = episodes
+        .iter()
+        .flat_map(|e| e.frames[0].world_from_objects.keys().cloned())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    assert!(objects.contains(&"cup".to_string()), "{objects:?}");
+    let env_names = serde_json::json!(knowdemo::export::arrays::environment_state_names(&objects));
+    let env = &features["observation.environment_state"];
+    assert_eq!(env["names"], env_names);
+    assert_eq!(env["shape"], serde_json::json!([7 * objects.len()]));
 
     let v21 = tmp.path().join("v21");
     let args = [
@@ -115,6 +127,10 @@ fn a_generated_dataset_exports_to_lerobot_and_robomimic() {
     let meta = info(&v21);
     assert_eq!(meta["codebase_version"], "v2.1");
     assert_eq!(meta["features"]["action"]["shape"], serde_json::json!([7]));
+    assert_eq!(
+        meta["features"]["observation.environment_state"]["names"],
+        env_names
+    );
     assert_eq!(meta["total_frames"], frames);
 
     let hdf5 = tmp.path().join("demo.hdf5");
