@@ -97,7 +97,7 @@ fn complete_derives_the_closure_alternatives_from_the_references_and_explains_th
         "{closing:?}"
     );
     assert!(
-        !closing.contains(&"handle/surface_push".to_string()),
+        closing.contains(&"handle/surface_push".to_string()),
         "{closing:?}"
     );
     std::fs::write(task.join("knowledge.json"), &stdout).unwrap();
@@ -113,7 +113,7 @@ fn complete_derives_the_closure_alternatives_from_the_references_and_explains_th
         "{stderr}"
     );
     assert!(
-        stderr.contains("close_drawer.drawer handle/surface_push: rejected  [no operator]"),
+        stderr.contains("close_drawer.drawer handle/surface_push: admitted"),
         "{stderr}"
     );
     assert!(stderr.contains("[precedence]"), "{stderr}");

@@ -1,5 +1,5 @@
-//! An articulation step: the contact on the moving part (a handle grasp or a panel push at a sampled
-//! position), the joint's goal, the TCP path along the joint's motion, the approach cone and clearance
+//! An articulation step: the contact on the moving part (a handle grasp, a push with the closed hand on a
+//! handle's outer face, or a panel push at a sampled position), the joint's goal, the TCP path along the joint's motion, the approach cone and clearance
 //! checks at the contact, and the layout after the joint has moved (objects riding on its links move too).
 
 use std::collections::BTreeMap;
@@ -209,6 +209,12 @@ pub(super) fn articulate(
             let half = 0.5 * size.dot(&along.abs());
             let s = (rng.random::<f64>() * 2.0 - 1.0) * 0.3 * half;
             Point3::from(along * s)
+        }
+        // A push with the closed hand on a handle: the centre of the bar's outer face (the side the
+        // outward normal points to), so the fingertips press on the bar along the joint's motion.
+        Shape::Box { size } if axis.is_some() => {
+            let half_depth = 0.5 * size.dot(&normal.abs());
+            Point3::from(normal.normalize() * half_depth)
         }
         Shape::Rectangle { size_x, size_y } => {
             let (u, v) = if alt.position_varies {

@@ -319,7 +319,8 @@ pub(super) fn derive(
             mode: c.mode,
             strategy: c.strategy,
             approaches: Vec::new(),
-            position_varies: c.mode == InteractionMode::SurfacePush,
+            position_varies: c.mode == InteractionMode::SurfacePush
+                && c.shape == ContactShape::Face,
             demonstrated: false,
         };
         if let Err(e) = operators_for(k, ctx.index, ctx.grounding, ctx.placements, s, &alt) {
@@ -385,13 +386,21 @@ fn rationale(
     let entity = c.pref.entity.id.as_str();
     let goal = if opening { "open" } else { "close" };
     let mut why = match (c.mode, joint) {
-        (InteractionMode::GraspedArticulation, Some((j, kind))) => format!(
-            "{entity}/{} is a handle (a bar) on the link that {j} ({kind:?}) moves; grasped, it is pulled or pushed \
-             along the joint's motion to {goal} it",
+        (InteractionMode::GraspedArticulation, Some((j, JointKind::Revolute))) => format!(
+            "{entity}/{} is a handle (a bar) on the link that {j} (revolute) turns; grasped, it is swung along \
+             the joint's arc to {goal} it, the hand following the handle's pose",
             c.scene_part
-        )
-        .replace("(Prismatic)", "(prismatic)")
-        .replace("(Revolute)", "(revolute)"),
+        ),
+        (InteractionMode::GraspedArticulation, Some((j, _))) => format!(
+            "{entity}/{} is a handle (a bar) on the link that {j} (prismatic) moves; grasped, it is pulled or \
+             pushed along the joint's motion to {goal} it",
+            c.scene_part
+        ),
+        (InteractionMode::SurfacePush, Some((j, _))) if c.shape == ContactShape::Bar => format!(
+            "{entity}/{} is a handle (a bar) on the link that {j} moves, and a push with the closed hand on its \
+             outer face, against its outward normal, drives {j} to {goal}; no grasp",
+            c.scene_part
+        ),
         (InteractionMode::SurfacePush, Some((j, _))) => format!(
             "{entity}/{} is a face on the link that {j} moves, and a push against its outward normal drives {j} to \
              {goal}; the contact position varies within the face (one mode)",

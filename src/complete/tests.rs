@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use nalgebra::{Isometry3, Vector3};
 
 use super::*;
-use crate::knowledge::{Phase, Provenance};
+use crate::knowledge::{InteractionMode, Phase, Provenance};
 use crate::scene::{Region, RegionKind, Shape};
 
 const TASKS: [&str; 5] = [
@@ -147,7 +147,7 @@ fn completion_keeps_what_is_written_and_adds_no_duplicates() {
 fn articulation_contacts_follow_the_joint_motion_and_the_operators() {
     let (k, index) = task("drawer_storage");
     let c = complete(&without_variations(&k), &index).unwrap();
-    // Closing: the handle grasp and the front-panel push; the handle push has no operator.
+    // Closing: the handle grasp, the front-panel push and the push with the closed hand on the handle.
     assert!(admitted(
         &c,
         "close_drawer.drawer",
@@ -158,9 +158,19 @@ fn articulation_contacts_follow_the_joint_motion_and_the_operators() {
         "close_drawer.drawer",
         "front_panel/surface_push"
     ));
+    assert!(admitted(&c, "close_drawer.drawer", "handle/surface_push"));
+    let push = c
+        .knowledge
+        .alternatives("close_drawer", "drawer")
+        .into_iter()
+        .find(|a| a.part == "handle" && a.mode == InteractionMode::SurfacePush)
+        .expect("the handle push is derived");
+    assert_eq!(push.strategy, None, "a push grasps nothing");
+    assert!(!push.position_varies, "one contact: the bar's outer face");
+    // Opening: pushing the handle would close the drawer too.
     assert_eq!(
-        rejected(&c, "close_drawer.drawer", "handle/surface_push").map(|r| r.0),
-        Some("no operator")
+        rejected(&c, "open_drawer.drawer", "handle/surface_push").map(|r| r.0),
+        Some("push direction")
     );
     // Opening: a push on the front panel would close the drawer.
     let (rule, why) = rejected(&c, "open_drawer.drawer", "front_panel/surface_push").unwrap();
@@ -194,14 +204,15 @@ fn articulation_contacts_follow_the_joint_motion_and_the_operators() {
     let (k, index) = task("close_microwave");
     let c = complete(&without_variations(&k), &index).unwrap();
     assert!(admitted(&c, "close_door.door", "door_panel/surface_push"));
-    let (rule, why) =
-        rejected(&c, "close_door.door", "handle/grasped_articulation/handle").unwrap();
+    // The handle's grasp-and-swing is admitted; a closed-hand push on the swinging handle has no operator.
+    assert!(admitted(
+        &c,
+        "close_door.door",
+        "handle/grasped_articulation/handle"
+    ));
+    let (rule, why) = rejected(&c, "close_door.door", "handle/surface_push").unwrap();
     assert_eq!(rule, "no operator");
     assert!(why.contains("revolute"), "{why}");
-    assert_eq!(
-        rejected(&c, "close_door.door", "handle/surface_push").map(|r| r.0),
-        Some("no operator")
-    );
 }
 
 #[test]

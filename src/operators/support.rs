@@ -62,18 +62,19 @@ pub fn executing_operator(
     use InteractionMode::*;
     match (mode, shape, joint) {
         (GraspTransport, Bar | Rim | Solid, None) => Ok(OperatorKind::GraspTransport),
-        (GraspedArticulation, Bar, Some(JointKind::Prismatic)) => {
+        // A handle grasped and pulled or pushed along a prismatic axis, or swung along a revolute
+        // joint's arc: the grasped-articulation operator follows the handle's pose as the joint moves.
+        (GraspedArticulation, Bar, Some(JointKind::Prismatic | JointKind::Revolute)) => {
             Ok(OperatorKind::GraspedArticulation)
         }
-        (GraspedArticulation, Bar, Some(JointKind::Revolute)) => Err(
-            "grasp-and-swing of a revolute joint: the grasped-articulation operator drives prismatic joints only"
-                .into(),
-        ),
         (SurfacePush, Face, Some(JointKind::Prismatic | JointKind::Revolute)) => {
             Ok(OperatorKind::SurfacePush)
         }
-        (SurfacePush, Bar, Some(_)) => Err(
-            "a push with the closed hand on a handle: the surface-push operator pushes planar faces only"
+        // A push with the closed hand on a handle's outer face, along a prismatic axis.
+        (SurfacePush, Bar, Some(JointKind::Prismatic)) => Ok(OperatorKind::SurfacePush),
+        (SurfacePush, Bar, Some(JointKind::Revolute)) => Err(
+            "a push with the closed hand on a handle of a revolute joint: the handle push is executed along \
+             a prismatic axis only (a swinging door is pushed on its panel or swung by its grasped handle)"
                 .into(),
         ),
         (mode, shape, joint) => Err(format!(
@@ -93,7 +94,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_table_admits_todays_interactions_and_names_the_missing_ones() {
+    fn the_table_admits_the_handle_push_and_the_swing_and_names_the_missing_ones() {
         use ContactShape::*;
         use InteractionMode::*;
         let p = Some(JointKind::Prismatic);
@@ -110,10 +111,18 @@ mod tests {
             executing_operator(GraspTransport, Rim, None),
             Ok(OperatorKind::GraspTransport)
         );
-        let swing = executing_operator(GraspedArticulation, Bar, r).unwrap_err();
-        assert!(swing.contains("revolute"), "{swing}");
-        let handle_push = executing_operator(SurfacePush, Bar, p).unwrap_err();
-        assert!(handle_push.contains("handle"), "{handle_push}");
+        assert_eq!(
+            executing_operator(GraspedArticulation, Bar, r),
+            Ok(OperatorKind::GraspedArticulation),
+            "grasp-and-swing"
+        );
+        assert_eq!(
+            executing_operator(SurfacePush, Bar, p),
+            Ok(OperatorKind::SurfacePush),
+            "a handle push"
+        );
+        let swing_push = executing_operator(SurfacePush, Bar, r).unwrap_err();
+        assert!(swing_push.contains("revolute"), "{swing_push}");
         assert!(executing_operator(GraspedArticulation, Face, p).is_err());
         assert!(executing_operator(GraspTransport, Face, None).is_err());
     }

@@ -1,6 +1,7 @@
 //! Verification of execution labels against a rollout's contacts: the labelled target entity was touched,
 //! the labelled contact part was touched (a handle grasp touched the handle), a surface push touched the
-//! part and not the handle, and the subtasks' first contacts come in the labelled order.
+//! part and not the handle (unless the handle is the pushed part) with no grasp while it pushed, and the
+//! subtasks' first contacts come in the labelled order.
 
 use crate::dataset::{ExecutionLabels, SubtaskLabel};
 use crate::knowledge::InteractionMode;
@@ -30,6 +31,13 @@ pub enum LabelFailure {
     PartNeverTouched { entity: String, part: String },
     #[error("a surface push touched {entity}/handle at t = {time_s:.2} s")]
     PushTouchedHandle { entity: String, time_s: f64 },
+    /// The gripper's force grasp was on while a surface push touched its part (a grasp, not a push).
+    #[error("a surface push grasped while touching {entity}/{part} at t = {time_s:.2} s")]
+    PushGrasped {
+        entity: String,
+        part: String,
+        time_s: f64,
+    },
     /// The subtask's first contact comes before the previous subtask's.
     #[error("first contact at t = {time_s:.2} s, before {previous}'s at {previous_s:.2} s")]
     OutOfOrder {
@@ -39,8 +47,40 @@ pub enum LabelFailure {
     },
 }
 
-/// The part a surface push must not touch.
+/// The part a surface push must not touch (unless it is the pushed part).
 const HANDLE: &str = "handle";
+
+/// A push's contact ends when the robot has not touched the entity for this long (s).
+const PUSH_CONTACT_GAP_S: f64 = 0.3;
+
+/// The first frame time from `from_s` on at which the gripper's force grasp is on while the robot touches
+/// `entity`'s `part`, within the contact span that starts at `from_s` (until the robot has not touched
+/// `entity` for [`PUSH_CONTACT_GAP_S`]).
+fn grasped_while_touching(
+    index: &SceneIndex,
+    rollout: &Rollout,
+    entity: &str,
+    part: &str,
+    from_s: f64,
+) -> Option<f64> {
+    let mut last_touch = from_s;
+    for f in rollout.frames.iter().filter(|f| f.time_s + 1e-9 >= from_s) {
+        let touches_entity = f.robot_touches(entity, None);
+        if touches_entity {
+            last_touch = f.time_s;
+        } else if f.time_s - last_touch > PUSH_CONTACT_GAP_S {
+            return None;
+        }
+        if f.grasping
+            && f.contacts
+                .iter()
+                .any(|c| touches_part(index, c, entity, part))
+        {
+            return Some(f.time_s);
+        }
+    }
+    None
+}
 
 /// Whether a robot contact is with `entity`'s `part` (its collision pieces; a part without named pieces is
 /// its whole link).
@@ -168,6 +208,21 @@ pub fn verify_labels(
                     Predicate::LabelInteractionMode,
                     LabelFailure::PushTouchedHandle {
                         entity: entity.clone(),
+                        time_s: t,
+                    },
+                );
+            }
+        }
+        if label.interaction_mode == InteractionMode::SurfacePush.name() {
+            if let Some(t) = t_part.and_then(|from| {
+                grasped_while_touching(index, rollout, entity, &label.contact_part, from)
+            }) {
+                fail(
+                    &label.subtask,
+                    Predicate::LabelInteractionMode,
+                    LabelFailure::PushGrasped {
+                        entity: entity.clone(),
+                        part: label.contact_part.clone(),
                         time_s: t,
                     },
                 );

@@ -506,3 +506,124 @@ fn a_turned_drawer_is_measured_in_its_own_frame() {
         vec![("final_goal".to_string(), "contained".to_string())]
     );
 }
+
+/// 30 frames at 10 Hz of a grasped drawer closure: the grasp on (and the hand on the handle's bar) for
+/// frames 5..25, the drawer joint going from 0.2 to 0 over frames 8..20 (staying at 0.2 unless
+/// `joint_moves`), the TCP riding on the drawer link at its handle, plus `slip` m per frame along x.
+fn grasped_closure(index: &SceneIndex, slip: f64, joint_moves: bool) -> Rollout {
+    let mut r = rollout(index, 0.0, false);
+    let link = index
+        .part("cabinet", "handle")
+        .expect("handle")
+        .part
+        .link
+        .clone();
+    for (k, f) in r.frames.iter_mut().enumerate() {
+        let s = ((k as f64 - 8.0) / 12.0).clamp(0.0, 1.0);
+        let q = if joint_moves { 0.2 * (1.0 - s) } else { 0.2 };
+        f.joint_positions
+            .get_mut("cabinet")
+            .expect("cabinet joints")
+            .insert("drawer_joint".into(), q);
+        let layout = super::monitor::layout_at(f, None);
+        let world_from_link = index
+            .world_from_link(&layout, "cabinet", &link)
+            .expect("link");
+        f.grasping = (5..25).contains(&k);
+        f.world_from_tcp = world_from_link * at(0.2 + slip * k as f64, 0.0, 0.22);
+        f.contacts = if f.grasping {
+            vec![contact("cabinet", "drawer", "handle_bar")]
+        } else {
+            Vec::new()
+        };
+    }
+    r
+}
+
+fn handle_held() -> Vec<Condition> {
+    vec![Condition {
+        subtask: "close".into(),
+        check: Check::HandleHeld {
+            entity: "cabinet".into(),
+            joint: "drawer_joint".into(),
+            grasp: 0,
+            joint_start: 0.2,
+            joint_goal: 0.0,
+        },
+    }]
+}
+
+#[test]
+fn a_grasped_articulation_holds_its_handle_while_the_joint_moves() {
+    let index = index();
+    let held = grasped_closure(&index, 0.0, true);
+    assert!(predicates(&index, &held, &handle_held()).is_empty());
+    // The hand slides along the drawer (3 mm a frame): the handle was not held.
+    let slid = grasped_closure(&index, 0.003, true);
+    let failures = reports(&index, &slid, &handle_held());
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert!(
+        failures[0].contains("close: grasp_held") && failures[0].contains("cabinet/drawer"),
+        "{failures:?}"
+    );
+    // Held, but the joint stayed where it was: a touch, not an articulation.
+    let still = grasped_closure(&index, 0.0, false);
+    let failures = reports(&index, &still, &handle_held());
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert!(
+        failures[0].contains("moved 0.0000 while the handle was held"),
+        "{failures:?}"
+    );
+    // No grasp at all.
+    let mut open = grasped_closure(&index, 0.0, true);
+    for f in &mut open.frames {
+        f.grasping = false;
+    }
+    assert_eq!(
+        predicates(&index, &open, &handle_held()),
+        vec![("close".to_string(), "grasp_held".to_string())]
+    );
+}
+
+#[test]
+fn a_handle_push_touches_the_handle_and_grasps_nothing() {
+    let index = index();
+    let mut r = grasped_closure(&index, 0.0, true);
+    let label = |mode: &str| ExecutionLabels {
+        subtasks: vec![SubtaskLabel {
+            subtask: "close".into(),
+            target_entities: vec!["cabinet".into()],
+            contact_part: "handle".into(),
+            interaction_mode: mode.into(),
+            grasp_strategy: (mode == "grasped_articulation").then(|| "handle".to_string()),
+        }],
+    };
+    // The force grasp is on while the hand touches the handle: a grasp, not a push.
+    assert!(verify_labels(&index, &label("grasped_articulation"), &r).is_empty());
+    let failures = verify_labels(&index, &label("surface_push"), &r);
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert_eq!(failures[0].predicate.key(), "label_interaction_mode");
+    assert!(
+        failures[0]
+            .to_string()
+            .contains("grasped while touching cabinet/handle"),
+        "{}",
+        failures[0]
+    );
+    // The same contacts with the gripper shut but no force grasp: the handle push verifies.
+    for f in &mut r.frames {
+        f.grasping = false;
+    }
+    assert!(verify_labels(&index, &label("surface_push"), &r).is_empty());
+    // A grasp long after the push's contact ended (a later subtask) is not the push's.
+    for (k, f) in r.frames.iter_mut().enumerate() {
+        if k >= 12 {
+            f.contacts.clear();
+        }
+        f.grasping = k == 29;
+        if k == 29 {
+            f.contacts = vec![contact("cabinet", "drawer", "handle_bar")];
+        }
+    }
+    assert!(verify_labels(&index, &label("surface_push"), &r).is_empty());
+}

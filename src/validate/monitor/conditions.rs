@@ -6,7 +6,8 @@ use crate::plan::request::{ArticulationMode, PlanRequest, Step};
 use super::{Check, Condition, Goal, FINAL_GOAL};
 
 /// The conditions implied by a plan request's steps (grasp indices count the steps that close the gripper:
-/// transports and grasped articulations, in order).
+/// transports and grasped articulations, in order). A grasped articulation's grasp is checked to hold its
+/// handle while the joint moves ([`Check::HandleHeld`]).
 pub fn conditions_from_request(request: &PlanRequest) -> Vec<Condition> {
     let mut out = Vec::new();
     let mut grasp = 0;
@@ -70,6 +71,16 @@ pub fn conditions_from_request(request: &PlanRequest) -> Vec<Condition> {
                     });
                 }
                 if a.mode == ArticulationMode::Grasped {
+                    out.push(Condition {
+                        subtask: a.subtask.clone(),
+                        check: Check::HandleHeld {
+                            entity: a.entity.clone(),
+                            joint: a.joint.clone(),
+                            grasp,
+                            joint_start: a.joint_start,
+                            joint_goal: a.joint_goal,
+                        },
+                    });
                     grasp += 1;
                 }
             }

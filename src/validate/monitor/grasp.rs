@@ -1,8 +1,9 @@
-//! The grasp family: the object held without slipping while the gripper is closed (`grasp_held`) and no
-//! robot contact with it after the release (`released`, per transport and as a final goal).
+//! The grasp family: the object held without slipping while the gripper is closed (`grasp_held`), a
+//! grasped articulation's handle held while its joint moves (`grasp_held` of the articulation), and no
+//! robot contact with an object after the release (`released`, per transport and as a final goal).
 
 use super::failure::Failure;
-use super::{object_pose, Context};
+use super::{layout_at, object_pose, Context};
 use crate::validate::rollout::{Rollout, RolloutFrame};
 
 /// Why a grasp condition failed.
@@ -24,6 +25,18 @@ pub enum GraspFailure {
         limit_m: f64,
         limit_rad: f64,
         worst_at_s: f64,
+    },
+    /// A grasped articulation's joint did not move while the handle was held.
+    #[error(
+        "{entity}/{joint} moved {moved:.4} while the handle was held, required {required:.4} (from {start:.4} towards {goal:.4})"
+    )]
+    JointStill {
+        entity: String,
+        joint: String,
+        moved: f64,
+        required: f64,
+        start: f64,
+        goal: f64,
     },
     /// A release was checked for a grasp that never happened.
     #[error("grasp {grasp} never happened")]
@@ -105,6 +118,108 @@ pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), F
             limit_m: o.grasp_slip_m,
             limit_rad: o.grasp_slip_rad,
             worst_at_s: at,
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// Least part of a grasped articulation's joint travel (`|joint_goal - joint_start|`) that must happen
+/// while the handle is held, after the grasp settles (fraction).
+pub const HELD_TRAVEL_FRACTION: f64 = 0.5;
+
+/// A grasped articulation: between the `grasp`-th close command (after settling) and its release, the
+/// pose of the link `joint` moves (the handle's link, its child) relative to the TCP moves less than the slip thresholds,
+/// and the joint travels at least [`HELD_TRAVEL_FRACTION`] of the way from `start` to `goal` meanwhile
+/// (the handle was held while the joint moved, not only touched).
+pub(super) fn handle_held(
+    cx: &Context<'_>,
+    entity: &str,
+    joint: &str,
+    grasp: usize,
+    (start, goal): (f64, f64),
+) -> Result<(), Failure> {
+    let (frames, o) = (&cx.rollout.frames, cx.options);
+    let Some(link) = cx
+        .index
+        .entity(entity)
+        .and_then(|e| e.asset.joints.iter().find(|j| j.name == joint))
+        .map(|j| j.child.clone())
+    else {
+        return Err(Failure::JointMissing {
+            entity: entity.to_string(),
+            joint: joint.to_string(),
+        });
+    };
+    let link = link.as_str();
+    let Some(&(first_k, end)) = cx.windows.get(grasp) else {
+        return Err(GraspFailure::NeverGrasped {
+            grasp,
+            grasps: cx.windows.len(),
+        }
+        .into());
+    };
+    let t_ref = frames.get(first_k).map(|f| f.time_s).unwrap_or(0.0) + o.grasp_settle_s;
+    let held: Vec<&RolloutFrame> = frames
+        .get(first_k..end)
+        .unwrap_or(&[])
+        .iter()
+        .filter(|f| f.time_s >= t_ref)
+        .collect();
+    let Some(first) = held.first() else {
+        return Err(GraspFailure::WindowTooShort.into());
+    };
+    let tcp_from_link = |f: &RolloutFrame| -> Result<nalgebra::Isometry3<f64>, Failure> {
+        let w = cx
+            .index
+            .world_from_link(&layout_at(f, None), entity, link)?;
+        Ok(f.world_from_tcp.inverse() * w)
+    };
+    let joint_at = |f: &RolloutFrame| -> Result<f64, Failure> {
+        f.joint_positions
+            .get(entity)
+            .and_then(|j| j.get(joint))
+            .copied()
+            .ok_or_else(|| Failure::JointMissing {
+                entity: entity.to_string(),
+                joint: joint.to_string(),
+            })
+    };
+    let ref_rel = tcp_from_link(first)?;
+    let q0 = joint_at(first)?;
+    let towards = (goal - start).signum();
+    let (mut worst_m, mut worst_rad, mut at, mut moved) = (0.0f64, 0.0f64, first.time_s, 0.0f64);
+    for f in &held {
+        let rel = tcp_from_link(f)?;
+        let dm = (rel.translation.vector - ref_rel.translation.vector).norm();
+        let dr = rel.rotation.angle_to(&ref_rel.rotation);
+        if dm > worst_m {
+            at = f.time_s;
+        }
+        worst_m = worst_m.max(dm);
+        worst_rad = worst_rad.max(dr);
+        moved = moved.max((joint_at(f)? - q0) * towards);
+    }
+    if worst_m > o.grasp_slip_m || worst_rad > o.grasp_slip_rad {
+        return Err(GraspFailure::Slipped {
+            object: format!("{entity}/{link}"),
+            moved_m: worst_m,
+            moved_rad: worst_rad,
+            limit_m: o.grasp_slip_m,
+            limit_rad: o.grasp_slip_rad,
+            worst_at_s: at,
+        }
+        .into());
+    }
+    let required = HELD_TRAVEL_FRACTION * (goal - start).abs();
+    if moved < required {
+        return Err(GraspFailure::JointStill {
+            entity: entity.to_string(),
+            joint: joint.to_string(),
+            moved,
+            required,
+            start,
+            goal,
         }
         .into());
     }

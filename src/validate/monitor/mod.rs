@@ -2,7 +2,8 @@
 //!
 //! Conditions come from a `PlanRequest`'s steps ([`conditions_from_request`]: per transport, the grasp is
 //! held, the object released and placed at rest near its goal on its support; per articulation, the joint
-//! reaches its goal and the gripper touches only allowed links) plus explicit final [`Goal`]s (the form
+//! reaches its goal and the gripper touches only allowed links, a grasped one holds its handle while the
+//! joint moves) plus explicit final [`Goal`]s (the form
 //! the knowledge's conditions take). A rollout is accepted when it completed and every condition holds;
 //! otherwise each failure names its subtask, its [`Predicate`] and what was measured ([`Failure`]).
 //! One file per predicate family: [`grasp`], [`placement`], [`articulation`], [`clearance`].
@@ -136,6 +137,17 @@ pub enum Check {
         object: String,
         grasp: usize,
     },
+    /// A grasped articulation: between the `grasp`-th close command (after settling) and its release, the
+    /// pose of the link `joint` moves (the handle's link) relative to the TCP moves less than the slip
+    /// thresholds while `joint` travels from `joint_start` towards `joint_goal` (at least
+    /// [`grasp::HELD_TRAVEL_FRACTION`] of the way).
+    HandleHeld {
+        entity: String,
+        joint: String,
+        grasp: usize,
+        joint_start: f64,
+        joint_goal: f64,
+    },
     /// After the `grasp`-th release (and settling), no robot contact with the object.
     ReleasedAfter {
         object: String,
@@ -176,7 +188,7 @@ impl Check {
     /// The predicate a failure of this check is counted under.
     pub fn predicate(&self) -> Predicate {
         match self {
-            Check::GraspHeld { .. } => Predicate::GraspHeld,
+            Check::GraspHeld { .. } | Check::HandleHeld { .. } => Predicate::GraspHeld,
             Check::ReleasedAfter { .. } => Predicate::Released,
             Check::PlacedStable { .. } => Predicate::PlacedStable,
             Check::Withdrawn { .. } => Predicate::GripperWithdrawn,
@@ -300,6 +312,13 @@ fn check(cx: &Context<'_>, check: &Check) -> Result<(), Failure> {
     let o = cx.options;
     match check {
         Check::GraspHeld { object, grasp } => grasp::held(cx, object, *grasp),
+        Check::HandleHeld {
+            entity,
+            joint,
+            grasp,
+            joint_start,
+            joint_goal,
+        } => grasp::handle_held(cx, entity, joint, *grasp, (*joint_start, *joint_goal)),
         Check::ReleasedAfter { object, grasp } => grasp::released_after(cx, object, *grasp),
         Check::PlacedStable {
             object,
