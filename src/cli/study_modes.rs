@@ -243,13 +243,13 @@ pub fn run(args: ModesArgs) -> anyhow::Result<ExitCode> {
         t.elapsed().as_secs_f64() / 60.0
     );
     write(&args.out.join("modes.md"), &md)?;
-    let mut contacts = String::from("task,config,subtask,x_m,y_m,z_m\n");
+    let mut contacts = String::from("task,config,subtask,part,x_m,y_m,z_m\n");
     for s in &spreads {
         for p in &s.positions {
             let _ = writeln!(
                 contacts,
-                "{},{},{},{:.4},{:.4},{:.4}",
-                s.task, s.config, s.subtask, p[0], p[1], p[2]
+                "{},{},{},{},{:.4},{:.4},{:.4}",
+                s.task, s.config, s.subtask, s.part, p[0], p[1], p[2]
             );
         }
     }

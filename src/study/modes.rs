@@ -110,6 +110,9 @@ pub struct ContactSpread {
     pub task: String,
     pub config: ModesConfig,
     pub subtask: String,
+    /// The contacted part (a door panel's pushes and its handle's grasps are spread apart: each in its
+    /// own frame).
+    pub part: String,
     pub positions: Vec<[f64; 3]>,
     /// Per axis: max - min.
     pub extent_m: [f64; 3],
@@ -117,7 +120,7 @@ pub struct ContactSpread {
     pub std_m: [f64; 3],
 }
 
-/// The contact positions of the verified attempts of a run, per articulation subtask.
+/// The contact positions of the verified attempts of a run, per articulation subtask and contacted part.
 pub fn contact_spread(
     config: ModesConfig,
     run: &CandidateRun,
@@ -129,7 +132,7 @@ pub fn contact_spread(
         .filter(|o| o.failure.is_none() && o.episode.is_some())
         .map(|o| o.attempt)
         .collect();
-    let mut by_subtask: BTreeMap<String, Vec<[f64; 3]>> = BTreeMap::new();
+    let mut by_subtask: BTreeMap<(String, String), Vec<[f64; 3]>> = BTreeMap::new();
     for attempt in &run.attempts {
         if !verified.contains(&attempt.index) {
             continue;
@@ -139,8 +142,9 @@ pub fn contact_spread(
         };
         for step in &c.steps {
             if let Some(p) = step.contact_in_part {
+                let part = step.alternative.split('/').next().unwrap_or_default();
                 by_subtask
-                    .entry(step.subtask.clone())
+                    .entry((step.subtask.clone(), part.to_string()))
                     .or_default()
                     .push([p.x, p.y, p.z]);
             }
@@ -148,7 +152,7 @@ pub fn contact_spread(
     }
     by_subtask
         .into_iter()
-        .map(|(subtask, positions)| {
+        .map(|((subtask, part), positions)| {
             let n = positions.len().max(1) as f64;
             let mut extent = [0.0; 3];
             let mut std = [0.0; 3];
@@ -164,6 +168,7 @@ pub fn contact_spread(
                 task: summary.task.clone(),
                 config,
                 subtask,
+                part,
                 positions,
                 extent_m: extent,
                 std_m: std,
@@ -219,16 +224,17 @@ pub fn modes_markdown(rows: &[ModesRow], spreads: &[ContactSpread], command: &st
         }
     }
     if !spreads.is_empty() {
-        out.push_str("\n## Contact positions (part frame)\n\n| task | config | subtask | demos | extent x/y/z (mm) | std x/y/z (mm) |\n|---|---|---|---|---|---|\n");
+        out.push_str("\n## Contact positions (part frame)\n\n| task | config | subtask | part | demos | extent x/y/z (mm) | std x/y/z (mm) |\n|---|---|---|---|---|---|---|\n");
         for s in spreads {
             let mm =
                 |v: [f64; 3]| format!("{:.0} / {:.0} / {:.0}", v[0] * 1e3, v[1] * 1e3, v[2] * 1e3);
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} |",
                 s.task,
                 s.config,
                 s.subtask,
+                s.part,
                 s.positions.len(),
                 mm(s.extent_m),
                 mm(s.std_m)
