@@ -78,8 +78,10 @@ fn fixture() -> &'static Fixture {
             .unwrap());
         let info = json(&export.join("meta/info.json"));
         let env = &info["features"]["observation.environment_state"];
-        assert_eq!(env["shape"], serde_json::json!([21]), "{env}");
+        // three objects' poses, then the cabinet's drawer joint
+        assert_eq!(env["shape"], serde_json::json!([22]), "{env}");
         assert_eq!(env["names"][14], "cup.x");
+        assert_eq!(env["names"][21], "cabinet/drawer_joint");
         let train = dir.path().join("train");
         let stdout = ok(&Command::new(python)
             .args(["-m", "knowdemo_bridge.lerobot_train", "--dataset"])

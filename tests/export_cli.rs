@@ -109,10 +109,25 @@ fn a_generated_dataset_exports_to_lerobot_and_robomimic() {
         .into_iter()
         .collect();
     assert!(objects.contains(&"cup".to_string()), "{objects:?}");
-    let env_names = serde_json::json!(knowdemo::export::arrays::environment_state_names(&objects));
+    // then the scene's articulated joints the episodes record (the cabinet's drawer)
+    let joints: Vec<String> = episodes[0].frames[0]
+        .scene_joint_positions
+        .keys()
+        .cloned()
+        .collect();
+    assert!(
+        joints.iter().any(|j| j.ends_with("/drawer_joint")),
+        "{joints:?}"
+    );
+    let env_names = serde_json::json!(knowdemo::export::arrays::environment_state_names(
+        &objects, &joints
+    ));
     let env = &features["observation.environment_state"];
     assert_eq!(env["names"], env_names);
-    assert_eq!(env["shape"], serde_json::json!([7 * objects.len()]));
+    assert_eq!(
+        env["shape"],
+        serde_json::json!([7 * objects.len() + joints.len()])
+    );
 
     let v21 = tmp.path().join("v21");
     let args = [

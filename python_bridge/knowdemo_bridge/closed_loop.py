@@ -127,6 +127,7 @@ class Session:
         self.images = bool(request["images"])
         self.prompt = str(request["prompt"])
         self.environment_objects = [str(e) for e in request.get("environment_objects", [])]
+        self.environment_joints = [str(j) for j in request.get("environment_joints", [])]
         self.max_width = float(request["gripper_max_width_m"])
         self.max_speed = float(request["max_speed"])
         self.max_penetration = float(request["max_penetration_m"])
@@ -196,6 +197,10 @@ class Session:
             if quat[3] < 0:
                 quat = -quat
             out.extend([*X.translation(), *quat])
+        joints = dict(self.sim.entity_joints)
+        for name in self.environment_joints:
+            joint = joints.get(name)
+            out.append(float(joint.GetOnePosition(b.plant_context)) if joint is not None else 0.0)
         return np.array(out, dtype=np.float32)
 
     def observation(self) -> dict:

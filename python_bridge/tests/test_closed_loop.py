@@ -15,6 +15,8 @@ SCENE = bundled_scene("cup_in_drawer")
 HOME = np.array(ROBOT["home"], float)
 #: the scene's movable entities, sorted (what evaluate passes as environment_objects)
 MOVABLE = sorted(e["id"] for e in SCENE["entities"] if not e.get("fixed", False))
+#: the scene's articulated joints at x0, <entity>/<joint> (what evaluate passes as environment_joints)
+JOINTS = {f"{e['id']}/{j}": q for e in SCENE["entities"] for j, q in e["joints"].items()}
 
 pytestmark = pytest.mark.skipif(not scene.robot_available(), reason="the prepared Panda is missing (scripts/setup)")
 
@@ -37,6 +39,7 @@ def request(policy, action="joint_position", **keys):
         "images": False,
         "prompt": "put the cup in the drawer",
         "environment_objects": MOVABLE,
+        "environment_joints": sorted(JOINTS) + ["gone/joint"],
         "max_steps": 50,
         "policy": policy,
         **keys,
@@ -152,9 +155,12 @@ def test_the_server_gets_the_documented_observation_and_its_chunks_are_applied()
     obs = server.seen[0]
     assert sorted(obs) == ["observation/environment_state", "observation/image", "observation/state", "prompt"]
     env = obs["observation/environment_state"]
-    assert env.dtype == np.float32 and env.shape == (7 * len(MOVABLE),)
+    assert JOINTS, "the scene has articulated joints"
+    assert env.dtype == np.float32 and env.shape == (7 * len(MOVABLE) + len(JOINTS) + 1,)
+    # then the joints in the order asked: at x0 where the layout puts them, 0 for one the scene lacks
+    assert np.allclose(env[7 * len(MOVABLE):], [JOINTS[j] for j in sorted(JOINTS)] + [0.0], atol=1e-4)
     # the cup's pose at x0: its nominal position, a unit quaternion with w >= 0
-    cup = env.reshape(-1, 7)[MOVABLE.index("cup")]
+    cup = env[:7 * len(MOVABLE)].reshape(-1, 7)[MOVABLE.index("cup")]
     assert np.allclose(cup[:3], x0_position("cup"), atol=1e-4), cup
     assert abs(np.linalg.norm(cup[3:]) - 1) < 1e-5 and cup[6] >= 0
     assert obs["observation/state"].dtype == np.float32 and obs["observation/state"].shape == (8,)

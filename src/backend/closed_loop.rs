@@ -97,6 +97,7 @@ pub fn request_json(
     v["action"] = json!(request.action.as_str());
     v["prompt"] = json!(request.prompt);
     v["environment_objects"] = json!(request.environment_objects);
+    v["environment_joints"] = json!(request.environment_joints);
     v["max_steps"] = json!(request.max_steps);
     v["policy"] = match &request.policy {
         PolicySpec::Actions(actions) => json!({"kind": "actions", "actions": actions}),

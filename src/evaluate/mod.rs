@@ -107,6 +107,22 @@ pub fn environment_objects(index: &crate::scene::SceneIndex) -> Vec<String> {
     ids
 }
 
+/// The articulated joints of the observation's environment state: every prismatic or revolute joint of
+/// every entity's asset, named `<entity>/<joint>` as episodes record them, sorted.
+pub fn environment_joints(index: &crate::scene::SceneIndex) -> Vec<String> {
+    let mut names: Vec<String> = index
+        .entities()
+        .iter()
+        .flat_map(|e| {
+            e.asset
+                .movable_joints()
+                .map(move |j| format!("{}/{}", e.id, j.name))
+        })
+        .collect();
+    names.sort();
+    names
+}
+
 /// Where the actions come from.
 #[derive(Debug, Clone)]
 pub enum PolicySource {
@@ -320,6 +336,7 @@ fn run_episode(
         camera,
         prompt: task.knowledge.instruction.clone(),
         environment_objects: environment_objects(task.index),
+        environment_joints: environment_joints(task.index),
         max_steps: settings.max_steps,
         policy: spec,
         options: settings.sim,

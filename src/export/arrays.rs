@@ -66,14 +66,16 @@ pub fn state(episode: &Episode) -> Vec<f32> {
 
 /// The names of `observation.environment_state`'s entries: per object of `ids` (in that order) its
 /// position `<id>.x`, `<id>.y`, `<id>.z` (m) and orientation quaternion `<id>.qx`, `<id>.qy`, `<id>.qz`,
-/// `<id>.qw`.
-pub fn environment_state_names(ids: &[String]) -> Vec<String> {
+/// `<id>.qw`; then per articulated joint of `joints` its position, named as the episodes record it
+/// (`<entity>/<joint>`, m or rad).
+pub fn environment_state_names(ids: &[String], joints: &[String]) -> Vec<String> {
     ids.iter()
         .flat_map(|id| {
             ["x", "y", "z", "qx", "qy", "qz", "qw"]
                 .iter()
                 .map(move |c| format!("{id}.{c}"))
         })
+        .chain(joints.iter().cloned())
         .collect()
 }
 
@@ -89,16 +91,26 @@ pub fn pos_quat_xyzw_canonical(pose: &Isometry3<f64>) -> [f64; 7] {
     v
 }
 
-/// `[T, 7 n]`: per frame, the poses of the objects `ids` (world frame, [`pos_quat_xyzw_canonical`]); an
-/// object the frame has no pose of (absent from the episode's layout) has all seven entries 0.
-pub fn environment_state(episode: &Episode, ids: &[String]) -> Vec<f32> {
-    let mut out = Vec::with_capacity(episode.frames.len() * 7 * ids.len());
+/// `[T, 7 n + m]`: per frame, the poses of the objects `ids` (world frame, [`pos_quat_xyzw_canonical`]),
+/// then the positions of the scene's articulated joints `joints` (`<entity>/<joint>`); an object the frame
+/// has no pose of (absent from the episode's layout) has all seven entries 0, a joint it does not record
+/// 0.
+pub fn environment_state(episode: &Episode, ids: &[String], joints: &[String]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(episode.frames.len() * (7 * ids.len() + joints.len()));
     for frame in &episode.frames {
         for id in ids {
             match frame.world_from_objects.get(id) {
                 Some(pose) => out.extend(pos_quat_xyzw_canonical(pose).iter().map(|v| *v as f32)),
                 None => out.extend([0.0; 7]),
             }
+        }
+        for joint in joints {
+            let q = frame
+                .scene_joint_positions
+                .get(joint)
+                .copied()
+                .unwrap_or(0.0);
+            out.push(q as f32);
         }
     }
     out

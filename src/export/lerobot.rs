@@ -43,21 +43,24 @@ pub const ROBOT_TYPE: &str = "panda";
 /// The feature of the object poses.
 pub const ENVIRONMENT_STATE: &str = "observation.environment_state";
 
-/// The objects of `observation.environment_state`: every object an episode of `entries` records a pose
-/// of (the scene's movable entities that some layout holds), sorted by id. Reads the episodes without
-/// decoding their images.
+/// The objects and joints of `observation.environment_state`: every object an episode of `entries`
+/// records a pose of (the scene's movable entities that some layout holds), sorted by id, and every
+/// articulated joint an episode records (`<entity>/<joint>`), sorted. Reads the episodes without decoding
+/// their images.
 pub fn environment_objects(
     dir: &Path,
     entries: &[crate::dataset::EpisodeEntry],
-) -> Result<Vec<String>, ExportError> {
+) -> Result<(Vec<String>, Vec<String>), ExportError> {
     let mut ids = BTreeSet::new();
+    let mut joints = BTreeSet::new();
     for entry in entries {
         let (episode, _) = crate::dataset::read_episode_stored_images(&dir.join(&entry.file))?;
         for frame in &episode.frames {
             ids.extend(frame.world_from_objects.keys().cloned());
+            joints.extend(frame.scene_joint_positions.keys().cloned());
         }
     }
-    Ok(ids.into_iter().collect())
+    Ok((ids.into_iter().collect(), joints.into_iter().collect()))
 }
 
 /// Exports the dataset in `dir` to the LeRobot folder `out`.
@@ -92,13 +95,13 @@ pub fn export(
         .get(crate::dataset::schema::TOPIC_IMAGE)
         .is_some_and(|&n| n > 0);
     let cameras: Vec<&str> = if images { vec![FIXED_CAMERA] } else { vec![] };
-    let objects = environment_objects(dir, &entries)?;
+    let (objects, joints) = environment_objects(dir, &entries)?;
     let dataset = json!({
         "fps": fps,
         "robot_type": ROBOT_TYPE,
         "state_names": arrays::state_names(),
         "action_names": action.names(),
-        "environment_state_names": arrays::environment_state_names(&objects),
+        "environment_state_names": arrays::environment_state_names(&objects, &joints),
         "cameras": cameras,
         "labels": LABELS,
         "subtasks": subtasks,
@@ -121,7 +124,7 @@ pub fn export(
             .into_iter()
             .map(|p| subtask_of.get(p).copied().unwrap_or(0))
             .collect();
-        let environment = arrays::environment_state(&episode, &objects);
+        let environment = arrays::environment_state(&episode, &objects, &joints);
         let mode = episode.mode().id();
         let mode_index = modes.iter().position(|m| *m == mode).unwrap_or(0) as i64;
         let width = action.names().len();
@@ -133,7 +136,7 @@ pub fn export(
             ),
             Column::new(
                 ENVIRONMENT_STATE,
-                vec![t, 7 * objects.len()],
+                vec![t, 7 * objects.len() + joints.len()],
                 Buffer::F32(environment),
             ),
             Column::new(

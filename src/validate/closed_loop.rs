@@ -84,6 +84,9 @@ pub struct ClosedLoopRequest {
     /// position and x, y, z, w quaternion with w >= 0 each, in this order): the scene's movable entities
     /// sorted by id, the objects a recorded episode holds poses of.
     pub environment_objects: Vec<String>,
+    /// The articulated joints whose positions follow the objects' poses in the environment state
+    /// (`<entity>/<joint>`, m or rad, in this order).
+    pub environment_joints: Vec<String>,
     /// Policy steps after which the session ends.
     pub max_steps: usize,
     pub policy: PolicySpec,

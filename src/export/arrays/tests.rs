@@ -115,7 +115,7 @@ fn environment_state_holds_each_objects_pose_with_a_non_negative_qw_and_zeros_wh
     episode.frames[1]
         .world_from_objects
         .insert(ids[0].clone(), turned);
-    let state = environment_state(&episode, &ids);
+    let state = environment_state(&episode, &ids, &[]);
     assert_eq!(state.len(), 3 * 7 * ids.len());
     let row = &state[7 * ids.len()..7 * ids.len() + 7];
     assert!((row[0] - 0.1).abs() < 1e-6 && (row[2] - 0.3).abs() < 1e-6);
@@ -127,12 +127,27 @@ fn environment_state_holds_each_objects_pose_with_a_non_negative_qw_and_zeros_wh
         f64::from(row[5]),
     ));
     assert!(q.angle_to(&turned.rotation) < 1e-6);
-    let names = environment_state_names(&ids);
+    let names = environment_state_names(&ids, &[]);
     assert_eq!(names.len(), 7 * ids.len());
     assert_eq!(names[0], format!("{}.x", ids[0]));
     assert_eq!(names[6], format!("{}.qw", ids[0]));
     // an object absent from a frame: seven zeros
     episode.frames[2].world_from_objects.remove(&ids[0]);
-    let state = environment_state(&episode, &ids);
+    let state = environment_state(&episode, &ids, &[]);
     assert_eq!(state[14 * ids.len()..14 * ids.len() + 7], [0.0; 7]);
+    // the scene's joints follow the objects, in the order given; one a frame does not record is 0
+    let joints = vec![
+        "drawer_cabinet_1/drawer_joint".to_string(),
+        "gone/joint".to_string(),
+    ];
+    let names = environment_state_names(&ids, &joints);
+    assert_eq!(names[7 * ids.len()..], joints[..]);
+    let state = environment_state(&episode, &ids, &joints);
+    let width = 7 * ids.len() + 2;
+    assert_eq!(state.len(), 3 * width);
+    for (k, frame) in episode.frames.iter().enumerate() {
+        let drawer = frame.scene_joint_positions["drawer_cabinet_1/drawer_joint"] as f32;
+        assert_eq!(state[k * width + 7 * ids.len()], drawer);
+        assert_eq!(state[k * width + 7 * ids.len() + 1], 0.0);
+    }
 }
