@@ -341,3 +341,57 @@ fn cup_in_drawer_narrow_release_and_toppra_fallback_plan() {
         }
     }
 }
+
+/// Two-Fruit Placement, run seed 5, attempt 7: the orange first, with only one plate in the scene. Placed
+/// on its own the orange took the plate's middle and left the banana no room (`placement:no_placement`,
+/// every banana draw overlapping the orange); the placement lookahead keeps room for the banana, so both
+/// fruits go onto the plate, the banana on the place reserved for it, and the attempt plans completely.
+#[test]
+fn two_fruit_orange_first_leaves_room_for_the_banana_and_plans() {
+    use knowdemo::attempt::{generate_candidates, CandidateConfig, Outcome};
+    use knowdemo::plan::request::Step;
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/tasks/two_fruit_placement");
+    let knowledge = knowdemo::knowledge::Knowledge::load(&dir.join("knowledge.json")).unwrap();
+    let index = knowdemo::scene::SceneIndex::load(&dir.join("scene.json")).unwrap();
+    let config = CandidateConfig {
+        first: 7,
+        budget: 8,
+        seed: 5,
+        guidance: true,
+        reference_only: false,
+    };
+    let run = generate_candidates(&knowledge, &index, &config).unwrap();
+    let [attempt] = run.attempts.as_slice() else {
+        panic!("{} attempts", run.attempts.len());
+    };
+    let Outcome::Candidate(c) = &attempt.outcome else {
+        panic!("attempt 7 rejected: {:?}", attempt.outcome);
+    };
+    let order: Vec<&str> = c.request.steps.iter().map(Step::subtask).collect();
+    assert_eq!(order, ["place_orange", "place_banana"]);
+    let l = &c.request.labels;
+    assert_eq!(l["destination.place_orange"], "plate_1/surface");
+    assert_eq!(l["destination.place_banana"], "plate_1/surface");
+    let mut backend = DrakeTaskBackend::start().expect("bridge");
+    let limits = JointLimits::panda();
+    let planned = knowdemo::plan::run::plan_one(
+        &mut backend,
+        &c.request,
+        &limits,
+        &TaskPlanOptions::default(),
+        1,
+    );
+    let plan = match planned.result {
+        Ok(plan) => plan,
+        Err(f) => panic!("{}: {:?}", f.key(), f.detail),
+    };
+    let report = check_trajectory(&plan.trajectory, &limits, &CheckOptions::default());
+    assert!(report.is_ok(), "{report}");
+    let placed: Vec<&str> = plan
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Place)
+        .map(|s| s.subtask.as_str())
+        .collect();
+    assert_eq!(placed, ["place_orange", "place_banana"]);
+}

@@ -3,6 +3,7 @@
 //! strategy on one of its parts.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
 
@@ -10,8 +11,8 @@ use crate::geometry::{Aabb, TriMesh};
 use crate::knowledge::{ActionType, Knowledge};
 use crate::resolve::Grounding;
 use crate::sampling::{
-    AntipodalParams, AntipodalSampler, ContactConstraint, ContactRegion, GripperModel, Obb,
-    Obstacle,
+    AntipodalParams, AntipodalSampler, ContactConstraint, ContactRegion, GripperModel,
+    MeshObstacle, Obb, Obstacle,
 };
 use crate::scene::{SceneIndex, Shape};
 
@@ -21,6 +22,9 @@ pub(super) struct ObjectModel {
     pub mesh: TriMesh,
     /// The boxes of the object's collision pieces (object frame), for exact-ish placement overlap tests.
     boxes: Vec<Aabb>,
+    /// The object's collision pieces as solid mesh obstacles in the object frame (placed by
+    /// [`ObjectModel::obstacles_at`]).
+    pieces: Vec<MeshObstacle>,
 }
 
 impl ObjectModel {
@@ -30,6 +34,15 @@ impl ObjectModel {
             let body = Obb::from_aabb(b).transformed(world_from_object);
             obstacles.iter().any(|o| o.overlaps(&body))
         })
+    }
+
+    /// The object's collision pieces at `world_from_object`, as the obstacles it is to the steps after
+    /// it comes to rest there (the world geometry of that layout holds the same meshes).
+    pub fn obstacles_at(&self, world_from_object: &Isometry3<f64>) -> Vec<Obstacle> {
+        self.pieces
+            .iter()
+            .map(|m| Obstacle::Mesh(Arc::new(m.placed_at(*world_from_object))))
+            .collect()
     }
 }
 
@@ -55,12 +68,14 @@ pub(super) fn object_models(
         if let Some(mesh) = object_mesh(index, &e) {
             if let Ok(sampler) = AntipodalSampler::new(&mesh, gripper, AntipodalParams::default()) {
                 let boxes = piece_boxes(index, &e, &mesh);
+                let pieces = piece_meshes(index, &e);
                 models.insert(
                     e,
                     ObjectModel {
                         sampler,
                         mesh,
                         boxes,
+                        pieces,
                     },
                 );
             }
@@ -80,6 +95,21 @@ fn piece_boxes(index: &SceneIndex, entity: &str, mesh: &TriMesh) -> Vec<Aabb> {
     } else {
         boxes
     }
+}
+
+/// The collision pieces of the entity's root link (its frame), as solid mesh obstacles.
+fn piece_meshes(index: &SceneIndex, entity: &str) -> Vec<MeshObstacle> {
+    index
+        .entity(entity)
+        .and_then(|e| e.asset.links.get(&e.asset.root_link))
+        .map(|l| {
+            l.collisions
+                .iter()
+                .filter(|c| c.mesh.aabb().is_some())
+                .map(|c| MeshObstacle::new(&c.mesh, Isometry3::identity(), true))
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// The object's mesh in its root link frame: the link's visual meshes as the URDF places and scales them,

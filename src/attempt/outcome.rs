@@ -12,10 +12,11 @@ use super::context::{Context, Riding};
 use super::enumerate::{contact_label, operators_of};
 use super::rejection::{Rejection, RejectionReason};
 use super::run::{Attempt, Candidate, Combination, DrawnChoice, Outcome};
-use super::transport::transport;
+use super::transport::{transport, LaterStep};
 use crate::knowledge::{ActionType, Phase};
 use crate::operators::{initial_state, screen_order, Literal, State};
 use crate::plan::request::PlanRequest;
+use crate::resolve::{Alternative, ChoicePoint};
 use crate::sampling::SamplingStats;
 use crate::scene::Layout;
 
@@ -122,34 +123,54 @@ fn attempt_outcome(
     }
     continuous_notes(ctx, &x0, notes);
 
+    // The steps of the order, resolved to their choice point and chosen alternative.
+    let resolved: Vec<(usize, &ChoicePoint, &Alternative)> = combo
+        .order
+        .iter()
+        .filter_map(|id| {
+            let k = ctx.points.iter().position(|p| &p.subtask == id)?;
+            let (Some(point), Some(Some(alt_index))) = (ctx.points.get(k), chosen.get(k)) else {
+                return None;
+            };
+            Some((k, point, point.alternatives.get(*alt_index)?))
+        })
+        .collect();
     let mut current = x0.clone();
     let mut riding: BTreeMap<String, Riding> = BTreeMap::new();
+    // Placements kept for later transports by the lookahead of earlier ones (`place::place_on`).
+    let mut reserved = BTreeMap::new();
     let mut steps = Vec::new();
     let mut summaries = Vec::new();
     let mut labels = BTreeMap::new();
     labels.insert("order".to_string(), combo.order.join(","));
-    for id in &combo.order {
-        let Some(k) = ctx.points.iter().position(|p| &p.subtask == id) else {
-            continue;
-        };
-        let (Some(point), Some(Some(alt_index))) = (ctx.points.get(k), chosen.get(k)) else {
-            continue;
-        };
-        let Some(alt) = point.alternatives.get(*alt_index) else {
-            continue;
-        };
+    for (i, &(k, point, alt)) in resolved.iter().enumerate() {
+        let id = &point.subtask;
         labels.insert(format!("contact.{id}"), alt.label());
         let result = match point.action {
-            ActionType::Transport => transport(
-                ctx,
-                point,
-                alt,
-                drawn_rule.get(&k).copied(),
-                &mut current,
-                &mut riding,
-                &mut rng,
-                grasp_sampling,
-            ),
+            ActionType::Transport => {
+                let later: Vec<LaterStep<'_>> = resolved
+                    .iter()
+                    .skip(i + 1)
+                    .filter(|(_, p, _)| p.action == ActionType::Transport)
+                    .map(|&(j, p, a)| LaterStep {
+                        point: p,
+                        alt: a,
+                        drawn_rule: drawn_rule.get(&j).copied(),
+                    })
+                    .collect();
+                transport(
+                    ctx,
+                    point,
+                    alt,
+                    drawn_rule.get(&k).copied(),
+                    &later,
+                    &mut current,
+                    &mut riding,
+                    &mut reserved,
+                    &mut rng,
+                    grasp_sampling,
+                )
+            }
             ActionType::Open | ActionType::Close => {
                 articulate(ctx, point, alt, &mut current, &riding, &mut rng)
             }

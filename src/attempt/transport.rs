@@ -4,14 +4,15 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use super::clip::fitting_clip;
 use super::context::{resolve_cone, Context, Riding};
 use super::object::contact_constraint;
-use super::place::{place_on, Release};
+use super::object::ObjectModel;
+use super::place::{place_on, Kept, Later, Release, Reserved};
 use super::rejection::{Rejection, RejectionReason};
 use super::run::{GraspChoice, StepSummary};
 use super::tunables::{
@@ -21,20 +22,148 @@ use crate::operators::waypoints::transport_waypoints;
 use crate::plan::request::{approach_axis, GraspOption, Step, TransportStep};
 use crate::resolve::world::WorldGeometry;
 use crate::resolve::{Alternative, ChoicePoint};
-use crate::sampling::{ApproachCone, ApproachRule, Grasp, GraspFilter, SamplingStats};
+use crate::sampling::{ApproachCone, ApproachRule, Grasp, GraspFilter, Obstacle, SamplingStats};
 use crate::scene::{Layout, RegionKind, SceneIndex};
+
+/// A transport later in the attempt's order: its choice point, chosen alternative and drawn approach rule
+/// (guidance off).
+#[derive(Clone, Copy)]
+pub(super) struct LaterStep<'a> {
+    pub point: &'a ChoicePoint,
+    pub alt: &'a Alternative,
+    pub drawn_rule: Option<usize>,
+}
+
+/// The approach rules a transport samples grasps under: all of the alternative's (guided), or the one
+/// drawn (guidance off).
+fn rules_of(alt: &Alternative, drawn_rule: Option<usize>) -> Vec<&ApproachRule> {
+    if let Some(k) = drawn_rule {
+        alt.approaches.get(k).map(|a| &a.rule).into_iter().collect()
+    } else {
+        alt.approaches.iter().map(|a| &a.rule).collect()
+    }
+}
+
+/// Grasps of `object` at `world_from_object` on the alternative's part, in each rule's cone, clear of
+/// `obstacles`, with the sampler's counts.
+#[allow(clippy::too_many_arguments)]
+fn sample_grasps(
+    ctx: &Context<'_>,
+    model: &ObjectModel,
+    object: &str,
+    alt: &Alternative,
+    rules: &[&ApproachRule],
+    world_from_object: &Isometry3<f64>,
+    obstacles: &[Obstacle],
+    rng: &mut ChaCha8Rng,
+) -> (Vec<(Grasp, ApproachCone, ApproachRule)>, SamplingStats) {
+    let contact = contact_constraint(ctx.index, object, &alt.part);
+    let mut grasps: Vec<(Grasp, ApproachCone, ApproachRule)> = Vec::new();
+    let mut stats = SamplingStats::default();
+    for rule in rules {
+        let Some(cone) = resolve_cone(rule, world_from_object) else {
+            continue;
+        };
+        let filter = GraspFilter {
+            gripper: ctx.gripper,
+            contact: contact.clone(),
+            cone: Some(cone),
+            obstacles,
+            clearance_m: GRASP_CLEARANCE_M,
+            check_pregrasp: true,
+        };
+        let (found, s) =
+            model
+                .sampler
+                .sample_filtered(rng, GRASP_SURFACE_SAMPLES, world_from_object, &filter);
+        stats.merge(&s);
+        grasps.extend(found.into_iter().map(|g| (g, cone, **rule)));
+    }
+    (grasps, stats)
+}
+
+/// The later transports whose destinations include an entity of `present`, with their objects' grasps
+/// sampled where they stand now, in the world where the objects placed before them (`object` and the
+/// earlier of these) have moved away. Later transports whose object has no model, pose or grasp are left
+/// out.
+fn later_on_shared<'a>(
+    ctx: &'a Context<'_>,
+    later: &[LaterStep<'a>],
+    object: &'a str,
+    present: &[&str],
+    world: &WorldGeometry,
+    current: &Layout,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Later<'a>> {
+    let mut out = Vec::new();
+    let mut moved = vec![object];
+    for ls in later {
+        let subtask = ls.point.subtask.as_str();
+        let Some(pc) = ctx.placements.iter().find(|p| p.subtask == subtask) else {
+            continue;
+        };
+        if !pc
+            .references
+            .iter()
+            .any(|b| present.contains(&b.entity.as_str()))
+        {
+            continue;
+        }
+        let later_object = ls.point.entity.as_str();
+        let (Some(model), Some(world_from_object)) = (
+            ctx.models.get(later_object),
+            current.world_from_entity.get(later_object).copied(),
+        ) else {
+            continue;
+        };
+        moved.push(later_object);
+        let object_box = world.entity_aabb(later_object);
+        let obstacles = world.grasp_obstacles(&moved, object_box.as_ref());
+        let (mut grasps, _) = sample_grasps(
+            ctx,
+            model,
+            later_object,
+            ls.alt,
+            &rules_of(ls.alt, ls.drawn_rule),
+            &world_from_object,
+            &obstacles,
+            rng,
+        );
+        if grasps.is_empty() {
+            moved.pop();
+            continue;
+        }
+        grasps.sort_by(|a, b| b.0.quality.total_cmp(&a.0.quality));
+        out.push(Later {
+            subtask,
+            object: later_object,
+            model,
+            pc,
+            world_from_object,
+            grasps,
+        });
+    }
+    out
+}
 
 /// The transport step of `point` under `alt` (with the drawn approach rule when guidance is off) from the
 /// layout `current`, which it leaves with the object at its goal (riding on the support's link when that
 /// moves). The grasp sampler's counts are added to `grasp_sampling`.
+///
+/// `later`: the transports after this one in the order; those that can place their objects on this
+/// step's destination are looked ahead at ([`place_on`]), and the placements found for them are kept in
+/// `reserved` (by subtask: the destination entity and the pose in the support's frame); this step's own
+/// reservation, if an earlier step kept one, is tried first.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn transport(
     ctx: &Context<'_>,
     point: &ChoicePoint,
     alt: &Alternative,
     drawn_rule: Option<usize>,
+    later: &[LaterStep<'_>],
     current: &mut Layout,
     riding: &mut BTreeMap<String, Riding>,
+    reserved: &mut BTreeMap<String, (String, Kept)>,
     rng: &mut ChaCha8Rng,
     grasp_sampling: &mut SamplingStats,
 ) -> Result<(Step, StepSummary), Rejection> {
@@ -55,34 +184,18 @@ pub(super) fn transport(
     let world = WorldGeometry::new(index, current);
     let object_box = world.entity_aabb(object);
     let obstacles = world.grasp_obstacles(&[object], object_box.as_ref());
-    let contact = contact_constraint(index, object, &alt.part);
     // The approach rules: all of the alternative's (guided), or one drawn uniformly (guidance off).
-    let rules: Vec<&ApproachRule> = if let Some(k) = drawn_rule {
-        alt.approaches.get(k).map(|a| &a.rule).into_iter().collect()
-    } else {
-        alt.approaches.iter().map(|a| &a.rule).collect()
-    };
-    let mut grasps: Vec<(Grasp, ApproachCone, ApproachRule)> = Vec::new();
-    let mut stats = SamplingStats::default();
-    for rule in &rules {
-        let Some(cone) = resolve_cone(rule, &world_from_object) else {
-            continue;
-        };
-        let filter = GraspFilter {
-            gripper: ctx.gripper,
-            contact: contact.clone(),
-            cone: Some(cone),
-            obstacles: &obstacles,
-            clearance_m: GRASP_CLEARANCE_M,
-            check_pregrasp: true,
-        };
-        let (found, s) =
-            model
-                .sampler
-                .sample_filtered(rng, GRASP_SURFACE_SAMPLES, &world_from_object, &filter);
-        stats.merge(&s);
-        grasps.extend(found.into_iter().map(|g| (g, cone, **rule)));
-    }
+    let rules = rules_of(alt, drawn_rule);
+    let (mut grasps, stats) = sample_grasps(
+        ctx,
+        model,
+        object,
+        alt,
+        &rules,
+        &world_from_object,
+        &obstacles,
+        rng,
+    );
     grasp_sampling.merge(&stats);
     if grasps.is_empty() {
         return Err(fail(RejectionReason::NoGrasp {
@@ -108,6 +221,11 @@ pub(super) fn transport(
     if present.is_empty() {
         return Err(fail(RejectionReason::DestinationAbsent));
     }
+    let later = later_on_shared(ctx, later, object, &present, &world, current, rng);
+    let mine = reserved.remove(id);
+    let mine = mine
+        .as_ref()
+        .map(|(dest_entity, kept)| Reserved { dest_entity, kept });
     // Entity-choice destinations (plates) are tried in a seeded order; the choice is not a mode.
     present.shuffle(rng);
     let mut failures = Vec::new();
@@ -123,9 +241,14 @@ pub(super) fn transport(
             &world,
             &grasps,
             current,
+            &later,
+            mine.as_ref(),
             rng,
         ) {
-            Ok(v) => {
+            Ok((v, kept)) => {
+                for k in kept {
+                    reserved.insert(k.subtask.clone(), (dest.to_string(), k));
+                }
                 found = Some((*dest, v));
                 break;
             }

@@ -6,6 +6,13 @@ pub const GRASP_SURFACE_SAMPLES: usize = 250;
 pub const GRASP_CLEARANCE_M: f64 = 0.003;
 /// Placements drawn per attempt and destination entity (count; each up to [`PLACEMENT_TRIES`] tries).
 pub const PLACEMENT_DRAWS: usize = 12;
+/// Placements drawn per attempt and destination entity when later transports may place objects there
+/// too (count; each followed by the lookahead's draws for those objects).
+pub const PLACEMENT_DRAWS_WITH_LOOKAHEAD: usize = 48;
+/// Placement draws per later object in the lookahead after one draw of the current object (count).
+pub const LOOKAHEAD_DRAWS: usize = 12;
+/// Poses checked along a later object's place descent in the lookahead (count).
+pub const DESCENT_CHECKS: usize = 4;
 /// Sampler tries per placement draw (count).
 pub const PLACEMENT_TRIES: usize = 40;
 /// Grasps tried for a collision-free release at each sampled placement, best quality first (count).

@@ -156,7 +156,7 @@ pub struct MeshObstacle {
     mesh_from_world: Isometry3<f64>,
     /// Whether the mesh is a closed solid (a box wholly inside it then counts as overlapping).
     solid: bool,
-    bvh: TriangleBvh,
+    bvh: Arc<TriangleBvh>,
 }
 
 impl MeshObstacle {
@@ -168,7 +168,17 @@ impl MeshObstacle {
             world_from_mesh,
             mesh_from_world: world_from_mesh.inverse(),
             solid,
-            bvh: TriangleBvh::new(mesh),
+            bvh: Arc::new(TriangleBvh::new(mesh)),
+        }
+    }
+
+    /// The same mesh placed at `world_from_mesh` instead (the hierarchy is shared, not rebuilt).
+    pub fn placed_at(&self, world_from_mesh: Isometry3<f64>) -> MeshObstacle {
+        MeshObstacle {
+            world_from_mesh,
+            mesh_from_world: world_from_mesh.inverse(),
+            solid: self.solid,
+            bvh: Arc::clone(&self.bvh),
         }
     }
 

@@ -51,8 +51,8 @@ pub use filter::{
 pub use grasp::Grasp;
 pub use gripper::GripperModel;
 pub use placement::{
-    Footprint, OrientationRule, Placement, PlacementError, PlacementRegion, PlacementSampler,
-    YawRule,
+    place_in_order, sample_jointly, Footprint, OrientationRule, Placement, PlacementError,
+    PlacementRegion, PlacementSampler, YawRule,
 };
 
 /// Why a sample was rejected. Serialised in snake_case (`no_opposing_contact`, ...).

@@ -330,6 +330,79 @@ pub fn sample_placement(
     Ok(PlacementSampler::new(*region, footprint, *rule)?.sample(obstacles, rng, attempts))
 }
 
+/// One draw of [`place_in_order`]: `(level, try_index, chosen, rng)` to a placement of that level's object,
+/// or `None` when the draw found none.
+pub type OrderedDraw<'a, P> = dyn FnMut(usize, usize, &[P], &mut ChaCha8Rng) -> Option<P> + 'a;
+
+/// Placements of several objects in one destination, in order, by a depth-first search with lookahead:
+/// level `k` (the `k`-th object of the order) makes up to `draws[k]` draws, each given the placements
+/// chosen for the levels before it (`draw(k, try_index, chosen, rng)`), and a draw stands only when every
+/// later level can still be placed after it; otherwise the next draw of the same level is tried. The
+/// first complete assignment, or `None` once level 0's draws are used up. One `rng` in a fixed order of
+/// draws: the same seed gives the same layout. With one level this is a plain loop of up to `draws[0]`
+/// draws.
+///
+/// Greedy placement (each object on its own, in order) can put an early object where a later one no
+/// longer fits; this search rejects such a placement as soon as a later level finds no room after it.
+/// Its cost is at most the product of the levels' draws.
+pub fn place_in_order<P>(
+    draws: &[usize],
+    rng: &mut ChaCha8Rng,
+    draw: &mut OrderedDraw<'_, P>,
+) -> Option<Vec<P>> {
+    fn search<P>(
+        chosen: &mut Vec<P>,
+        draws: &[usize],
+        rng: &mut ChaCha8Rng,
+        draw: &mut OrderedDraw<'_, P>,
+    ) -> bool {
+        let level = chosen.len();
+        let Some(&n) = draws.get(level) else {
+            return true;
+        };
+        for k in 0..n {
+            let Some(p) = draw(level, k, chosen, rng) else {
+                continue;
+            };
+            chosen.push(p);
+            if search(chosen, draws, rng, draw) {
+                return true;
+            }
+            chosen.pop();
+        }
+        false
+    }
+    let mut chosen = Vec::with_capacity(draws.len());
+    search(&mut chosen, draws, rng, draw).then_some(chosen)
+}
+
+/// Placements of several objects in one region (one sampler per object, in the order they are placed)
+/// that clear the `obstacles` and each other's boxes, by [`place_in_order`]: `draws` draws per object, each
+/// up to `tries` sampler tries. The counts of every try go into the returned stats.
+pub fn sample_jointly(
+    samplers: &[PlacementSampler],
+    obstacles: &[Obb],
+    rng: &mut ChaCha8Rng,
+    draws: usize,
+    tries: usize,
+) -> (Option<Vec<Placement>>, SamplingStats) {
+    let mut stats = SamplingStats::default();
+    let per_level = vec![draws; samplers.len()];
+    let found = place_in_order(
+        &per_level,
+        rng,
+        &mut |level, _, chosen: &[Placement], rng| {
+            let sampler = samplers.get(level)?;
+            let mut blocking: Vec<Obb> = obstacles.to_vec();
+            blocking.extend(samplers.iter().zip(chosen).map(|(s, p)| s.placed_box(p)));
+            let (p, s) = sampler.sample(&blocking, rng, tries);
+            stats.merge(&s);
+            p
+        },
+    );
+    (found, stats)
+}
+
 /// Andrew's monotone chain; counter-clockwise, without repeated points. Fewer than three distinct points
 /// are returned as they are.
 fn convex_hull(mut pts: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
@@ -416,6 +489,91 @@ mod tests {
                 .unwrap_err(),
             PlacementError::EmptyFootprint
         );
+    }
+
+    /// A long "banana" and a square "orange" in a strip 20 cm x 11.6 cm, the orange first: the banana
+    /// spans the strip's length, so it fits only beside an orange placed near one long edge. Greedy
+    /// placement mostly leaves no room; the joint search always finds a layout, and the same one for the
+    /// same seed.
+    #[test]
+    fn joint_placement_leaves_room_for_the_later_object() {
+        let boxed = |hx: f64, hy: f64, h: f64| {
+            Footprint::from_aabb(&Aabb {
+                min: Point3::new(-hx, -hy, 0.0),
+                max: Point3::new(hx, hy, h),
+            })
+        };
+        let region = PlacementRegion::rectangle(Isometry3::identity(), 0.1, 0.058, 0.0);
+        let fixed = OrientationRule::upright(YawRule::Fixed { rad: 0.0 });
+        let orange = PlacementSampler::new(region, &boxed(0.035, 0.035, 0.07), fixed).unwrap();
+        let banana = PlacementSampler::new(region, &boxed(0.09, 0.02, 0.03), fixed).unwrap();
+        let samplers = [orange, banana];
+        let mut greedy_failed = 0;
+        for seed in 0..20 {
+            // Greedy: the orange on its own, then the banana beside it.
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let (o, _) = samplers[0].sample(&[], &mut rng, 40);
+            let o = o.unwrap();
+            let (b, _) = samplers[1].sample(&[samplers[0].placed_box(&o)], &mut rng, 40 * 5);
+            if b.is_none() {
+                greedy_failed += 1;
+            }
+            // Joint: every seed gives a layout, both inside the region and clear of each other.
+            let (layout, stats) =
+                sample_jointly(&samplers, &[], &mut ChaCha8Rng::seed_from_u64(seed), 60, 40);
+            let layout = layout.unwrap_or_else(|| panic!("seed {seed}: no layout ({stats})"));
+            assert_eq!(layout.len(), 2);
+            let boxes: Vec<Obb> = samplers
+                .iter()
+                .zip(&layout)
+                .map(|(s, p)| s.placed_box(p))
+                .collect();
+            assert!(!boxes[0].overlaps(&boxes[1]), "seed {seed}: {layout:?}");
+            for (b, (hx, hy)) in boxes.iter().zip([(0.035, 0.035), (0.09, 0.02)]) {
+                assert!(b.center.x.abs() + hx <= 0.1 + 1e-9, "seed {seed}: {b:?}");
+                assert!(b.center.y.abs() + hy <= 0.058 + 1e-9, "seed {seed}: {b:?}");
+            }
+            // Room for the banana means the orange sits near a long edge.
+            assert!(layout[0].surface_xy_m.y.abs() >= 0.017 - 1e-9, "{layout:?}");
+            let (again, _) =
+                sample_jointly(&samplers, &[], &mut ChaCha8Rng::seed_from_u64(seed), 60, 40);
+            assert_eq!(again, Some(layout));
+        }
+        assert!(
+            greedy_failed >= 10,
+            "greedy placement failed on {greedy_failed} of 20 seeds"
+        );
+    }
+
+    #[test]
+    fn one_level_is_a_plain_loop_of_draws() {
+        let mut calls = Vec::new();
+        let found = place_in_order(
+            &[5],
+            &mut ChaCha8Rng::seed_from_u64(0),
+            &mut |level, k, _: &[usize], _| {
+                calls.push((level, k));
+                (k == 3).then_some(k)
+            },
+        );
+        assert_eq!(found, Some(vec![3]));
+        assert_eq!(calls, vec![(0, 0), (0, 1), (0, 2), (0, 3)]);
+        // A later level that never fits exhausts every draw of the first.
+        let mut first = 0;
+        let none = place_in_order(
+            &[4, 2],
+            &mut ChaCha8Rng::seed_from_u64(0),
+            &mut |level, k, _: &[usize], _| {
+                if level == 0 {
+                    first += 1;
+                    Some(k)
+                } else {
+                    None
+                }
+            },
+        );
+        assert_eq!(none, None);
+        assert_eq!(first, 4);
     }
 
     #[test]
