@@ -114,16 +114,22 @@ pub(super) fn encode_joint_states(t_ns: u64, frame: &Frame) -> Value {
     json!({"timestamp": stamp(t_ns), "joints": joints})
 }
 
+/// The `joints` array of a `foxglove.JointStates` message.
+fn joints_of<'v>(cx: &MessageContext<'_>, value: &'v Value) -> Result<&'v [Value], DatasetError> {
+    value
+        .get("joints")
+        .and_then(Value::as_array)
+        .map(Vec::as_slice)
+        .ok_or_else(|| cx.err("missing array `joints`"))
+}
+
 /// Reads a [`encode_joint_states`] message into `frame`'s joint and gripper fields.
 pub(super) fn decode_joint_states(
     cx: &MessageContext<'_>,
     value: &Value,
     frame: &mut Frame,
 ) -> Result<(), DatasetError> {
-    let joints = value
-        .get("joints")
-        .and_then(Value::as_array)
-        .ok_or_else(|| cx.err("missing array `joints`"))?;
+    let joints = joints_of(cx, value)?;
     for (i, joint) in joints.iter().enumerate() {
         let position = cx.num(joint, "position")?;
         let velocity = cx.num(joint, "velocity")?;
@@ -159,11 +165,7 @@ pub(super) fn decode_scene_joint_states(
     value: &Value,
     frame: &mut Frame,
 ) -> Result<(), DatasetError> {
-    let joints = value
-        .get("joints")
-        .and_then(Value::as_array)
-        .ok_or_else(|| cx.err("missing array `joints`"))?;
-    for joint in joints {
+    for joint in joints_of(cx, value)? {
         let name = joint
             .get("name")
             .and_then(Value::as_str)

@@ -77,10 +77,13 @@ pub fn grasp_windows(rollout: &Rollout) -> Vec<(usize, usize)> {
     out
 }
 
-/// Between the `grasp`-th close command (after settling) and its release, the object's pose relative to
-/// the TCP moves less than the slip thresholds.
-pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), Failure> {
-    let (frames, o) = (&cx.rollout.frames, cx.options);
+/// The frames of the `grasp`-th grasp window once the grasp has settled (`grasp_settle_s` after the
+/// close command), up to its release; never empty.
+fn settled_grasp_frames<'r>(
+    cx: &Context<'r>,
+    grasp: usize,
+) -> Result<Vec<&'r RolloutFrame>, Failure> {
+    let frames = &cx.rollout.frames;
     let Some(&(start, end)) = cx.windows.get(grasp) else {
         return Err(GraspFailure::NeverGrasped {
             grasp,
@@ -88,13 +91,24 @@ pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), F
         }
         .into());
     };
-    let t_ref = frames.get(start).map(|f| f.time_s).unwrap_or(0.0) + o.grasp_settle_s;
+    let t_ref = frames.get(start).map(|f| f.time_s).unwrap_or(0.0) + cx.options.grasp_settle_s;
     let held: Vec<&RolloutFrame> = frames
         .get(start..end)
         .unwrap_or(&[])
         .iter()
         .filter(|f| f.time_s >= t_ref)
         .collect();
+    if held.is_empty() {
+        return Err(GraspFailure::WindowTooShort.into());
+    }
+    Ok(held)
+}
+
+/// Between the `grasp`-th close command (after settling) and its release, the object's pose relative to
+/// the TCP moves less than the slip thresholds.
+pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), Failure> {
+    let o = cx.options;
+    let held = settled_grasp_frames(cx, grasp)?;
     let Some(first) = held.first() else {
         return Err(GraspFailure::WindowTooShort.into());
     };
@@ -139,7 +153,7 @@ pub(super) fn handle_held(
     grasp: usize,
     (start, goal): (f64, f64),
 ) -> Result<(), Failure> {
-    let (frames, o) = (&cx.rollout.frames, cx.options);
+    let o = cx.options;
     let Some(link) = cx
         .index
         .entity(entity)
@@ -152,20 +166,7 @@ pub(super) fn handle_held(
         });
     };
     let link = link.as_str();
-    let Some(&(first_k, end)) = cx.windows.get(grasp) else {
-        return Err(GraspFailure::NeverGrasped {
-            grasp,
-            grasps: cx.windows.len(),
-        }
-        .into());
-    };
-    let t_ref = frames.get(first_k).map(|f| f.time_s).unwrap_or(0.0) + o.grasp_settle_s;
-    let held: Vec<&RolloutFrame> = frames
-        .get(first_k..end)
-        .unwrap_or(&[])
-        .iter()
-        .filter(|f| f.time_s >= t_ref)
-        .collect();
+    let held = settled_grasp_frames(cx, grasp)?;
     let Some(first) = held.first() else {
         return Err(GraspFailure::WindowTooShort.into());
     };
