@@ -320,10 +320,10 @@ fn an_openpi_server_gets_the_documented_observation_and_drives_the_episodes() {
                 "prompt"
             ]),
         );
-        // cup, can_1, box_1: position and quaternion each
+        // cup, can_1, box_1: position and quaternion each; then the cabinet's drawer joint
         assert_eq!(
             obs["shapes"]["observation/environment_state"],
-            serde_json::json!([21])
+            serde_json::json!([22])
         );
         assert_eq!(obs["shapes"]["observation/state"], serde_json::json!([8]));
         assert_eq!(obs["dtypes"]["observation/state"], "float32");
