@@ -382,6 +382,24 @@ fn size(bytes: u64) -> String {
     }
 }
 
+/// How far `report`'s run is after input `index`.
+fn progress_at(
+    report: &Report,
+    index: u64,
+    config: &Config,
+    start: Instant,
+    failure: Option<Failure>,
+) -> Progress {
+    Progress {
+        reader: report.reader,
+        done: index + 1,
+        total: config.inputs,
+        failures: report.failed(),
+        elapsed: start.elapsed(),
+        failure,
+    }
+}
+
 /// The RNG of input `index` of `reader` in a run seeded `seed`.
 fn input_rng(seed: u64, reader: Reader, index: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -520,14 +538,13 @@ pub fn run(
                     seed_file,
                     saved,
                 };
-                progress(&Progress {
-                    reader,
-                    done: index + 1,
-                    total: config.inputs,
-                    failures: report.failed(),
-                    elapsed: start.elapsed(),
-                    failure: Some(failure.clone()),
-                });
+                progress(&progress_at(
+                    &report,
+                    index,
+                    config,
+                    start,
+                    Some(failure.clone()),
+                ));
                 report.failures.push(failure);
             }
             if report.timeouts >= config.max_timeouts {
@@ -536,14 +553,7 @@ pub fn run(
         }
         if last_progress.elapsed() >= Duration::from_secs(1) {
             last_progress = Instant::now();
-            progress(&Progress {
-                reader,
-                done: index + 1,
-                total: config.inputs,
-                failures: report.failed(),
-                elapsed: start.elapsed(),
-                failure: None,
-            });
+            progress(&progress_at(&report, index, config, start, None));
         }
     }
     report.elapsed = start.elapsed();

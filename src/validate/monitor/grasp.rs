@@ -78,11 +78,11 @@ pub fn grasp_windows(rollout: &Rollout) -> Vec<(usize, usize)> {
 }
 
 /// The frames of the `grasp`-th grasp window once the grasp has settled (`grasp_settle_s` after the
-/// close command), up to its release; never empty.
+/// close command), up to its release: the first of them and all of them.
 fn settled_grasp_frames<'r>(
     cx: &Context<'r>,
     grasp: usize,
-) -> Result<Vec<&'r RolloutFrame>, Failure> {
+) -> Result<(&'r RolloutFrame, Vec<&'r RolloutFrame>), Failure> {
     let frames = &cx.rollout.frames;
     let Some(&(start, end)) = cx.windows.get(grasp) else {
         return Err(GraspFailure::NeverGrasped {
@@ -98,20 +98,17 @@ fn settled_grasp_frames<'r>(
         .iter()
         .filter(|f| f.time_s >= t_ref)
         .collect();
-    if held.is_empty() {
-        return Err(GraspFailure::WindowTooShort.into());
+    match held.first() {
+        Some(&first) => Ok((first, held)),
+        None => Err(GraspFailure::WindowTooShort.into()),
     }
-    Ok(held)
 }
 
 /// Between the `grasp`-th close command (after settling) and its release, the object's pose relative to
 /// the TCP moves less than the slip thresholds.
 pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), Failure> {
     let o = cx.options;
-    let held = settled_grasp_frames(cx, grasp)?;
-    let Some(first) = held.first() else {
-        return Err(GraspFailure::WindowTooShort.into());
-    };
+    let (first, held) = settled_grasp_frames(cx, grasp)?;
     let ref_rel = first.world_from_tcp.inverse() * object_pose(first, object)?;
     let (mut worst_m, mut worst_rad, mut at) = (0.0f64, 0.0f64, first.time_s);
     for f in &held {
@@ -166,10 +163,7 @@ pub(super) fn handle_held(
         });
     };
     let link = link.as_str();
-    let held = settled_grasp_frames(cx, grasp)?;
-    let Some(first) = held.first() else {
-        return Err(GraspFailure::WindowTooShort.into());
-    };
+    let (first, held) = settled_grasp_frames(cx, grasp)?;
     let tcp_from_link = |f: &RolloutFrame| -> Result<nalgebra::Isometry3<f64>, Failure> {
         let w = cx
             .index
