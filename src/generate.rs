@@ -55,9 +55,15 @@ pub struct GenerateSettings {
     /// Keep every complete plan in [`GenerateSummary::plans`] (for the studies' metrics).
     pub keep_plans: bool,
     /// Record the rollout of every simulated attempt that fails verification as
-    /// `failed/attempt_<attempt>.mcap` (`generate --record-failed`).
+    /// `failed/attempt_<attempt>.mcap` (`generate --record-failed`): up to [`FAILED_REPLAY_TAIL_S`] past
+    /// the moment the counted failure was observed (a slip, a touch), the whole rollout for a failure
+    /// decided on the final state.
     pub record_failed: bool,
 }
+
+/// How long a recorded failed rollout goes on past the moment its failure was observed, s: long enough to
+/// see what followed (the object falling, the contact), short enough to end at the failure.
+pub const FAILED_REPLAY_TAIL_S: f64 = 1.0;
 
 impl Default for GenerateSettings {
     fn default() -> Self {
@@ -459,9 +465,9 @@ impl Recorder<'_> {
         for f in &label_failures {
             *record.predicate_failures.entry(f.key()).or_default() += 1;
         }
-        let episode_of = |labels: ExecutionLabels| {
+        let episode_of = |labels: ExecutionLabels, rollout: &Rollout| {
             episode_from_rollout(
-                &rollout,
+                rollout,
                 EpisodeContext {
                     task: task.knowledge.instruction.clone(),
                     labels,
@@ -483,7 +489,13 @@ impl Recorder<'_> {
                 .join("; ");
             if self.settings.record_failed {
                 let t = Instant::now();
-                let episode = episode_of(labels.clone());
+                let observed = (stage == "verify")
+                    .then(|| verdict.failures.first()?.failure.observed_at_s())
+                    .flatten();
+                let episode = match observed {
+                    Some(t) => episode_of(labels.clone(), &rollout.until(t + FAILED_REPLAY_TAIL_S)),
+                    None => episode_of(labels.clone(), &rollout),
+                };
                 if let Err(e) = dataset.add_failed_attempt(request.candidate as u64, &episode) {
                     detail.push_str(&format!(" (its rollout was not recorded: {e})"));
                 }
@@ -495,7 +507,7 @@ impl Recorder<'_> {
         // record
         let t = Instant::now();
         let mode = labels.mode().id();
-        let episode = episode_of(labels);
+        let episode = episode_of(labels, &rollout);
         let entry = dataset.add_attempt(request.candidate as u64, &episode);
         record.add_time("recording", t.elapsed().as_secs_f64());
         match entry {

@@ -262,3 +262,56 @@ fn bad_input_is_refused_with_exit_2_before_any_work() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("knowledge.json"));
     assert!(!out.path().join("y").exists());
 }
+
+/// At the Panda's full speed the cup slips out of the grasp in simulation: `--record-failed` keeps the
+/// rollout up to a second past the frame the slip went beyond its limits, not the whole simulation.
+#[test]
+fn a_recorded_failed_rollout_ends_at_the_failed_predicate() {
+    let out = tempfile::tempdir().unwrap();
+    let run = knowdemo()
+        .args([
+            "generate",
+            TASK,
+            "--budget",
+            "1",
+            "--seed",
+            "61",
+            "--speed",
+            "1",
+            "--transit-speed",
+            "1",
+            "--time-step",
+            "0.01",
+            "--no-images",
+            "--jobs",
+            "1",
+            "--record-failed",
+            "--out",
+        ])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let s = summary(out.path());
+    let o = &s["outcomes"][0];
+    assert_eq!(o["failure"], "verify:place_cup_in_drawer/grasp_held", "{o}");
+    let detail = o["detail"].as_str().unwrap();
+    let beyond: f64 = detail
+        .split("beyond them from t = ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("the slip says when it went past its limits: {detail}"));
+    let failed = read_episode(&out.path().join("failed/attempt_000000.mcap")).unwrap();
+    let end = failed.frames.last().unwrap().time_s;
+    let sim_time = o["sim_time_s"].as_f64().unwrap();
+    assert!(
+        (end - (beyond + 1.0)).abs() <= 0.1 + 0.005,
+        "the rollout ends 1 s after the slip at {beyond} s: {end} s"
+    );
+    assert!(
+        end + 0.5 < sim_time,
+        "cut before the end of the simulation ({sim_time} s): {end} s"
+    );
+}

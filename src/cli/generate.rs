@@ -77,7 +77,8 @@ pub struct Args {
     #[arg(long, default_value_t = 10.0)]
     pub rate: f64,
     /// Also record the rollout of every simulated attempt that fails verification, as
-    /// `DIR/failed/attempt_<attempt>.mcap` (not part of the dataset; `knowdemo report` replays them).
+    /// `DIR/failed/attempt_<attempt>.mcap`, up to 1 s past the moment its failure was observed (not part
+    /// of the dataset; `knowdemo report` replays them).
     #[arg(long)]
     pub record_failed: bool,
     #[command(flatten)]

@@ -284,7 +284,14 @@ fn episodes_section(data: &RunData, links: &[EpisodeLink]) -> String {
     out
 }
 
-fn failed_attempts_section(data: &RunData, failed_replays: &BTreeMap<u64, String>) -> String {
+/// The replay page of a failed attempt's recorded rollout and the simulated seconds it shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedReplay {
+    pub page: String,
+    pub duration_s: f64,
+}
+
+fn failed_attempts_section(data: &RunData, failed_replays: &BTreeMap<u64, FailedReplay>) -> String {
     let rows: Vec<Vec<Cell>> = data
         .summary
         .outcomes
@@ -293,7 +300,14 @@ fn failed_attempts_section(data: &RunData, failed_replays: &BTreeMap<u64, String
             let key = o.failure.as_ref()?;
             let replay = failed_replays.get(&(o.attempt as u64)).map_or_else(
                 || Cell::Text("-".into()),
-                |r| Cell::Html(format!("<a href=\"{}\">3-D replay</a>", escape(r))),
+                |r| {
+                    Cell::Html(format!(
+                        "<a href=\"{}\">3-D replay</a> (0 to {:.1} s of {:.1} s)",
+                        escape(&r.page),
+                        r.duration_s,
+                        o.sim_time_s
+                    ))
+                },
             );
             Some(vec![
                 Cell::Num(o.attempt.to_string()),
@@ -309,8 +323,10 @@ fn failed_attempts_section(data: &RunData, failed_replays: &BTreeMap<u64, String
         out.push_str("<p>No attempt failed.</p>\n");
     } else {
         out.push_str(
-            "<p>A replay shows the whole simulated rollout of an attempt that failed verification \
-             (recorded with <code>generate --record-failed</code>).</p>\n",
+            "<p>A replay shows the simulated rollout of an attempt that failed verification \
+             (recorded with <code>generate --record-failed</code>): up to a second past the moment \
+             its failure was observed (a slip, a touch), or the whole rollout when the failure was \
+             decided on the final state.</p>\n",
         );
         out.push_str(&table(
             &[
@@ -333,7 +349,7 @@ pub fn index_page(
     data: &RunData,
     instruction: Option<&str>,
     links: &[EpisodeLink],
-    failed_replays: &BTreeMap<u64, String>,
+    failed_replays: &BTreeMap<u64, FailedReplay>,
 ) -> Result<String, ReportError> {
     let s = &data.summary;
     let mut body = status_note(data);

@@ -211,7 +211,13 @@ pub fn write_report(
                 let rel = format!("failed/attempt_{attempt:06}/replay.html");
                 let page = replay::replay_page(&html, duration_s);
                 write(&options.out.join(&rel), page.as_bytes())?;
-                failed_links.insert(attempt, rel);
+                failed_links.insert(
+                    attempt,
+                    index_page::FailedReplay {
+                        page: rel,
+                        duration_s,
+                    },
+                );
                 replays += 1;
             }
             Err(reason) => warnings.push(format!("{file}: no replay: {reason}")),

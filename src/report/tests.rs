@@ -221,9 +221,8 @@ fn a_recorded_failed_attempt_gets_a_replay() {
     finished_run(&dir);
     // `generate --record-failed` kept attempt 1's rollout.
     let mut writer = DatasetWriter::open(&dir).unwrap();
-    let file = writer
-        .add_failed_attempt(1, &drawer_storage_episode(6, Closure::PanelPush, 4, 4))
-        .unwrap();
+    let failed = drawer_storage_episode(6, Closure::PanelPush, 4, 4);
+    let file = writer.add_failed_attempt(1, &failed).unwrap();
     assert_eq!(file, "failed/attempt_000001.mcap");
     let mut replayer = FakeReplayer(Vec::new());
     let summary = write_report(&dir, &ReportOptions::for_dir(&dir), Some(&mut replayer)).unwrap();
@@ -242,8 +241,11 @@ fn a_recorded_failed_attempt_gets_a_replay() {
     );
     let index = read(&summary.index);
     assert!(
-        index.contains("<a href=\"failed/attempt_000001/replay.html\">3-D replay</a>"),
-        "{index}"
+        index.contains(&format!(
+            "<a href=\"failed/attempt_000001/replay.html\">3-D replay</a> (0 to {:.1} s of 5.0 s)",
+            failed.duration_s()
+        )),
+        "the replay says how much of the simulated rollout it shows: {index}"
     );
     let page = read(&dir.join("report/failed/attempt_000001/replay.html"));
     assert!(page.contains("meshcat-pane") && page.contains("id=\"replay-time\""));

@@ -329,6 +329,22 @@ pub struct Rollout {
 }
 
 impl Rollout {
+    /// The rollout's first frames, up to simulated time `end_s` (its frame at or before `end_s` included;
+    /// at least the first frame); the simulated time is cut there too.
+    pub fn until(&self, end_s: f64) -> Rollout {
+        let n = self.frames.partition_point(|f| f.time_s <= end_s).max(1);
+        let frames: Vec<RolloutFrame> = self.frames.iter().take(n).cloned().collect();
+        Rollout {
+            status: self.status.clone(),
+            rate_hz: self.rate_hz,
+            time_step_s: self.time_step_s,
+            sim_time_s: frames.last().map_or(0.0, |f| f.time_s).min(self.sim_time_s),
+            wall_time_s: self.wall_time_s,
+            trajectory_end_s: self.trajectory_end_s,
+            frames,
+        }
+    }
+
     /// Simulated seconds per wall-clock second.
     pub fn real_time_factor(&self) -> f64 {
         if self.wall_time_s > 0.0 {

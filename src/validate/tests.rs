@@ -159,8 +159,9 @@ fn reports(index: &SceneIndex, r: &Rollout, c: &[Condition]) -> Vec<String> {
 fn failures_report_what_was_measured() {
     let index = index();
     assert_eq!(
-        reports(&index, &rollout(&index, 0.005, false), &transport_conditions()),
-        ["move: grasp_held: cup moved 20.0 mm / 0.00 rad relative to the gripper (limits 15.0 mm / 0.25 rad), worst at t = 1.40 s"]
+        // 6 mm per frame relative to the TCP from the settled frame at 1.0 s: 18 mm at 1.3 s, 24 at 1.4 s
+        reports(&index, &rollout(&index, 0.006, false), &transport_conditions()),
+        ["move: grasp_held: cup moved 24.0 mm / 0.00 rad relative to the gripper (limits 15.0 mm / 0.25 rad), beyond them from t = 1.30 s, worst at t = 1.40 s"]
     );
     assert_eq!(
         reports(&index, &rollout(&index, 0.0, true), &transport_conditions()),
@@ -626,4 +627,55 @@ fn a_handle_push_touches_the_handle_and_grasps_nothing() {
         }
     }
     assert!(verify_labels(&index, &label("surface_push"), &r).is_empty());
+}
+
+#[test]
+fn a_failure_says_when_it_was_observed_and_a_rollout_cuts_there() {
+    let index = index();
+    let first = |r: &Rollout| {
+        evaluate(
+            &index,
+            r,
+            &transport_conditions(),
+            &MonitorOptions::default(),
+        )
+        .failures
+        .into_iter()
+        .next()
+        .unwrap()
+    };
+    // The slip grows until the release (frame 14, t = 1.4 s); it is past the 15 mm limit from frame 13
+    // (18 mm from the settled frame 10), which is when it is observed.
+    let slip = first(&rollout(&index, 0.006, false));
+    assert_eq!(slip.failure.observed_at_s(), Some(1.3));
+    // A touch after the release is observed at its own frame.
+    let touch = first(&rollout_touching(&index, 0.0, Some(23)));
+    assert_eq!(touch.predicate.key(), "released");
+    assert_eq!(touch.failure.observed_at_s(), Some(2.3000000000000003));
+    // A failure on the final state has no moment of its own.
+    let r = rollout(&index, 0.0, false);
+    let off = evaluate(
+        &index,
+        &r,
+        &[Condition {
+            subtask: "open".into(),
+            check: Check::JointReached {
+                entity: "cabinet".into(),
+                joint: "drawer_joint".into(),
+                target: 0.3,
+                at_end: true,
+            },
+        }],
+        &MonitorOptions::default(),
+    );
+    assert_eq!(off.failures.len(), 1, "{:?}", off.failures);
+    assert_eq!(off.failures[0].failure.observed_at_s(), None);
+
+    let cut = r.until(1.45);
+    assert_eq!(cut.frames.len(), 15, "frames at 0.0 .. 1.4 s");
+    assert_eq!(cut.frames.last().unwrap().time_s, r.frames[14].time_s);
+    assert_eq!(cut.sim_time_s, r.frames[14].time_s);
+    assert_eq!(cut.frames[..], r.frames[..15]);
+    assert_eq!(r.until(-1.0).frames.len(), 1, "the first frame is kept");
+    assert_eq!(r.until(99.0), r);
 }

@@ -92,6 +92,27 @@ pub enum Failure {
     Label(#[from] LabelFailure),
 }
 
+impl Failure {
+    /// When the failure was observed in the rollout (s): the touch, the forbidden contact, the first frame
+    /// of a slip past its limits.
+    /// `None` for failures decided on the final state or over a whole window (an object off its goal at
+    /// the end, an entity absent from the final layout, a joint that never reached its target), and for
+    /// simulation and scene failures.
+    pub fn observed_at_s(&self) -> Option<f64> {
+        match self {
+            Failure::Grasp(GraspFailure::Slipped { beyond_at_s, .. }) => Some(*beyond_at_s),
+            Failure::Grasp(
+                GraspFailure::TouchedAfterRelease { time_s, .. }
+                | GraspFailure::TouchedAtEnd { time_s, .. },
+            ) => Some(*time_s),
+            Failure::Articulation(ArticulationFailure::ForbiddenContact { time_s, .. }) => {
+                Some(*time_s)
+            }
+            _ => None,
+        }
+    }
+}
+
 /// One failed condition.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PredicateFailure {

@@ -15,7 +15,7 @@ pub enum GraspFailure {
     WindowTooShort,
     /// The object moved relative to the TCP by more than the slip limits.
     #[error(
-        "{object} moved {:.1} mm / {:.2} rad relative to the gripper (limits {:.1} mm / {:.2} rad), worst at t = {worst_at_s:.2} s",
+        "{object} moved {:.1} mm / {:.2} rad relative to the gripper (limits {:.1} mm / {:.2} rad), beyond them from t = {beyond_at_s:.2} s, worst at t = {worst_at_s:.2} s",
         .moved_m * 1e3, .moved_rad, .limit_m * 1e3, .limit_rad
     )]
     Slipped {
@@ -24,6 +24,9 @@ pub enum GraspFailure {
         moved_rad: f64,
         limit_m: f64,
         limit_rad: f64,
+        /// The first frame past either limit.
+        beyond_at_s: f64,
+        /// The frame of the largest displacement.
         worst_at_s: f64,
     },
     /// A grasped articulation's joint did not move while the handle was held.
@@ -110,29 +113,69 @@ pub(super) fn held(cx: &Context<'_>, object: &str, grasp: usize) -> Result<(), F
     let o = cx.options;
     let (first, held) = settled_grasp_frames(cx, grasp)?;
     let ref_rel = first.world_from_tcp.inverse() * object_pose(first, object)?;
-    let (mut worst_m, mut worst_rad, mut at) = (0.0f64, 0.0f64, first.time_s);
+    let mut slip = Slip::from(first.time_s);
     for f in &held {
         let rel = f.world_from_tcp.inverse() * object_pose(f, object)?;
-        let dm = (rel.translation.vector - ref_rel.translation.vector).norm();
-        let dr = rel.rotation.angle_to(&ref_rel.rotation);
-        if dm > worst_m {
-            at = f.time_s;
-        }
-        worst_m = worst_m.max(dm);
-        worst_rad = worst_rad.max(dr);
+        slip.add(f.time_s, &rel, &ref_rel, o);
     }
-    if worst_m > o.grasp_slip_m || worst_rad > o.grasp_slip_rad {
-        return Err(GraspFailure::Slipped {
-            object: object.to_string(),
-            moved_m: worst_m,
-            moved_rad: worst_rad,
-            limit_m: o.grasp_slip_m,
-            limit_rad: o.grasp_slip_rad,
-            worst_at_s: at,
+    slip.check(object, o)
+}
+
+/// The displacement of a held object (or handle) relative to the TCP over a grasp window.
+struct Slip {
+    worst_m: f64,
+    worst_rad: f64,
+    worst_at_s: f64,
+    beyond_at_s: Option<f64>,
+}
+
+impl Slip {
+    /// No displacement yet, the window starting at `start_s`.
+    fn from(start_s: f64) -> Slip {
+        Slip {
+            worst_m: 0.0,
+            worst_rad: 0.0,
+            worst_at_s: start_s,
+            beyond_at_s: None,
         }
-        .into());
     }
-    Ok(())
+
+    /// Adds the frame at `time_s` with the object at `rel` in the TCP frame (`reference` at the start).
+    fn add(
+        &mut self,
+        time_s: f64,
+        rel: &nalgebra::Isometry3<f64>,
+        reference: &nalgebra::Isometry3<f64>,
+        o: &super::MonitorOptions,
+    ) {
+        let dm = (rel.translation.vector - reference.translation.vector).norm();
+        let dr = rel.rotation.angle_to(&reference.rotation);
+        if dm > self.worst_m {
+            self.worst_at_s = time_s;
+        }
+        if self.beyond_at_s.is_none() && (dm > o.grasp_slip_m || dr > o.grasp_slip_rad) {
+            self.beyond_at_s = Some(time_s);
+        }
+        self.worst_m = self.worst_m.max(dm);
+        self.worst_rad = self.worst_rad.max(dr);
+    }
+
+    /// [`GraspFailure::Slipped`] when a frame went past the limits.
+    fn check(&self, object: &str, o: &super::MonitorOptions) -> Result<(), Failure> {
+        match self.beyond_at_s {
+            Some(beyond_at_s) => Err(GraspFailure::Slipped {
+                object: object.to_string(),
+                moved_m: self.worst_m,
+                moved_rad: self.worst_rad,
+                limit_m: o.grasp_slip_m,
+                limit_rad: o.grasp_slip_rad,
+                beyond_at_s,
+                worst_at_s: self.worst_at_s,
+            }
+            .into()),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Least part of a grasped articulation's joint travel (`|joint_goal - joint_start|`) that must happen
@@ -183,29 +226,12 @@ pub(super) fn handle_held(
     let ref_rel = tcp_from_link(first)?;
     let q0 = joint_at(first)?;
     let towards = (goal - start).signum();
-    let (mut worst_m, mut worst_rad, mut at, mut moved) = (0.0f64, 0.0f64, first.time_s, 0.0f64);
+    let (mut slip, mut moved) = (Slip::from(first.time_s), 0.0f64);
     for f in &held {
-        let rel = tcp_from_link(f)?;
-        let dm = (rel.translation.vector - ref_rel.translation.vector).norm();
-        let dr = rel.rotation.angle_to(&ref_rel.rotation);
-        if dm > worst_m {
-            at = f.time_s;
-        }
-        worst_m = worst_m.max(dm);
-        worst_rad = worst_rad.max(dr);
+        slip.add(f.time_s, &tcp_from_link(f)?, &ref_rel, o);
         moved = moved.max((joint_at(f)? - q0) * towards);
     }
-    if worst_m > o.grasp_slip_m || worst_rad > o.grasp_slip_rad {
-        return Err(GraspFailure::Slipped {
-            object: format!("{entity}/{link}"),
-            moved_m: worst_m,
-            moved_rad: worst_rad,
-            limit_m: o.grasp_slip_m,
-            limit_rad: o.grasp_slip_rad,
-            worst_at_s: at,
-        }
-        .into());
-    }
+    slip.check(&format!("{entity}/{link}"), o)?;
     let required = HELD_TRAVEL_FRACTION * (goal - start).abs();
     if moved < required {
         return Err(GraspFailure::JointStill {
