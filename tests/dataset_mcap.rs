@@ -353,6 +353,7 @@ fn scene_camera_becomes_the_calibration() {
         cx: 160.5,
         cy: 119.5,
         world_from_camera: nalgebra::Isometry3::translation(1.0, 0.0, 0.5),
+        background: None,
     };
     let calibration = knowdemo::dataset::CameraCalibration::from_scene_camera(&camera);
     assert_eq!(calibration.frame_id, "task_camera");

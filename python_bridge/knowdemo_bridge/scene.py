@@ -3,7 +3,8 @@
 The scene comes from Rust as data, the ``scene`` of every request (``knowdemo::backend::scene::BridgeScene``):
 ``file`` (an identity, never opened), ``entities`` (``id``, ``urdf`` an absolute path, ``fixed``,
 ``world_from_entity`` the nominal pose as a row-major 4x4 list, ``joints`` the nominal joint positions,
-``parts`` with their ``link`` and ``link_from_region`` 4x4 or null), ``camera`` (the request camera format)
+``parts`` with their ``link`` and ``link_from_region`` 4x4 or null, ``physics_only`` when true: not drawn
+over a camera's background), ``camera`` (the request camera format, with ``background`` when it has a photo)
 and ``robot`` (``urdf``, ``base_link``, ``home``, ``fingers``: Rust fills in the Panda's where the scene file
 leaves them out, and the whole block when it has none; null only from direct Python callers, and then a
 request for the robot is an error). This module reads no scene file:
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +85,7 @@ class EntitySpec:
     world_from_entity: list  # row-major 4x4 at the nominal state
     joints: dict
     parts: list
+    physics_only: bool = False  # collides and supports, not drawn over a camera's background
 
 
 @dataclass
@@ -110,6 +112,7 @@ def scene_spec(data: dict) -> SceneSpec:
             world_from_entity=list(e["world_from_entity"]),
             joints=dict(e["joints"]),
             parts=[PartSpec(p["name"], p["link"], p["link_from_region"]) for p in e["parts"]],
+            physics_only=bool(e.get("physics_only", False)),
         )
         for e in data["entities"]
     ]
@@ -203,6 +206,25 @@ def _default_hydroelastic(plant, scene_graph, instance, compliant: bool, setting
     return changed
 
 
+def _label_dont_care(plant, scene_graph, instance) -> None:
+    """Gives every visual geometry of the instance the render label ``kDontCare``: it is drawn in colour
+    images as before (and hides what is behind it, as the real one does), and its pixels take the photo in
+    images composited over a background (:func:`render_rgb`). Its collision geometry is untouched."""
+    from pydrake.geometry import PerceptionProperties, RenderLabel, Role
+
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    for b in plant.GetBodyIndices(instance):
+        for gid in plant.GetVisualGeometriesForBody(plant.get_body(b)):
+            old = inspector.GetPerceptionProperties(gid)
+            if old is None:
+                continue
+            props = PerceptionProperties(old)
+            props.UpdateProperty("label", "id", RenderLabel.kDontCare)
+            scene_graph.RemoveRole(source, gid, Role.kPerception)
+            scene_graph.AssignRole(source, gid, props)
+
+
 @dataclass
 class Built:
     spec: SceneSpec
@@ -216,6 +238,7 @@ class Built:
     part_frames: dict  # "entity/part" -> Frame
     robot: object | None  # ModelInstanceIndex
     layout: dict
+    backgrounds: dict = field(default_factory=dict)  # (path, camera intrinsics) -> (H, W, 3) uint8 photo
 
     def query_object(self):
         sg_context = self.scene_graph.GetMyContextFromRoot(self.context)
@@ -275,6 +298,8 @@ def build(
             mbp.WeldFrames(mbp.world_frame(), root.body_frame(), _matrix(poses[e.id]))
         instances[e.id], roots[e.id] = inst, root
         _default_hydroelastic(mbp, scene_graph, inst, not e.fixed, plant)
+        if renderer and e.physics_only:
+            _label_dont_care(mbp, scene_graph, inst)
         for part in e.parts:
             link_frame = mbp.GetBodyByName(part.link, inst).body_frame()
             if part.link_from_region is None:
@@ -470,7 +495,11 @@ def clip_range(plant: dict) -> tuple:
 
 def render_rgb(built: Built, camera: dict, clip_m: tuple) -> np.ndarray:
     """Renders the built scene (needs ``renderer=True``) from a camera in the request format, between the
-    near and far clipping distances ``clip_m`` (m); (H, W, 3) uint8."""
+    near and far clipping distances ``clip_m`` (m); (H, W, 3) uint8.
+
+    A camera with a ``background`` (Rust's ``Camera::to_json``: the photo's ``path`` and the intrinsics
+    it was taken with) gives the composited image: the photo (:func:`background_image`) wherever Drake's
+    label image is empty, don't-care (physics-only entities) or unspecified, the colour render elsewhere."""
     from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore
     from pydrake.math import RigidTransform
     from pydrake.systems.sensors import CameraInfo
@@ -479,8 +508,54 @@ def render_rgb(built: Built, camera: dict, clip_m: tuple) -> np.ndarray:
     core = RenderCameraCore("vtk", info, ClippingRange(float(clip_m[0]), float(clip_m[1])), RigidTransform())
     cam = ColorRenderCamera(core, False)
     X_WC = _matrix(camera["world_from_camera"])
-    image = built.query_object().RenderColorImage(cam, built.scene_graph.world_frame_id(), X_WC)
-    return np.array(image.data, copy=True)[:, :, :3]
+    query, world = built.query_object(), built.scene_graph.world_frame_id()
+    rgb = np.array(query.RenderColorImage(cam, world, X_WC).data, copy=True)[:, :, :3]
+    if not camera.get("background"):
+        return rgb
+    labels = np.array(query.RenderLabelImage(cam, world, X_WC).data, copy=False)[:, :, 0]
+    return np.where(photo_mask(labels)[:, :, None], background_image(built, camera), rgb)
+
+
+def photo_mask(labels: np.ndarray) -> np.ndarray:
+    """The pixels of a label image that take the background photo: no geometry (``kEmpty``), a
+    physics-only entity (``kDontCare``) or a geometry without a label (``kUnspecified``)."""
+    from pydrake.geometry import RenderLabel
+
+    reserved = [int(RenderLabel.kEmpty), int(RenderLabel.kDontCare), int(RenderLabel.kUnspecified)]
+    return np.isin(labels, reserved)
+
+
+def background_image(built: Built, camera: dict) -> np.ndarray:
+    """The camera's background photo as the camera sees it, (H, W, 3) uint8, loaded once per built scene
+    and camera intrinsics. The photo was taken at the pose of ``camera`` with the intrinsics in its
+    ``background`` entry; a camera of the same size and intrinsics gets it unchanged, another one (the
+    square recording camera) gets it resampled through the intrinsics (bilinear, antialiased when it
+    shrinks), with the photo mirrored at its borders where the camera sees beyond it."""
+    bg = camera["background"]
+    size = (int(camera["width"]), int(camera["height"]))
+    k = tuple(float(camera[n]) for n in ("fx", "fy", "cx", "cy"))
+    key = (str(bg["path"]), size, k)
+    if key in built.backgrounds:
+        return built.backgrounds[key]
+    from PIL import Image
+
+    photo = Image.open(bg["path"]).convert("RGB")
+    w0, h0 = int(bg["width"]), int(bg["height"])
+    if photo.size != (w0, h0):
+        raise ValueError(f"{bg['path']}: {photo.size[0]}x{photo.size[1]} pixels, expected {w0}x{h0}")
+    k0 = tuple(float(bg[n]) for n in ("fx", "fy", "cx", "cy"))
+    if size == (w0, h0) and k == k0:
+        out = np.asarray(photo, dtype=np.uint8).copy()
+    else:
+        (fx, fy, cx, cy), (fx0, fy0, cx0, cy0) = k, k0
+        # the camera's image edges in photo pixel coordinates (same pose: a change of intrinsics only)
+        box = [cx0 - cx * fx0 / fx, cy0 - cy * fy0 / fy, cx0 + (size[0] - cx) * fx0 / fx, cy0 + (size[1] - cy) * fy0 / fy]
+        pad = int(np.ceil(max(0.0, -box[0], -box[1], box[2] - w0, box[3] - h0))) + 1
+        padded = Image.fromarray(np.pad(np.asarray(photo), ((pad, pad), (pad, pad), (0, 0)), mode="symmetric"))
+        shifted = tuple(b + pad for b in box)
+        out = np.asarray(padded.resize(size, Image.Resampling.BILINEAR, box=shifted), dtype=np.uint8).copy()
+    built.backgrounds[key] = out
+    return out
 
 
 def render(request: dict) -> dict:

@@ -28,6 +28,8 @@ def bundled_scene(task: str) -> dict:
         e["urdf"] = str(ROOT / e["urdf"])
     if scene.get("robot"):
         scene["robot"]["urdf"] = str(ROOT / scene["robot"]["urdf"])
+    if scene["camera"].get("background"):
+        scene["camera"]["background"]["path"] = str(ROOT / scene["camera"]["background"]["path"])
     return scene
 
 

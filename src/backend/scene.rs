@@ -42,6 +42,10 @@ pub struct BridgeEntity {
     pub joints: BTreeMap<String, f64>,
     /// The asset's parts by name.
     pub parts: Vec<BridgePart>,
+    /// Physics only: not drawn over a camera's background (the key is left out when false, so a scene
+    /// without such entities sends what it always sent).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub physics_only: bool,
 }
 
 /// A part of a [`BridgeEntity`]: the Drake frame `part:<name>` on its link.
@@ -113,6 +117,7 @@ pub fn bridge_scene(index: &SceneIndex) -> BridgeScene {
                         .map(|r| matrix_row_major(&r.link_from_region)),
                 })
                 .collect(),
+            physics_only: e.physics_only,
         })
         .collect();
     BridgeScene {

@@ -72,6 +72,10 @@ pub struct Args {
     /// No image in the observation or the recording (a state-based policy).
     #[arg(long)]
     pub no_images: bool,
+    /// Composite the observation's renders over this photo (8-bit RGB PNG or JPEG of the scene camera's
+    /// size) instead of the scene camera's `background`.
+    #[arg(long, value_name = "IMAGE")]
+    pub background: Option<PathBuf>,
     /// Drake's contact model in simulation.
     #[arg(long, value_enum, default_value_t = ContactModel::Point)]
     pub contact_model: ContactModel,
@@ -303,13 +307,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             reference_only = flag("--reference-only");
         }
     }
-    let (knowledge, index, run, requests) = requests(
+    let (knowledge, mut index, run, requests) = requests(
         &args.task,
         args.seed,
         guidance,
         reference_only,
         args.episodes,
     )?;
+    super::generate::apply_background(&mut index, args.background.as_deref())?;
     if requests.len() < args.episodes {
         eprintln!(
             "only {} of {} attempts reached planning: evaluating {} episode(s)",

@@ -69,6 +69,10 @@ pub struct Args {
     /// Record without images.
     #[arg(long)]
     pub no_images: bool,
+    /// Composite the renders over this photo (8-bit RGB PNG or JPEG of the scene camera's size) instead
+    /// of the scene camera's `background`.
+    #[arg(long, value_name = "IMAGE")]
+    pub background: Option<PathBuf>,
     /// How images are stored in the MCAP (Foxglove `CompressedImage`): jpeg (quality 90, 4:4:4) or png
     /// (lossless, several times larger).
     #[arg(long, value_enum, default_value = "jpeg")]
@@ -164,6 +168,36 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
         return Err(input("--jobs must be at least 1".into()));
     }
     check_step_and_image(args.time_step, args.image_size)
+}
+
+/// Puts `--background IMAGE` on the scene camera in place of its own background (an [`InputError`] naming
+/// the flag and the file when the image is unreadable or of another size than the camera's image).
+pub(super) fn apply_background(
+    index: &mut crate::scene::SceneIndex,
+    flag: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    match flag {
+        Some(path) => index
+            .set_background(path)
+            .map_err(|e| input(format!("--background: {e}"))),
+        None => Ok(()),
+    }
+}
+
+/// The SHA-256 of the camera's background photo (the run identity's `background`: its pixels decide the
+/// episodes' images), `None` without one.
+fn background_digest(index: &crate::scene::SceneIndex) -> anyhow::Result<Option<String>> {
+    use sha2::{Digest, Sha256};
+    let Some(b) = &index.camera.background else {
+        return Ok(None);
+    };
+    let bytes = std::fs::read(&b.path).map_err(|e| input(format!("{}: {e}", b.path.display())))?;
+    Ok(Some(
+        Sha256::digest(&bytes)
+            .iter()
+            .map(|x| format!("{x:02x}"))
+            .collect(),
+    ))
 }
 
 /// `--time-step` in [0.0001, 0.01] s and `--image-size` in [16, 1024] pixels (generate's and evaluate's).
@@ -294,15 +328,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     super::check_out_dir("--out", &args.out).map_err(anyhow::Error::new)?;
     let t = Instant::now();
     let range = attempt_range(&args);
-    let task = super::candidates::load_task_as(
+    let mut task = super::candidates::load_task_as(
         &args.task,
         super::candidates::KnowledgeSource::completed(args.complete),
     )?;
+    apply_background(&mut task.index, args.background.as_deref())?;
+    let mut settings = identity_settings(&args);
+    // Only a run whose camera has a background enters it: runs without one keep their identity.
+    if let (false, Some(digest)) = (args.no_images, background_digest(&task.index)?) {
+        settings.insert("background".into(), digest);
+    }
     let identity = RunIdentity {
         task: task.knowledge.task.clone(),
         inputs: super::run_state::task_inputs(&args.task)?,
         seed: args.seed,
-        settings: identity_settings(&args),
+        settings,
     };
     let config = CandidateConfig {
         first: range.0 as usize,

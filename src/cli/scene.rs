@@ -27,6 +27,10 @@ pub struct Args {
     /// Leave the robot out of the render.
     #[arg(long)]
     pub no_robot: bool,
+    /// Composite the render over this photo (8-bit RGB PNG or JPEG of the camera's size) instead of the
+    /// scene camera's `background`.
+    #[arg(long, value_name = "IMAGE", requires = "render")]
+    pub background: Option<PathBuf>,
     /// Print the index and x0 as JSON (`{"index": ..., "x0": ...}`; x0 in the layout format the bridge
     /// reads) instead of the text summary.
     #[arg(long)]
@@ -222,7 +226,8 @@ pub fn summary(index: &SceneIndex, layout: &Layout) -> String {
 
 /// Runs `knowdemo scene`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let index = load(&args.task)?;
+    let mut index = load(&args.task)?;
+    super::generate::apply_background(&mut index, args.background.as_deref())?;
     let layout = match args.seed {
         Some(seed) => index.sample_layout(seed).map_err(|e| {
             anyhow::Error::new(InputError(format!("{}: {e}", index.file.display())))

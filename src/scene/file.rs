@@ -33,7 +33,8 @@ pub(crate) struct RobotBlock {
     pub fingers: Option<Finite>,
 }
 
-/// `camera`: pinhole intrinsics and one of the two kinds of extrinsics.
+/// `camera`: pinhole intrinsics, one of the two kinds of extrinsics, and an optional background photo
+/// (a path relative to the scene file).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct CameraBlock {
@@ -41,6 +42,7 @@ pub(crate) struct CameraBlock {
     pub intrinsics: Intrinsics,
     pub world_from_camera: Option<PoseBlock>,
     pub look_at: Option<LookAt>,
+    pub background: Option<String>,
 }
 
 /// `camera.intrinsics`, in pixels.
@@ -77,6 +79,9 @@ pub(crate) struct EntityBlock {
     pub fixed: bool,
     #[serde(default)]
     pub distractor: bool,
+    /// Collides and supports but is not drawn over a camera's background.
+    #[serde(default)]
+    pub physics_only: bool,
     pub pose: PoseBlock,
     /// Initial joint positions by name (m or rad).
     #[serde(default)]

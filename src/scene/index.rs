@@ -12,6 +12,7 @@ use nalgebra::{
 use serde_json::Value;
 
 use super::asset::{Asset, Joint, Part};
+use super::background::Background;
 use super::error::{QueryError, TreeError};
 use super::layout::{Layout, Variation};
 use super::region::{Region, RegionKind, Shape};
@@ -43,6 +44,9 @@ pub struct Entity {
     pub nominal_joints: BTreeMap<String, f64>,
     /// The entity's index in the scene file's `entities` array.
     pub file_index: usize,
+    /// Physics only: it supports and collides but is not drawn in the images composited over a camera's
+    /// background (the photo shows the real one).
+    pub physics_only: bool,
 }
 
 impl Entity {
@@ -68,6 +72,8 @@ pub struct Camera {
     pub cy: f64,
     /// The camera frame (Drake convention) in the world frame.
     pub world_from_camera: Isometry3<f64>,
+    /// The photo of the real workspace taken from this camera, over which renders are composited.
+    pub background: Option<Background>,
 }
 
 impl Camera {
@@ -76,13 +82,22 @@ impl Camera {
         2.0 * (f64::from(self.height) / (2.0 * self.fy)).atan()
     }
 
-    /// The camera as plain JSON (`world_from_camera` as a row-major 4x4), the format the bridge reads.
+    /// The camera as plain JSON (`world_from_camera` as a row-major 4x4), the format the bridge reads;
+    /// with a background, `background` holds its `path` and the photo's `width`, `height`, `fx`, `fy`,
+    /// `cx`, `cy` (a camera without one has no such key).
     pub fn to_json(&self) -> Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "name": self.name, "width": self.width, "height": self.height,
             "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
             "world_from_camera": super::layout::matrix_row_major(&self.world_from_camera),
-        })
+        });
+        if let Some(b) = &self.background {
+            v["background"] = serde_json::json!({
+                "path": b.path.to_string_lossy(), "width": b.width, "height": b.height,
+                "fx": b.fx, "fy": b.fy, "cx": b.cx, "cy": b.cy,
+            });
+        }
+        v
     }
 }
 
@@ -195,6 +210,13 @@ pub struct SceneIndex {
 }
 
 impl SceneIndex {
+    /// Replaces the camera's background with the photo at `path` (a run's `--background`), checked as the
+    /// scene file's `camera.background` is: the error names the file and what is wrong with it.
+    pub fn set_background(&mut self, path: &std::path::Path) -> Result<(), String> {
+        self.camera.background = Some(Background::for_camera(path, &self.camera)?);
+        Ok(())
+    }
+
     /// The arm's configuration at the start of every attempt: the `robot` block's `home`, or the Panda's
     /// documented home ([`crate::robot::HOME`]) when the scene has no robot block.
     pub fn home(&self) -> [f64; crate::robot::ARM_DOF] {

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use nalgebra::{Point3, Vector3};
 
 use super::asset::Asset;
+use super::background::Background;
 use super::error::{Issue, SceneError};
 use super::file::{CameraBlock, EntityBlock, RobotBlock, SceneFile, VariationBlock};
 use super::index::{look_at, Camera, Entity, RobotSpec, SceneIndex, SCENE_FORMAT};
@@ -94,7 +95,7 @@ fn from_file(
         .and_then(|r| robot_spec(dir, r, issues));
     let camera = doc
         .record(&top.camera, "$.camera", issues)
-        .and_then(|c| camera(c, issues));
+        .and_then(|c| camera(dir, c, issues));
     let mut declared = BTreeSet::new();
     let mut entities = Vec::new();
     for (i, record) in top.entities.iter().enumerate() {
@@ -220,7 +221,7 @@ fn fingers(given: Option<Finite>, issues: &mut Vec<Issue>) -> Option<f64> {
     Some(f)
 }
 
-fn camera(c: CameraBlock, issues: &mut Vec<Issue>) -> Option<Camera> {
+fn camera(dir: &Path, c: CameraBlock, issues: &mut Vec<Issue>) -> Option<Camera> {
     let pose = match (c.world_from_camera, c.look_at) {
         (Some(p), None) => Some(p.isometry()),
         (None, Some(l)) => {
@@ -266,7 +267,7 @@ fn camera(c: CameraBlock, issues: &mut Vec<Issue>) -> Option<Camera> {
         ));
         return None;
     }
-    Some(Camera {
+    let mut camera = Camera {
         name: c.name.unwrap_or_else(|| "task_camera".to_string()),
         width: width as u32,
         height: height as u32,
@@ -275,7 +276,19 @@ fn camera(c: CameraBlock, issues: &mut Vec<Issue>) -> Option<Camera> {
         cx: i.cx.0,
         cy: i.cy.0,
         world_from_camera: pose?,
-    })
+        background: None,
+    };
+    if let Some(b) = c.background {
+        let rel = non_empty(b, "camera.background", issues)?;
+        match Background::for_camera(&resolve(dir, &rel), &camera) {
+            Ok(b) => camera.background = Some(b),
+            Err(e) => {
+                issues.push(Issue::new("camera.background", e));
+                return None;
+            }
+        }
+    }
+    Some(camera)
 }
 
 /// The asset at `path` (loaded once per file: `cache`), or an issue at `at`.
@@ -381,6 +394,7 @@ fn entity(
         nominal_pose: block.pose.isometry(),
         nominal_joints,
         file_index: i,
+        physics_only: block.physics_only,
     })
 }
 

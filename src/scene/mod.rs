@@ -17,6 +17,7 @@
 //! `world_from_<thing>` ([`nalgebra::Isometry3`]); lengths in metres, angles in radians.
 
 pub mod asset;
+mod background;
 pub mod error;
 mod export;
 mod file;
@@ -31,6 +32,7 @@ mod tessellate;
 mod urdf;
 
 pub use asset::{Asset, Collision, GeometryShape, Joint, JointKind, JointLimits, Link, Part};
+pub use background::Background;
 pub use error::{Issue, LayoutError, QueryError, SceneError, TreeError};
 pub use index::{
     look_at, Camera, Entity, PartRef, RobotSpec, SceneIndex, WorldRegion, OVERLAP_TOLERANCE_M,

@@ -199,7 +199,8 @@ impl SimulationRequest {
 }
 
 /// The scene camera rendered at `size` x `size` pixels: the focal length is scaled so that the wider image
-/// side keeps its field of view (the other side sees more); the principal point is centred.
+/// side keeps its field of view (the other side sees more); the principal point is centred. The background
+/// photo stays the scene camera's (the bridge resamples it to this camera's intrinsics).
 pub fn square_camera(camera: &Camera, size: u32) -> Camera {
     let scale = f64::from(size) / f64::from(camera.width.max(camera.height).max(1));
     Camera {
@@ -211,6 +212,7 @@ pub fn square_camera(camera: &Camera, size: u32) -> Camera {
         cx: f64::from(size) / 2.0,
         cy: f64::from(size) / 2.0,
         world_from_camera: camera.world_from_camera,
+        background: camera.background.clone(),
     }
 }
 
