@@ -107,8 +107,16 @@ fn a_background_of_the_camera_size_loads_and_crosses_to_the_bridge() {
         sent["entities"][1].get("physics_only").is_none(),
         "a drawn entity sends what it always sent"
     );
-    let (code, _, stderr) = knowdemo(&["scene", file.to_str().unwrap()]);
+    let (code, stdout, stderr) = knowdemo(&["scene", file.to_str().unwrap()]);
     assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains(&format!("  background {}", b.path.display())),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("table [table] fixed, physics only asset"),
+        "{stdout}"
+    );
 }
 
 #[test]

@@ -103,6 +103,13 @@ pub fn summary(index: &SceneIndex, layout: &Layout) -> String {
         c.fov_y_rad().to_degrees(),
         fmt_pose(&c.world_from_camera)
     );
+    if let Some(b) = &c.background {
+        let _ = writeln!(
+            s,
+            "  background {} (renders composited over it)",
+            b.path.display()
+        );
+    }
     let r = crate::backend::scene::robot_of(index);
     let _ = writeln!(
         s,
@@ -129,6 +136,9 @@ pub fn summary(index: &SceneIndex, layout: &Layout) -> String {
         }
         if e.optional {
             flags.push("optional");
+        }
+        if e.physics_only {
+            flags.push("physics only");
         }
         let _ = writeln!(
             s,
