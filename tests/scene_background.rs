@@ -152,6 +152,53 @@ fn a_background_of_another_size_is_exit_2_naming_both_sizes() {
 }
 
 #[test]
+fn a_jpeg_of_another_size_and_a_huge_declared_png_are_refused_by_their_headers() {
+    let dir = tempfile::tempdir().unwrap();
+    let rgb = vec![90u8; 40 * 30 * 3];
+    jpeg_encoder::Encoder::new_file(dir.path().join("small.jpg"), 90)
+        .unwrap()
+        .encode(&rgb, 40, 30, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    let file = scene_with(dir.path(), |v| {
+        v["camera"]["background"] = "small.jpg".into()
+    });
+    assert_bad(
+        &file,
+        "camera.background",
+        "small.jpg is 40x30 pixels; the camera's image is 320x240",
+    );
+    // a PNG whose header declares 100000 x 100000 pixels and holds none: refused before any allocation
+    let mut header = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(&mut header, 100_000, 100_000);
+        encoder.set_color(png::ColorType::Rgb);
+        let mut writer = encoder.write_header().unwrap();
+        // one IDAT chunk holding an empty zlib stream, so that the header reads and the pixels are absent
+        writer
+            .write_chunk(
+                png::chunk::IDAT,
+                &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+            )
+            .unwrap();
+        drop(writer);
+    }
+    std::fs::write(dir.path().join("huge.png"), &header).unwrap();
+    let file = scene_with(dir.path(), |v| {
+        v["camera"]["background"] = "huge.png".into()
+    });
+    assert_bad(&file, "camera.background", "is 100000x100000 pixels");
+}
+
+#[test]
+fn a_background_that_is_a_device_is_exit_2_and_never_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = scene_with(dir.path(), |v| {
+        v["camera"]["background"] = "/dev/zero".into()
+    });
+    assert_bad(&file, "camera.background", "/dev/zero: not a regular file");
+}
+
+#[test]
 fn a_background_that_is_no_image_is_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("notes.png"), "not an image").unwrap();

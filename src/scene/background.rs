@@ -28,7 +28,8 @@ impl Background {
     /// 8-bit RGB PNG or a JPEG of exactly the camera's width x height. The error says what is wrong, for
     /// the caller to place at its field or flag.
     pub fn for_camera(path: &Path, camera: &Camera) -> Result<Background, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let bytes = crate::fsutil::read_limited(path, crate::fsutil::MAX_INPUT_BYTES)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         let format = if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
             "png"
         } else if bytes.starts_with(&[0xff, 0xd8]) {
@@ -36,18 +37,15 @@ impl Background {
         } else {
             return Err(format!("{}: neither a PNG nor a JPEG", path.display()));
         };
-        let (width, height) =
-            decode_size(&bytes, format).map_err(|e| format!("{}: {e}", path.display()))?;
-        if (width, height) != (camera.width, camera.height) {
-            return Err(format!(
-                "{} is {}x{} pixels; the camera's image is {}x{} (the photo must be taken by the camera)",
+        check_image(&bytes, format, (camera.width, camera.height)).map_err(|e| match e {
+            ImageIssue::Size(w, h) => format!(
+                "{} is {w}x{h} pixels; the camera's image is {}x{} (the photo must be taken by the camera)",
                 path.display(),
-                width,
-                height,
                 camera.width,
                 camera.height
-            ));
-        }
+            ),
+            ImageIssue::Bad(e) => format!("{}: {e}", path.display()),
+        })?;
         let path = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
         Ok(Background {
             path,
@@ -61,31 +59,50 @@ impl Background {
     }
 }
 
-/// The size of a PNG (8-bit RGB) or JPEG image, decoding it whole so that a truncated or corrupt file is
-/// refused here rather than in the bridge.
-fn decode_size(bytes: &[u8], format: &str) -> Result<(u32, u32), String> {
+enum ImageIssue {
+    /// Another size than expected (width, height).
+    Size(u32, u32),
+    /// Not a decodable image of the accepted kinds.
+    Bad(String),
+}
+
+/// Checks a PNG (8-bit RGB) or JPEG image: its header's size is `expected` (checked before any pixel is
+/// decoded, so a huge declared size allocates nothing), and it decodes whole, so that a truncated or
+/// corrupt file is refused here rather than in the bridge.
+fn check_image(bytes: &[u8], format: &str, expected: (u32, u32)) -> Result<(), ImageIssue> {
+    let bad = ImageIssue::Bad;
     if format == "png" {
         let mut reader = png::Decoder::new(bytes)
             .read_info()
-            .map_err(|e| format!("PNG: {e}"))?;
+            .map_err(|e| bad(format!("PNG: {e}")))?;
+        let (w, h) = (reader.info().width, reader.info().height);
+        if (w, h) != expected {
+            return Err(ImageIssue::Size(w, h));
+        }
         let mut data = vec![0; reader.output_buffer_size()];
         let info = reader
             .next_frame(&mut data)
-            .map_err(|e| format!("PNG: {e}"))?;
+            .map_err(|e| bad(format!("PNG: {e}")))?;
         if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
-            return Err(format!(
+            return Err(bad(format!(
                 "PNG: {:?} {:?}, expected 8-bit RGB",
                 info.color_type, info.bit_depth
-            ));
+            )));
         }
-        return Ok((info.width, info.height));
+        return Ok(());
     }
     let options = zune_jpeg::zune_core::options::DecoderOptions::default()
         .jpeg_set_out_colorspace(zune_jpeg::zune_core::colorspace::ColorSpace::RGB);
     let mut decoder = zune_jpeg::JpegDecoder::new_with_options(bytes, options);
-    decoder.decode().map_err(|e| format!("JPEG: {e:?}"))?;
+    decoder
+        .decode_headers()
+        .map_err(|e| bad(format!("JPEG: {e:?}")))?;
     let (w, h) = decoder
         .dimensions()
-        .ok_or_else(|| "JPEG: no dimensions".to_owned())?;
-    Ok((w as u32, h as u32))
+        .ok_or_else(|| bad("JPEG: no dimensions".to_owned()))?;
+    if (w, h) != (expected.0 as usize, expected.1 as usize) {
+        return Err(ImageIssue::Size(w as u32, h as u32));
+    }
+    decoder.decode().map_err(|e| bad(format!("JPEG: {e:?}")))?;
+    Ok(())
 }
