@@ -23,7 +23,7 @@ use crate::backend::interrupted;
 use crate::backend::simulation::SimulationBackendError;
 use crate::backend::workers::{Simulator, WorkerError};
 use crate::dataset::{
-    CameraCalibration, DatasetError, DatasetWriter, EpisodeEntry, ExecutionLabels,
+    CameraCalibration, DatasetError, DatasetWriter, EpisodeEntry, ExecutionLabels, WristCamera,
 };
 use crate::knowledge::Knowledge;
 use crate::plan::limits::JointLimits;
@@ -50,6 +50,8 @@ pub struct GenerateSettings {
     pub rate_hz: f64,
     /// Side of the square RGB images from the task's fixed camera, pixels; `None`: no images.
     pub image_size: Option<u32>,
+    /// The cameras recorded (the wrist camera's images have the same side, `image_size`).
+    pub cameras: crate::dataset::CameraSet,
     /// The run seed (planner randomness per candidate derives from it and the candidate index).
     pub seed: u64,
     /// Keep every complete plan in [`GenerateSummary::plans`] (for the studies' metrics).
@@ -68,6 +70,7 @@ impl Default for GenerateSettings {
             sim: SimulationOptions::default(),
             rate_hz: 10.0,
             image_size: Some(224),
+            cameras: crate::dataset::CameraSet::default(),
             seed: 0,
             keep_plans: false,
             record_failed: false,
@@ -407,6 +410,7 @@ struct Recorder<'a> {
     settings: &'a GenerateSettings,
     knowledge_json: serde_json::Value,
     calibration: CameraCalibration,
+    wrist_camera: Option<WristCamera>,
 }
 
 impl Recorder<'_> {
@@ -468,6 +472,7 @@ impl Recorder<'_> {
                     knowledge: self.knowledge_json.clone(),
                     bindings: bindings_json(request),
                     camera: self.calibration.clone(),
+                    wrist_camera: self.wrist_camera.clone(),
                 },
                 task.index,
             )
@@ -552,6 +557,10 @@ pub fn generate<B: TaskBackend>(
     let camera = settings
         .image_size
         .map(|size| square_camera(&task.index.camera, size));
+    let wrist_camera = settings
+        .image_size
+        .filter(|_| settings.cameras.wrist)
+        .map(WristCamera::panda);
     let mut recorder = Recorder {
         task,
         settings,
@@ -559,6 +568,7 @@ pub fn generate<B: TaskBackend>(
         calibration: CameraCalibration::from_scene_camera(
             camera.as_ref().unwrap_or(&task.index.camera),
         ),
+        wrist_camera: wrist_camera.clone(),
     };
     let mut in_flight: std::collections::VecDeque<InFlight<'_>> = Default::default();
     let mut report = |finished: &Finished<'_>, stage: Stage| {
@@ -654,6 +664,7 @@ pub fn generate<B: TaskBackend>(
         sim.options = settings.sim;
         sim.render = camera.is_some();
         sim.camera = camera.clone();
+        sim.wrist_camera = wrist_camera.clone();
         let flight = InFlight {
             ticket: request.candidate,
             request,

@@ -146,6 +146,7 @@ fn cup_in_drawer_rollout_is_accepted_and_crafted_failures_are_rejected() {
             knowledge: serde_json::Value::Null,
             bindings: serde_json::Value::Null,
             camera,
+            wrist_camera: None,
         },
         &index,
     );

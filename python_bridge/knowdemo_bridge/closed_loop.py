@@ -14,7 +14,9 @@ The observation (the export's openpi mapping, see docs/training.md): ``observati
 (``panda_joint1..7`` rad, the finger distance m), ``observation/environment_state`` float32 ``[7 n]`` (per
 object of ``environment_objects``, in that order: its world position, m, and orientation quaternion x, y, z,
 w with w >= 0; zeros for an object the layout leaves out), ``observation/image`` uint8 ``[H, W, 3]`` from the
-request's camera when ``images`` is set, and ``prompt`` (the task instruction). Actions (``action``):
+request's camera when ``images`` is set, ``observation/wrist_image`` uint8 ``[H, W, 3]`` from the request's
+``wrist_camera`` (at the TCP pose of the observation) when ``images`` is set and the request has one, and
+``prompt`` (the task instruction). Actions (``action``):
 ``joint_position`` ``[8]`` (7 joint targets, rad, and ``gripper_close``, >= 0.5 closes) or ``eef_delta``
 ``[7]`` (the TCP's position increment, m, and rotation vector, rad, both in the base frame, from the TCP
 pose at the observation; then ``gripper_close``), solved to joint targets by damped least squares. A reply
@@ -137,6 +139,7 @@ class Session:
         sim_mod.set_x0(self.sim, request, q0, width0)
         self.camera = sim_mod.request_camera(self.sim, request)
         self.obs_camera = request.get("camera") or b.spec.camera
+        self.wrist = sim_mod.request_wrist_camera(request)
         self.out = sim_mod.new_streams()
         self.out["gripper_close"] = []
         self.port = plant.get_desired_state_input_port(b.robot)
@@ -212,6 +215,11 @@ class Session:
         if self.images:
             rgb = scene_mod.render_rgb(self.sim.built, self.obs_camera, self.sim.clip_m)
             obs["observation/image"] = np.ascontiguousarray(rgb, dtype=np.uint8)
+            if self.wrist is not None:
+                ctx = self.sim.built.plant_context
+                camera = sim_mod.wrist_camera_at(self.wrist, self.sim.tcp.CalcPoseInWorld(ctx))
+                rgb = scene_mod.render_rgb(self.sim.built, camera, self.sim.clip_m)
+                obs["observation/wrist_image"] = np.ascontiguousarray(rgb, dtype=np.uint8)
         return obs
 
     # -- control -----------------------------------------------------------------------------------------
@@ -280,7 +288,7 @@ class Session:
         return self.chunk.pop(0)
 
     def _record(self) -> None:
-        sim_mod._record(self.sim, self.out, self.t, self.acc, self.camera)
+        sim_mod._record(self.sim, self.out, self.t, self.acc, self.camera, self.wrist)
         self.out["grasping"].append(bool(self.gripper.grasping))
         self.out["gripper_close"].append(bool(self.close_cmd))
         self.acc = {}
@@ -350,6 +358,8 @@ class Session:
             "time_step": self.sim.time_step,
             "image_width": int(self.camera["width"]) if self.camera else 0,
             "image_height": int(self.camera["height"]) if self.camera else 0,
+            "wrist_image_width": int(self.wrist["width"]) if self.wrist else 0,
+            "wrist_image_height": int(self.wrist["height"]) if self.wrist else 0,
         }
 
     def close(self) -> None:

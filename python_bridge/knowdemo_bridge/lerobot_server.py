@@ -10,7 +10,8 @@ and ``make_pre_post_processors``), on CPU.
 Each connection is one episode: the policy is reset, the metadata sent (``server``, ``policy_type``,
 ``input_features``, ``action_dim``), then every observation (the closed loop's keys: ``observation/state``,
 ``observation/environment_state``, ``observation/image``, ``prompt``) becomes lerobot's batch
-(``observation.state``, ``observation.environment_state``, ``observation.images.front`` as float CHW in
+(``observation.state``, ``observation.environment_state``, ``observation.images.front`` (and
+``observation.images.wrist`` from ``observation/wrist_image``) as float CHW in
 [0, 1], ``task``), goes through the pre-processor, ``select_action`` (the policy's own action queue) and the
 post-processor, and is answered with ``{"actions": [D]}``. An observation missing a feature the policy
 reads, or of another width, is answered with a text frame (openpi's error reply) naming the feature.
@@ -39,6 +40,8 @@ OBSERVATION_KEYS = {
 #: the closed loop's camera image key, and the lerobot image feature it fills
 IMAGE_KEY = "observation/image"
 IMAGE_FEATURE = "observation.images.front"
+#: per lerobot image feature, the closed loop's image key (the export's openpi mapping)
+IMAGE_KEYS = {IMAGE_FEATURE: IMAGE_KEY, "observation.images.wrist": "observation/wrist_image"}
 
 
 class CheckpointError(Exception):
@@ -75,10 +78,12 @@ def batch(obs: dict, features: dict) -> dict:
     out = {}
     for key, feature in features.items():
         shape = tuple(feature.shape)
-        if key == IMAGE_FEATURE:
-            if IMAGE_KEY not in obs:
-                raise ValueError(f"the policy reads {key} but the observation has no {IMAGE_KEY} (evaluate without --no-images)")
-            image = np.asarray(obs[IMAGE_KEY])
+        if key in IMAGE_KEYS:
+            image_key = IMAGE_KEYS[key]
+            if image_key not in obs:
+                hint = "evaluate --cameras front,wrist" if key != IMAGE_FEATURE else "evaluate without --no-images"
+                raise ValueError(f"the policy reads {key} but the observation has no {image_key} ({hint})")
+            image = np.asarray(obs[image_key])
             value = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).float() / 255.0
         elif key in OBSERVATION_KEYS:
             if OBSERVATION_KEYS[key] not in obs:

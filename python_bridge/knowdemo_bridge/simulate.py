@@ -18,7 +18,7 @@ trajectory's first configuration.
 Recorded at ``rate_hz``: time, arm q and qd, finger positions, ``world_from_tcp``, every entity's root pose
 and articulated joint positions, and the contacts since the previous frame aggregated per pair of
 geometries labelled ``model/body/geometry`` (``robot/...`` for the Panda; max normal force), optionally RGB
-images from a camera (base64 rgb8). After the trajectory the arm holds its last configuration for
+images from a camera (base64 rgb8) and from the wrist camera on the hand (``wrist_images``). After the trajectory the arm holds its last configuration for
 ``settle_s``.
 
 A diverging simulation (NaN, a speed above ``max_speed``, a point penetration deeper than
@@ -30,7 +30,9 @@ Every setting is a request key from Rust's ``SimulationOptions`` (this module ha
 ``sap_near_rigid_threshold``, ``max_speed``, ``max_penetration_m``, ``grasp_release_margin_m``,
 ``finger_speed_m_s``, ``joint_damping``, the gains, ``finger_pads`` and ``plant`` (see
 :mod:`knowdemo_bridge.scene`); besides them ``scene``, ``layout``, ``trajectory``, ``rate_hz``, ``render``,
-``camera`` (optional: the scene's camera), and from Rust's robot constants ``gripper_max_width_m`` (the
+``camera`` (optional: the scene's camera), ``wrist_camera`` (optional: a camera fixed to the TCP frame,
+the intrinsics of a camera and ``tcp_from_camera``, row-major 4x4; each frame renders it from that frame's
+TCP pose, see :func:`wrist_camera_at`), and from Rust's robot constants ``gripper_max_width_m`` (the
 gripper's largest opening: width commands are clamped to it) and ``effort_limits`` (``arm``: N m per arm
 joint, ``finger``: N, for actuators this module adds when the URDF's transmissions give none).
 
@@ -380,15 +382,28 @@ def _matrix_list(X) -> list:
     return [float(x) for x in X.GetAsMatrix4().reshape(-1)]
 
 
-def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None) -> None:
-    """Appends the state at ``t`` to ``out`` (and an image from ``camera``, clipped at ``sim.clip_m``)."""
+def wrist_camera_at(wrist: dict, world_from_tcp) -> dict:
+    """The camera dict of ``render_rgb`` for the wrist camera ``wrist`` (intrinsics and ``tcp_from_camera``)
+    at the TCP pose ``world_from_tcp`` (a RigidTransform): ``world_from_camera = world_from_tcp @
+    tcp_from_camera``. It has no ``background``: the view moves with the hand."""
+    tcp_from_camera = np.asarray(wrist["tcp_from_camera"], float).reshape(4, 4)
+    world_from_camera = world_from_tcp.GetAsMatrix4() @ tcp_from_camera
+    camera = {k: wrist[k] for k in ("width", "height", "fx", "fy", "cx", "cy")}
+    camera["world_from_camera"] = [float(x) for x in world_from_camera.reshape(-1)]
+    return camera
+
+
+def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None, wrist: dict | None = None) -> None:
+    """Appends the state at ``t`` to ``out`` (and an image from ``camera`` and one from the wrist camera
+    ``wrist`` at this TCP pose, clipped at ``sim.clip_m``)."""
     b = sim.built
     plant, ctx = b.plant, b.plant_context
     out["time_s"].append(float(t))
     out["q"].append([float(j.get_angle(ctx)) for j in sim.arm])
     out["qd"].append([float(j.get_angular_rate(ctx)) for j in sim.arm])
     out["fingers_m"].append([float(j.get_translation(ctx)) for j in sim.fingers])
-    out["world_from_tcp"].append(_matrix_list(sim.tcp.CalcPoseInWorld(ctx)))
+    world_from_tcp = sim.tcp.CalcPoseInWorld(ctx)
+    out["world_from_tcp"].append(_matrix_list(world_from_tcp))
     for eid, root in sorted(b.roots.items()):
         out["entities"].setdefault(eid, []).append(_matrix_list(plant.EvalBodyPoseInWorld(ctx, root)))
     for name, joint in sim.entity_joints:
@@ -397,6 +412,9 @@ def _record(sim: _Sim, out: dict, t: float, acc: dict, camera: dict | None) -> N
     if camera is not None:
         rgb = scene_mod.render_rgb(b, camera, sim.clip_m)
         out["images"].append(base64.b64encode(np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()).decode("ascii"))
+    if wrist is not None:
+        rgb = scene_mod.render_rgb(b, wrist_camera_at(wrist, world_from_tcp), sim.clip_m)
+        out["wrist_images"].append(base64.b64encode(np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()).decode("ascii"))
 
 
 def set_x0(sim: _Sim, request: dict, q0, width0: float) -> None:
@@ -417,9 +435,16 @@ def request_camera(sim: _Sim, request: dict):
     return request.get("camera") or sim.built.spec.camera
 
 
+def request_wrist_camera(request: dict):
+    """The wrist camera to render from when the request renders and has one, else None."""
+    if not request["render"]:
+        return None
+    return request.get("wrist_camera")
+
+
 def new_streams() -> dict:
     """The recorded streams of a rollout, empty (filled by :func:`_record`)."""
-    out = {k: [] for k in ("time_s", "q", "qd", "fingers_m", "world_from_tcp", "contacts", "images", "grasping")}
+    out = {k: [] for k in ("time_s", "q", "qd", "fingers_m", "world_from_tcp", "contacts", "images", "wrist_images", "grasping")}
     out["entities"], out["joints"] = {}, {}
     return out
 
@@ -480,6 +505,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     set_x0(sim, request, qs[0], w0)
     ctx = b.plant_context
     camera = request_camera(sim, request)
+    wrist = request_wrist_camera(request)
     out = new_streams()
     port = plant.get_desired_state_input_port(b.robot)
     n_act = len(sim.actuated)
@@ -518,7 +544,7 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
     try:
         while True:
             if t >= next_frame - 1e-9:
-                _record(sim, out, t, acc, camera)
+                _record(sim, out, t, acc, camera, wrist)
                 out["grasping"].append(bool(gripper.grasping))
                 acc = {}
                 next_frame += frame_dt
@@ -546,6 +572,8 @@ def _rollout(request: dict, sim: _Sim, wall0: float) -> dict:
             "time_step": sim.time_step,
             "image_width": int(camera["width"]) if camera else 0,
             "image_height": int(camera["height"]) if camera else 0,
+            "wrist_image_width": int(wrist["width"]) if wrist else 0,
+            "wrist_image_height": int(wrist["height"]) if wrist else 0,
             "control_steps": steps,
         }
     )

@@ -49,6 +49,11 @@ struct Reply {
     time_step: f64,
     image_width: u32,
     image_height: u32,
+    /// The wrist camera's image size (0 without a wrist camera).
+    #[serde(default)]
+    wrist_image_width: u32,
+    #[serde(default)]
+    wrist_image_height: u32,
     #[serde(default)]
     session: Option<u64>,
 }
@@ -87,6 +92,7 @@ pub fn request_json(
         &request.scene,
         &request.layout,
         request.camera.as_ref(),
+        request.wrist_camera.as_ref(),
     )?;
     v["q0"] = json!(request.q0);
     v["width0"] = json!(request.width0_m);
@@ -121,14 +127,21 @@ fn advance_from_reply(
     let r: Reply =
         serde_json::from_value(reply).map_err(|e| SimulationBackendError::Reply(e.to_string()))?;
     let close = r.streams.gripper_close.clone();
-    let frames = frames_from_streams(r.streams, (r.image_width, r.image_height), |k, _| {
-        let command = if close.get(k).copied().unwrap_or(false) {
-            GripperCommand::Close
-        } else {
-            GripperCommand::Open
-        };
-        (command, None)
-    })?;
+    let wrist_size = (r.wrist_image_width > 0 && r.wrist_image_height > 0)
+        .then_some((r.wrist_image_width, r.wrist_image_height));
+    let frames = frames_from_streams(
+        r.streams,
+        (r.image_width, r.image_height),
+        wrist_size,
+        |k, _| {
+            let command = if close.get(k).copied().unwrap_or(false) {
+                GripperCommand::Close
+            } else {
+                GripperCommand::Open
+            };
+            (command, None)
+        },
+    )?;
     Ok((
         Advance {
             frames,

@@ -67,6 +67,9 @@ pub(super) struct Streams {
     joints: BTreeMap<String, Vec<f64>>,
     contacts: Vec<Vec<RawContact>>,
     images: Vec<String>,
+    /// The wrist camera's images (requests with a wrist camera only).
+    #[serde(default)]
+    wrist_images: Vec<String>,
     grasping: Vec<bool>,
     /// The gripper command in force per frame (closed-loop replies only).
     #[serde(default)]
@@ -136,6 +139,7 @@ pub fn request_json(
         &request.scene,
         &request.layout,
         request.camera.as_ref(),
+        request.wrist_camera.as_ref(),
     )?;
     v["trajectory"] = trajectory_json(&request.trajectory);
     v["rate_hz"] = json!(request.rate_hz);
@@ -144,7 +148,8 @@ pub fn request_json(
 }
 
 /// What every simulation request holds: [`options_json`], the scene as Rust resolved it
-/// ([`super::scene::bridge_scene_of`]), the layout, [`robot_json`] and the camera when given.
+/// ([`super::scene::bridge_scene_of`]), the layout, [`robot_json`], the camera when given and the wrist
+/// camera when given ([`wrist_camera_json`]).
 ///
 /// Errors: [`SimulationBackendError::Scene`] when the scene file does not load.
 pub(super) fn base_json(
@@ -152,6 +157,7 @@ pub(super) fn base_json(
     scene: &std::path::Path,
     layout: &serde_json::Value,
     camera: Option<&crate::scene::Camera>,
+    wrist_camera: Option<&crate::dataset::WristCamera>,
 ) -> Result<serde_json::Value, SimulationBackendError> {
     let mut v = options_json(options);
     v["scene"] = json!(super::scene::bridge_scene_of(scene)?);
@@ -162,7 +168,22 @@ pub(super) fn base_json(
     if let Some(camera) = camera {
         v["camera"] = camera.to_json();
     }
+    if let Some(wrist) = wrist_camera {
+        v["wrist_camera"] = wrist_camera_json(wrist);
+    }
     Ok(v)
+}
+
+/// The wrist camera as the bridge reads it: the intrinsics of a request camera and `tcp_from_camera`
+/// (row-major 4x4) instead of a world pose; no `background` (the view moves with the hand).
+pub fn wrist_camera_json(wrist: &crate::dataset::WristCamera) -> serde_json::Value {
+    let k = &wrist.intrinsics;
+    json!({
+        "name": wrist.frame_id,
+        "width": k.width, "height": k.height,
+        "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
+        "tcp_from_camera": crate::scene::layout::matrix_row_major(&wrist.tcp_from_camera),
+    })
 }
 
 fn pose(v: &[f64], what: &str) -> Result<nalgebra::Isometry3<f64>, SimulationBackendError> {
@@ -257,9 +278,16 @@ pub fn rollout_from_reply(
 ) -> Result<Rollout, SimulationBackendError> {
     let r: Reply =
         serde_json::from_value(reply).map_err(|e| SimulationBackendError::Reply(e.to_string()))?;
-    let frames = frames_from_streams(r.streams, (r.image_width, r.image_height), |_, time_s| {
-        command_at(&request.trajectory, time_s)
-    })?;
+    let wrist_size = request
+        .wrist_camera
+        .as_ref()
+        .map(|w| (w.intrinsics.width, w.intrinsics.height));
+    let frames = frames_from_streams(
+        r.streams,
+        (r.image_width, r.image_height),
+        wrist_size,
+        |_, time_s| command_at(&request.trajectory, time_s),
+    )?;
     let status = match r.status.as_str() {
         "ok" => SimStatus::Completed,
         _ => SimStatus::Diverged {
@@ -277,13 +305,15 @@ pub fn rollout_from_reply(
     })
 }
 
-/// The frames of a reply's streams; `(width, height)` of its images, `command(k, time_s)` the gripper
-/// command and segment of frame `k`.
+/// The frames of a reply's streams; `(width, height)` of its images and of its wrist images (`None`: the
+/// request had no wrist camera, the reply has no wrist images), `command(k, time_s)` the gripper command
+/// and segment of frame `k`.
 ///
 /// Errors: [`SimulationBackendError::Reply`] for streams of unequal length or malformed entries.
 pub(super) fn frames_from_streams(
     r: Streams,
     (image_width, image_height): (u32, u32),
+    wrist_size: Option<(u32, u32)>,
     command: impl Fn(usize, f64) -> (GripperCommand, Option<SegmentKind>),
 ) -> Result<Vec<RolloutFrame>, SimulationBackendError> {
     let n = r.time_s.len();
@@ -338,18 +368,10 @@ pub(super) fn frames_from_streams(
                 },
             )
             .collect::<Result<Vec<_>, _>>()?;
-        let image = match r.images.get(k) {
+        let image = decoded_image(r.images.get(k), (image_width, image_height), "images", k)?;
+        let wrist_image = match wrist_size {
+            Some(size) => decoded_image(r.wrist_images.get(k), size, "wrist_images", k)?,
             None => None,
-            Some(text) => {
-                let data = base64::Engine::decode(&base64::engine::general_purpose::STANDARD, text)
-                    .ok()
-                    .ok_or_else(|| SimulationBackendError::Reply(format!("images[{k}]")))?;
-                Some(RgbImage {
-                    width: image_width,
-                    height: image_height,
-                    data,
-                })
-            }
         };
         let (gripper, segment) = command(k, time_s);
         frames.push(RolloutFrame {
@@ -365,9 +387,31 @@ pub(super) fn frames_from_streams(
             joint_positions,
             contacts,
             image,
+            wrist_image,
         });
     }
     Ok(frames)
+}
+
+/// The image of a reply's base64 rgb8 `text` (`None`: no image), `(width, height)` pixels; `what[k]`
+/// names it in the error.
+fn decoded_image(
+    text: Option<&String>,
+    (width, height): (u32, u32),
+    what: &str,
+    k: usize,
+) -> Result<Option<RgbImage>, SimulationBackendError> {
+    let Some(text) = text else {
+        return Ok(None);
+    };
+    let data = base64::Engine::decode(&base64::engine::general_purpose::STANDARD, text)
+        .ok()
+        .ok_or_else(|| SimulationBackendError::Reply(format!("{what}[{k}]")))?;
+    Ok(Some(RgbImage {
+        width,
+        height,
+        data,
+    }))
 }
 
 #[cfg(test)]

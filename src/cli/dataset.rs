@@ -20,7 +20,8 @@ pub struct Args {
 /// The `dataset` subcommands.
 #[derive(Debug, clap::Subcommand)]
 pub enum DatasetCommand {
-    /// List the episodes of a dataset directory: file, execution mode, frames, duration, labels.
+    /// List the episodes of a dataset directory: file, execution mode, frames, duration, the cameras it
+    /// has images of, labels.
     Ls {
         /// The dataset directory (holding `episodes/*.mcap` and `index.jsonl`).
         dir: PathBuf,
@@ -159,19 +160,34 @@ fn labels_summary(entry: &EpisodeEntry) -> String {
 fn ls(dir: &Path) -> anyhow::Result<ExitCode> {
     let entries = load(dir)?;
     let mut out = std::io::stdout().lock();
-    let rows: Vec<[String; 5]> = entries
-        .iter()
-        .map(|e| {
-            [
-                e.file.clone(),
-                e.mode.clone(),
-                e.frames.to_string(),
-                format!("{:.2}", e.duration_s),
-                labels_summary(e),
-            ]
-        })
-        .collect();
-    let header = ["episode", "mode", "frames", "duration_s", "labels"].map(String::from);
+    let mut rows: Vec<[String; 6]> = Vec::with_capacity(entries.len());
+    for e in &entries {
+        let path = dir.join(&e.file);
+        let summary = crate::dataset::read_summary(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let cameras = crate::dataset::cameras::recorded(&summary);
+        rows.push([
+            e.file.clone(),
+            e.mode.clone(),
+            e.frames.to_string(),
+            format!("{:.2}", e.duration_s),
+            if cameras.is_empty() {
+                "-".into()
+            } else {
+                cameras.join(",")
+            },
+            labels_summary(e),
+        ]);
+    }
+    let header = [
+        "episode",
+        "mode",
+        "frames",
+        "duration_s",
+        "images",
+        "labels",
+    ]
+    .map(String::from);
     let mut widths = header.clone().map(|h| h.len());
     for row in &rows {
         for (w, cell) in widths.iter_mut().zip(row) {
@@ -179,11 +195,11 @@ fn ls(dir: &Path) -> anyhow::Result<ExitCode> {
         }
     }
     for row in std::iter::once(&header).chain(&rows) {
-        let [file, mode, frames, duration, labels] = row;
-        let [wf, wm, wn, wd, _] = widths;
+        let [file, mode, frames, duration, images, labels] = row;
+        let [wf, wm, wn, wd, wi, _] = widths;
         writeln!(
             out,
-            "{file:<wf$}  {mode:<wm$}  {frames:>wn$}  {duration:>wd$}  {labels}"
+            "{file:<wf$}  {mode:<wm$}  {frames:>wn$}  {duration:>wd$}  {images:<wi$}  {labels}"
         )?;
     }
     let counts = index::mode_counts(&entries);

@@ -72,6 +72,10 @@ pub struct Args {
     /// No image in the observation or the recording (a state-based policy).
     #[arg(long)]
     pub no_images: bool,
+    /// The cameras of the observation and the recording, as the policy's dataset recorded them
+    /// (`generate --cameras`): `front`, or `front,wrist` for `observation/wrist_image` too.
+    #[arg(long, default_value = "front", value_parser = crate::dataset::parse_cameras)]
+    pub cameras: crate::dataset::CameraSet,
     /// Drake's contact model in simulation.
     #[arg(long, value_enum, default_value_t = ContactModel::Point)]
     pub contact_model: ContactModel,
@@ -338,6 +342,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         rate_hz: args.rate,
         max_steps: args.max_steps,
         image_size: (!args.no_images).then_some(args.image_size),
+        cameras: args.cameras,
         open_timeout_s: args.open_timeout,
         reply_timeout_s: args.reply_timeout,
         sim: SimulationOptions {

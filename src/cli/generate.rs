@@ -69,6 +69,10 @@ pub struct Args {
     /// Record without images.
     #[arg(long)]
     pub no_images: bool,
+    /// The cameras recorded, comma-separated: `front` (the task's fixed external camera) and `wrist`
+    /// (on the Panda's hand, moving with it; same image size); `front` is always among them.
+    #[arg(long, default_value = "front", value_parser = crate::dataset::parse_cameras)]
+    pub cameras: crate::dataset::CameraSet,
     /// How images are stored in the MCAP (Foxglove `CompressedImage`): jpeg (quality 90, 4:4:4) or png
     /// (lossless, several times larger).
     #[arg(long, value_enum, default_value = "jpeg")]
@@ -132,6 +136,10 @@ fn identity_settings(args: &Args) -> std::collections::BTreeMap<String, String> 
             args.image_size.to_string()
         },
     );
+    // Only a run with the wrist camera enters the identity: runs of the fixed camera keep theirs.
+    if args.cameras.wrist {
+        put("--cameras", args.cameras.as_flag().into());
+    }
     put("--rate", args.rate.to_string());
     put("--speed", args.speed.speed.to_string());
     put("--transit-speed", args.speed.transit_speed.to_string());
@@ -337,6 +345,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         rate_hz: args.rate,
         image_size: (!args.no_images).then_some(args.image_size),
+        cameras: args.cameras,
         seed: args.seed,
         record_failed: args.record_failed,
         ..GenerateSettings::default()

@@ -2,8 +2,8 @@
 //!
 //! An [`Episode`] holds what the paper's dataset `D_R` keeps per demonstration: the shared task instruction,
 //! the verified [`ExecutionLabels`], the knowledge and bindings it was generated from (as JSON values, so this
-//! module does not depend on their Rust types), the fixed camera's calibration and the per-frame streams at
-//! the dataset rate ([`Frame`]).
+//! module does not depend on their Rust types), the fixed camera's calibration, optionally the wrist camera's
+//! mount ([`WristCamera`]) and the per-frame streams at the dataset rate ([`Frame`]).
 //!
 //! Frames: every pose is `world_from_<thing>` with the world frame `W` = the robot base `panda_link0`; metres,
 //! radians, seconds. The camera frame follows the optical convention (+x right in the image, +y down, +z
@@ -20,6 +20,9 @@ pub const TCP_FRAME_ID: &str = crate::robot::TCP_FRAME;
 pub const WORLD_FRAME_ID: &str = "world";
 /// Default frame id of the task's fixed camera (optical convention).
 pub const CAMERA_FRAME_ID: &str = "camera";
+/// Frame id of the wrist camera on the Panda's hand (optical convention); also its camera name
+/// (`--cameras front,wrist`) and its feature name in the exports.
+pub const WRIST_FRAME_ID: &str = "wrist";
 /// Names of the arm joints, in the order of [`Frame::joint_positions_rad`].
 pub const ARM_JOINT_NAMES: [&str; 7] = crate::robot::JOINT_NAMES;
 /// Name under which the gripper width (distance between the fingers, metres) is recorded as a joint.
@@ -40,6 +43,10 @@ pub struct Episode {
     pub rate_hz: f64,
     /// The task's fixed camera. Every frame's image (if any) comes from it.
     pub camera: CameraCalibration,
+    /// The camera on the Panda's hand, when the episode records it. Every frame's wrist image (if any)
+    /// comes from it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrist_camera: Option<WristCamera>,
     /// Per-frame streams, in time order.
     pub frames: Vec<Frame>,
 }
@@ -179,6 +186,54 @@ impl CameraCalibration {
     }
 }
 
+/// A camera mounted on the Panda's hand: fixed relative to the TCP frame, so it moves with the hand. Its
+/// pose at a frame is `world_from_tcp * tcp_from_camera`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WristCamera {
+    /// Frame id of the camera's optical frame ([`WRIST_FRAME_ID`]).
+    pub frame_id: String,
+    /// Pinhole intrinsics (no distortion: rendered images).
+    pub intrinsics: Intrinsics,
+    /// Pose of the optical frame (+x right, +y down, +z forward) in the TCP frame `panda_hand_tcp`.
+    pub tcp_from_camera: Isometry3<f64>,
+}
+
+impl WristCamera {
+    /// The Panda's wrist camera ([`crate::robot::tcp_from_wrist_camera`]) at `size` x `size` pixels: the
+    /// field of view [`crate::robot::WRIST_CAMERA_FOV_RAD`] across the image, the principal point
+    /// centred.
+    pub fn panda(size: u32) -> Self {
+        let half = f64::from(size) / 2.0;
+        let focal = half / (crate::robot::WRIST_CAMERA_FOV_RAD / 2.0).tan();
+        Self {
+            frame_id: WRIST_FRAME_ID.to_owned(),
+            intrinsics: Intrinsics {
+                fx: focal,
+                fy: focal,
+                cx: half,
+                cy: half,
+                width: size,
+                height: size,
+            },
+            tcp_from_camera: crate::robot::tcp_from_wrist_camera(),
+        }
+    }
+
+    /// The camera's pose in the world at a TCP pose.
+    pub fn world_from_camera(&self, world_from_tcp: &Isometry3<f64>) -> Isometry3<f64> {
+        world_from_tcp * self.tcp_from_camera
+    }
+
+    /// The calibration of the camera at a TCP pose (as a fixed camera there).
+    pub fn calibration_at(&self, world_from_tcp: &Isometry3<f64>) -> CameraCalibration {
+        CameraCalibration {
+            frame_id: self.frame_id.clone(),
+            intrinsics: self.intrinsics,
+            world_from_camera: self.world_from_camera(world_from_tcp),
+        }
+    }
+}
+
 /// An 8-bit RGB image, rows top to bottom, 3 bytes per pixel, no padding.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RgbImage {
@@ -230,6 +285,9 @@ pub struct Frame {
     pub action: Action,
     /// The fixed camera's RGB image at this frame, if rendered.
     pub image: Option<RgbImage>,
+    /// The wrist camera's RGB image at this frame, if the episode records that camera and it was rendered.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrist_image: Option<RgbImage>,
 }
 
 /// Computes the actions of a pose sequence: the increment from each pose to the next (zero after the last),
@@ -296,6 +354,9 @@ pub struct EpisodeHeader {
     pub rate_hz: f64,
     /// See [`Episode::camera`].
     pub camera: CameraCalibration,
+    /// See [`Episode::wrist_camera`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrist_camera: Option<WristCamera>,
 }
 
 impl EpisodeHeader {
@@ -381,6 +442,34 @@ impl EpisodeHeader {
         if !finite_pose(&camera.world_from_camera) {
             push("camera.world_from_camera".into(), "not finite");
         }
+        if let Some(wrist) = &self.wrist_camera {
+            if wrist.frame_id.is_empty()
+                || [WORLD_FRAME_ID, TCP_FRAME_ID, camera.frame_id.as_str()]
+                    .contains(&wrist.frame_id.as_str())
+            {
+                push(
+                    "wrist_camera.frame_id".into(),
+                    "must be non-empty and not `world`, `panda_hand_tcp` or the fixed camera's",
+                );
+            }
+            let k = &wrist.intrinsics;
+            if ![k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) || k.fx <= 0.0 || k.fy <= 0.0
+            {
+                push(
+                    "wrist_camera.intrinsics".into(),
+                    "fx, fy must be positive and cx, cy finite",
+                );
+            }
+            if k.width == 0 || k.height == 0 {
+                push(
+                    "wrist_camera.intrinsics".into(),
+                    "width and height must be positive",
+                );
+            }
+            if !finite_pose(&wrist.tcp_from_camera) {
+                push("wrist_camera.tcp_from_camera".into(), "not finite");
+            }
+        }
         issues
     }
 }
@@ -395,6 +484,7 @@ impl Episode {
             bindings: self.bindings.clone(),
             rate_hz: self.rate_hz,
             camera: self.camera.clone(),
+            wrist_camera: self.wrist_camera.clone(),
         }
     }
 
@@ -517,6 +607,10 @@ pub(crate) fn frame_issues(
             || id == WORLD_FRAME_ID
             || id == TCP_FRAME_ID
             || *id == header.camera.frame_id
+            || header
+                .wrist_camera
+                .as_ref()
+                .is_some_and(|w| *id == w.frame_id)
         {
             push(
                 "world_from_objects",
@@ -533,26 +627,44 @@ pub(crate) fn frame_issues(
         push("action", "not finite".into());
     }
     if let Some(image) = &frame.image {
-        let k = &header.camera.intrinsics;
-        if image.width != k.width || image.height != k.height {
-            push(
-                "image",
-                format!(
-                    "{}x{} does not match the camera's {}x{}",
-                    image.width, image.height, k.width, k.height
-                ),
-            );
-        }
-        let expected = u64::from(image.width) * u64::from(image.height) * 3;
-        if image.data.len() as u64 != expected {
-            push(
-                "image.data",
-                format!(
-                    "{} bytes, expected width*height*3 = {expected}",
-                    image.data.len()
-                ),
-            );
+        image_issues("image", image, &header.camera.intrinsics, &mut push);
+    }
+    if let Some(image) = &frame.wrist_image {
+        match &header.wrist_camera {
+            Some(wrist) => image_issues("wrist_image", image, &wrist.intrinsics, &mut push),
+            None => push(
+                "wrist_image",
+                "a wrist image in an episode without a wrist camera".into(),
+            ),
         }
     }
     issues
+}
+
+/// The problems of an image of a camera with intrinsics `k` at field `field`: its size, its byte count.
+fn image_issues(
+    field: &str,
+    image: &RgbImage,
+    k: &Intrinsics,
+    push: &mut impl FnMut(&str, String),
+) {
+    if image.width != k.width || image.height != k.height {
+        push(
+            field,
+            format!(
+                "{}x{} does not match the camera's {}x{}",
+                image.width, image.height, k.width, k.height
+            ),
+        );
+    }
+    let expected = u64::from(image.width) * u64::from(image.height) * 3;
+    if image.data.len() as u64 != expected {
+        push(
+            &format!("{field}.data"),
+            format!(
+                "{} bytes, expected width*height*3 = {expected}",
+                image.data.len()
+            ),
+        );
+    }
 }

@@ -12,6 +12,7 @@
 
 use std::path::PathBuf;
 
+pub mod cameras;
 pub mod episode;
 pub mod index;
 pub mod journal;
@@ -20,17 +21,19 @@ pub mod merge;
 pub mod sample;
 pub mod schema;
 
+pub use cameras::{parse_cameras, CameraSet};
 pub use episode::{
     actions_from_poses, Action, CameraCalibration, Episode, EpisodeHeader, ExecutionLabels,
-    ExecutionMode, Frame, Intrinsics, Issue, RgbImage, SubtaskLabel,
+    ExecutionMode, Frame, Intrinsics, Issue, RgbImage, SubtaskLabel, WristCamera, WRIST_FRAME_ID,
 };
 pub use index::{
     attempt_file, failed_attempt_file, list_episodes, mode_counts, select_by_mode, DatasetWriter,
     EpisodeEntry,
 };
 pub use mcap_file::{
-    read_episode, read_episode_stored_images, read_summary, write_episode, write_episode_as,
-    EpisodeSummary, EpisodeWriter, ImageFormat, StoredImage,
+    read_episode, read_episode_stored_camera_images, read_episode_stored_images, read_summary,
+    write_episode, write_episode_as, EpisodeSummary, EpisodeWriter, ImageFormat,
+    StoredCameraImages, StoredImage,
 };
 
 fn list_issues(issues: &[Issue]) -> String {

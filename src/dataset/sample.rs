@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::episode::{
     actions_from_poses, CameraCalibration, Episode, ExecutionLabels, Frame, Intrinsics, RgbImage,
-    SubtaskLabel, CAMERA_FRAME_ID,
+    SubtaskLabel, WristCamera, CAMERA_FRAME_ID,
 };
 
 /// How the synthetic episode closes the drawer: the two Drawer Storage modes.
@@ -169,6 +169,7 @@ pub fn drawer_storage_episode(frames: usize, closure: Closure, width: u32, heigh
                 )]),
                 action: *action,
                 image,
+                wrist_image: None,
             }
         })
         .collect();
@@ -179,6 +180,35 @@ pub fn drawer_storage_episode(frames: usize, closure: Closure, width: u32, heigh
         bindings: serde_json::json!({"banana": {"entity": "banana_1"}, "drawer": {"entity": "drawer_cabinet_1", "region": "interior"}}),
         rate_hz,
         camera,
+        wrist_camera: None,
         frames,
     }
+}
+
+/// `episode` with the Panda's wrist camera ([`WristCamera::panda`]) at the size of its fixed camera's
+/// width and, on every frame that has an image, a wrist image: that image mirrored left to right (so the
+/// two cameras' images differ). Deterministic.
+pub fn with_wrist_camera(mut episode: Episode) -> Episode {
+    let wrist = WristCamera::panda(episode.camera.intrinsics.width);
+    let size = wrist.intrinsics.width;
+    for frame in &mut episode.frames {
+        frame.wrist_image = frame.image.as_ref().map(|image| {
+            let (w, h) = (image.width as usize, image.height as usize);
+            let data = (0..size as usize * size as usize)
+                .flat_map(|p| {
+                    let (x, y) = (p % size as usize, p / size as usize);
+                    let (sx, sy) = (w.saturating_sub(1 + x % w.max(1)), y % h.max(1));
+                    let at = 3 * (sy * w + sx);
+                    [0, 1, 2].map(|c| image.data.get(at + c).copied().unwrap_or(0))
+                })
+                .collect();
+            RgbImage {
+                width: size,
+                height: size,
+                data,
+            }
+        });
+    }
+    episode.wrist_camera = Some(wrist);
+    episode
 }

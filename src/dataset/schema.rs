@@ -25,7 +25,8 @@ pub const TOPIC_JOINT_STATES: &str = "/joint_states";
 /// Topic of `foxglove.JointStates` messages of the scene's articulated joints, named `<entity>/<joint>`
 /// (one per frame, in scenes that have such joints).
 pub const TOPIC_SCENE_JOINT_STATES: &str = "/scene/joint_states";
-/// Topic of `foxglove.FrameTransform` messages (per frame: the TCP and every object; the camera once).
+/// Topic of `foxglove.FrameTransform` messages (per frame: the TCP, the wrist camera when recorded and
+/// every object; the fixed camera once).
 pub const TOPIC_TF: &str = "/tf";
 /// Topic of `foxglove.PoseInFrame` messages (the TCP pose, one per frame).
 pub const TOPIC_TCP_POSE: &str = "/tcp_pose";
@@ -33,6 +34,10 @@ pub const TOPIC_TCP_POSE: &str = "/tcp_pose";
 pub const TOPIC_IMAGE: &str = "/camera/image";
 /// Topic of `foxglove.CameraCalibration` messages (one per image).
 pub const TOPIC_CALIBRATION: &str = "/camera/calibration";
+/// Topic of the wrist camera's `foxglove.CompressedImage` messages (one per frame with a wrist image).
+pub const TOPIC_WRIST_IMAGE: &str = "/wrist/image";
+/// Topic of the wrist camera's `foxglove.CameraCalibration` messages (one per wrist image).
+pub const TOPIC_WRIST_CALIBRATION: &str = "/wrist/calibration";
 /// Topic of `knowdemo.Action` messages (one per frame).
 pub const TOPIC_ACTIONS: &str = "/actions";
 

@@ -47,6 +47,9 @@ pub struct EvaluateSettings {
     pub max_steps: usize,
     /// Side of the square camera image of the observation (and the recording), pixels; `None`: no images.
     pub image_size: Option<u32>,
+    /// The cameras of the observation and the recording (the wrist camera's images have the same side,
+    /// `image_size`).
+    pub cameras: crate::dataset::CameraSet,
     /// Policy steps between two checks of the final goals.
     pub check_every_steps: usize,
     /// Time to connect to a policy server, s.
@@ -66,6 +69,7 @@ impl Default for EvaluateSettings {
             rate_hz: 10.0,
             max_steps: 600,
             image_size: None,
+            cameras: crate::dataset::CameraSet::default(),
             check_every_steps: 5,
             open_timeout_s: 10.0,
             reply_timeout_s: 60.0,
@@ -258,6 +262,14 @@ fn closed_loop(
     })
 }
 
+/// The wrist camera of the observation and the recording: with images and `wrist` among the cameras.
+fn wrist_camera_of(settings: &EvaluateSettings) -> Option<crate::dataset::WristCamera> {
+    settings
+        .image_size
+        .filter(|_| settings.cameras.wrist)
+        .map(crate::dataset::WristCamera::panda)
+}
+
 /// Evaluates the policy on one episode from `request`'s x0 and records it.
 #[allow(clippy::too_many_arguments)]
 fn run_episode(
@@ -323,6 +335,7 @@ fn run_episode(
     let camera = settings
         .image_size
         .map(|size| square_camera(&task.index.camera, size));
+    let wrist_camera = wrist_camera_of(settings);
     let loop_request = ClosedLoopRequest {
         scene: request.scene.clone(),
         layout: request.layout.clone(),
@@ -334,6 +347,7 @@ fn run_episode(
         images: camera.is_some(),
         record_images: camera.is_some(),
         camera,
+        wrist_camera: wrist_camera.clone(),
         prompt: task.knowledge.instruction.clone(),
         environment_objects: environment_objects(task.index),
         environment_joints: environment_joints(task.index),
@@ -414,6 +428,7 @@ fn run_episode(
             knowledge: knowledge_json.clone(),
             bindings: recording.bindings,
             camera: calibration.clone(),
+            wrist_camera,
         },
         task.index,
     );

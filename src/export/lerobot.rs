@@ -11,7 +11,7 @@ use std::path::Path;
 use serde_json::json;
 
 use super::arrays::{self, ActionKind};
-use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA};
+use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA, WRIST_CAMERA};
 use crate::backend::Backend;
 
 /// The LeRobot format versions `--format` takes.
@@ -90,11 +90,7 @@ pub fn export(
     let first_path = dir.join(&entries[0].file);
     let first = crate::dataset::read_summary(&first_path)?;
     let fps = super::fps(&first_path, first.rate_hz)?;
-    let images = first
-        .message_counts
-        .get(crate::dataset::schema::TOPIC_IMAGE)
-        .is_some_and(|&n| n > 0);
-    let cameras: Vec<&str> = if images { vec![FIXED_CAMERA] } else { vec![] };
+    let cameras = super::cameras_of(&first);
     let (objects, joints) = environment_objects(dir, &entries)?;
     let dataset = json!({
         "fps": fps,
@@ -107,7 +103,6 @@ pub fn export(
         "subtasks": subtasks,
     });
     let writer = super::open(backend, "lerobot", out, &dataset, format.as_str())?;
-    let image_key = format!("observation.images.{FIXED_CAMERA}");
     let (path, frames) = super::stream(dir, &entries, fps, writer, |_, path, mut episode| {
         let t = episode.frames.len();
         let ends = arrays::subtask_ends(&episode).map_err(|e| ExportError::Episode {
@@ -148,16 +143,21 @@ pub fn export(
             Column::new("mode_index", vec![t], Buffer::I64(vec![mode_index; t])),
             Column::new("verified", vec![t], Buffer::Bool(vec![true; t])),
         ];
-        match super::take_images(path, &mut episode)? {
-            Some((shape, data)) if images => {
-                columns.push(Column::new(image_key.clone(), shape, Buffer::U8(data)))
-            }
-            None if !images => {}
-            _ => {
-                return Err(ExportError::Episode {
-                    path: path.to_path_buf(),
-                    reason: "images on some episodes only".into(),
-                })
+        for camera in [FIXED_CAMERA, WRIST_CAMERA] {
+            let expected = cameras.contains(&camera);
+            match super::take_images(path, &mut episode, camera)? {
+                Some((shape, data)) if expected => columns.push(Column::new(
+                    format!("observation.images.{camera}"),
+                    shape,
+                    Buffer::U8(data),
+                )),
+                None if !expected => {}
+                _ => {
+                    return Err(ExportError::Episode {
+                        path: path.to_path_buf(),
+                        reason: format!("images of the {camera} camera on some episodes only"),
+                    })
+                }
             }
         }
         Ok((json!({"task": episode.task}), columns))

@@ -16,7 +16,12 @@ use crate::dataset::{list_episodes, read_episode, DatasetError, Episode, Episode
 
 /// Feature name of the task's fixed external camera (`observation.images.front`, robomimic's
 /// `front_image`), whatever its frame id in the MCAP.
-pub const FIXED_CAMERA: &str = "front";
+pub const FIXED_CAMERA: &str = crate::dataset::cameras::FRONT;
+/// Feature name of the camera on the Panda's hand (`observation.images.wrist`, robomimic's
+/// `wrist_image`).
+pub const WRIST_CAMERA: &str = crate::dataset::cameras::WRIST;
+
+pub(crate) use crate::dataset::cameras::recorded as cameras_of;
 
 /// Errors of an export. [`ExportError::is_input`] tells bad input (exit 2) from faults.
 #[derive(Debug, thiserror::Error)]
@@ -159,13 +164,33 @@ pub(crate) fn fps(path: &Path, rate: f64) -> Result<u32, ExportError> {
 /// A `[T, H, W, 3]` image buffer with its shape.
 pub(crate) type Frames = (Vec<usize>, Vec<u8>);
 
-/// The fixed camera's frames as one `[T, H, W, 3]` buffer (taken out of the episode), `None` when the
-/// episode has no images; an error when only some frames have one or a size is off.
+/// The frames of `camera` ([`FIXED_CAMERA`] or [`WRIST_CAMERA`]) as one `[T, H, W, 3]` buffer (taken
+/// out of the episode), `None` when the episode has no images of it; an error when only some frames have
+/// one or a size is off.
 pub(crate) fn take_images(
     path: &Path,
     episode: &mut Episode,
+    camera: &str,
 ) -> Result<Option<Frames>, ExportError> {
-    let with = episode.frames.iter().filter(|f| f.image.is_some()).count();
+    let wrist = camera == WRIST_CAMERA;
+    let image_of = |frame: &mut crate::dataset::Frame| {
+        if wrist {
+            frame.wrist_image.take()
+        } else {
+            frame.image.take()
+        }
+    };
+    let with = episode
+        .frames
+        .iter()
+        .filter(|f| {
+            if wrist {
+                f.wrist_image.is_some()
+            } else {
+                f.image.is_some()
+            }
+        })
+        .count();
     if with == 0 {
         return Ok(None);
     }
@@ -175,17 +200,25 @@ pub(crate) fn take_images(
     };
     let frames = episode.frames.len();
     if with != frames {
-        return Err(bad(format!("{with} of {frames} frames have an image")));
+        return Err(bad(format!(
+            "{with} of {frames} frames have an image of the {camera} camera"
+        )));
     }
-    let k = episode.camera.intrinsics;
+    let k = match (&episode.wrist_camera, wrist) {
+        (Some(w), true) => w.intrinsics,
+        (None, true) => return Err(bad("wrist images without a wrist camera".into())),
+        (_, false) => episode.camera.intrinsics,
+    };
     let (w, h) = (k.width as usize, k.height as usize);
     let mut data = Vec::with_capacity(frames * w * h * 3);
     for (i, frame) in episode.frames.iter_mut().enumerate() {
-        let Some(image) = frame.image.take() else {
+        let Some(image) = image_of(frame) else {
             continue;
         };
         if image.data.len() != w * h * 3 {
-            return Err(bad(format!("frame {i}: image is not {w}x{h} rgb8")));
+            return Err(bad(format!(
+                "frame {i}: the {camera} camera's image is not {w}x{h} rgb8"
+            )));
         }
         data.extend_from_slice(&image.data);
     }

@@ -22,7 +22,7 @@ use std::path::Path;
 use serde_json::json;
 
 use super::arrays;
-use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA};
+use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA, WRIST_CAMERA};
 use crate::backend::Backend;
 use crate::dataset::Episode;
 
@@ -45,7 +45,8 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
         .unwrap_or("knowdemo")
         .to_owned();
     let k = head.camera.intrinsics;
-    let dataset = json!({
+    let cameras = super::cameras_of(&first);
+    let mut dataset = json!({
         "env_args": {
             "env_name": task,
             "type": ENV_TYPE,
@@ -61,6 +62,13 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
         "env_interface_name": format!("Knowdemo_{task}"),
         "env_interface_type": ENV_INTERFACE_TYPE,
     });
+    // With the wrist camera the env kwargs list the cameras and the wrist image's size too.
+    if let (Some(wrist), true) = (&head.wrist_camera, cameras.contains(&WRIST_CAMERA)) {
+        let kwargs = &mut dataset["env_args"]["env_kwargs"];
+        kwargs["cameras"] = json!(cameras);
+        kwargs["wrist_image_width"] = json!(wrist.intrinsics.width);
+        kwargs["wrist_image_height"] = json!(wrist.intrinsics.height);
+    }
     // The task's objects: every target entity of the labels that the first episode records a pose of.
     let first_objects = head
         .frames
@@ -91,11 +99,21 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
                 reason: format!("no pose of the task object `{missing}`"),
             });
         }
-        let images = super::take_images(path, &mut episode)?;
+        let mut images = Vec::new();
+        for camera in [FIXED_CAMERA, WRIST_CAMERA] {
+            let taken = super::take_images(path, &mut episode, camera)?;
+            if taken.is_some() != cameras.contains(&camera) {
+                return Err(ExportError::Episode {
+                    path: path.to_path_buf(),
+                    reason: format!("images of the {camera} camera on some episodes only"),
+                });
+            }
+            images.extend(taken.map(|image| (camera, image)));
+        }
         let mut columns = demo_columns(&episode, &objects, &ends);
-        if let Some((shape, data)) = images {
+        for (camera, (shape, data)) in images {
             columns.push(Column::new(
-                format!("obs/{FIXED_CAMERA}_image"),
+                format!("obs/{camera}_image"),
                 shape,
                 Buffer::U8(data),
             ));

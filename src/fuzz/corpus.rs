@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::{FuzzError, Reader};
-use crate::dataset::sample::{drawer_storage_episode, Closure};
+use crate::dataset::sample::{drawer_storage_episode, with_wrist_camera, Closure};
 use crate::dataset::{write_episode_as, ImageFormat};
 
 /// Every file under `dir` (sorted, recursively; symlinks not followed) for which `keep` holds.
@@ -75,7 +75,9 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> FuzzError + '_ {
     }
 }
 
-/// Small synthetic Drawer Storage episodes, written by the episode writer.
+/// Small synthetic Drawer Storage episodes, written by the episode writer: of the fixed camera (the first
+/// format, JPEG and PNG, and uncompressed) and with the wrist camera too (the second format's topics and
+/// metadata).
 fn mcap_seeds(scratch: &Path) -> Result<Vec<PathBuf>, FuzzError> {
     std::fs::create_dir_all(scratch).map_err(io(scratch))?;
     let mut out = Vec::new();
@@ -101,6 +103,11 @@ fn mcap_seeds(scratch: &Path) -> Result<Vec<PathBuf>, FuzzError> {
             .map_err(|e| FuzzError::Seed(format!("{}: {e}", path.display())))?;
         out.push(path);
     }
+    let path = scratch.join("wrist_png.mcap");
+    let episode = with_wrist_camera(drawer_storage_episode(3, Closure::PanelPush, 4, 4));
+    write_episode_as(&path, &episode, ImageFormat::Png)
+        .map_err(|e| FuzzError::Seed(format!("{}: {e}", path.display())))?;
+    out.push(path);
     let first = out.first().cloned().unwrap_or_default();
     let bytes = std::fs::read(&first).map_err(io(&first))?;
     let plain =

@@ -3,7 +3,7 @@
 //! grasp and release marked, and its 3-D replay.
 
 use crate::dataset::episode::ARM_JOINT_NAMES;
-use crate::dataset::{Episode, EpisodeEntry, StoredImage};
+use crate::dataset::{Episode, EpisodeEntry, StoredCameraImages, StoredImage};
 use crate::generate::AttemptOutcome;
 
 use super::charts::{format_value, time_series, Series};
@@ -73,6 +73,38 @@ pub struct EpisodeContext<'a> {
     pub images: usize,
 }
 
+/// A strip of up to `count` of `images` (evenly spaced) into `body`, their files `<prefix>_<frame>.<ext>`
+/// into `assets`.
+fn image_strip(
+    body: &mut String,
+    assets: &mut Vec<Asset>,
+    episode: &Episode,
+    images: &[StoredImage],
+    prefix: &str,
+    count: usize,
+) {
+    body.push_str(&format!(
+        "<p>{} of the episode's {} images, evenly spaced.</p>\n<div class=\"strip\">",
+        sample_indices(images.len(), count).len(),
+        images.len()
+    ));
+    for k in sample_indices(images.len(), count) {
+        let Some(image) = images.get(k) else { continue };
+        let path = format!("{prefix}_{:06}.{}", image.frame, extension(&image.format));
+        let time = episode.frames.get(image.frame).map_or(0.0, |f| f.time_s);
+        body.push_str(&format!(
+            "<figure><img src=\"{}\" alt=\"frame {}\"><figcaption>{time:.1} s</figcaption></figure>",
+            escape(&path),
+            image.frame
+        ));
+        assets.push(Asset {
+            path,
+            data: image.data.clone(),
+        });
+    }
+    body.push_str("</div>\n");
+}
+
 /// The page of one episode and the image files it shows (in `<stem>/`, beside the page, where `stem`
 /// is the episode file's stem).
 ///
@@ -80,8 +112,9 @@ pub struct EpisodeContext<'a> {
 pub fn episode_page(
     cx: EpisodeContext<'_>,
     episode: &Episode,
-    images: &[StoredImage],
+    camera_images: &StoredCameraImages,
 ) -> Result<(String, Vec<Asset>), ReportError> {
+    let images = &camera_images.front;
     let entry = cx.entry;
     let stem = std::path::Path::new(&entry.file)
         .file_stem()
@@ -184,30 +217,26 @@ pub fn episode_page(
     if images.is_empty() {
         body.push_str("<p>The episode holds no images.</p>\n");
     } else {
-        body.push_str(&format!(
-            "<p>{} of the episode's {} images, evenly spaced.</p>\n<div class=\"strip\">",
-            sample_indices(images.len(), cx.images).len(),
-            images.len()
-        ));
-        for k in sample_indices(images.len(), cx.images) {
-            let Some(image) = images.get(k) else { continue };
-            let path = format!(
-                "{stem}/frame_{:06}.{}",
-                image.frame,
-                extension(&image.format)
-            );
-            let time = episode.frames.get(image.frame).map_or(0.0, |f| f.time_s);
-            body.push_str(&format!(
-                "<figure><img src=\"{}\" alt=\"frame {}\"><figcaption>{time:.1} s</figcaption></figure>",
-                escape(&path),
-                image.frame
-            ));
-            assets.push(Asset {
-                path,
-                data: image.data.clone(),
-            });
-        }
-        body.push_str("</div>\n");
+        image_strip(
+            &mut body,
+            &mut assets,
+            episode,
+            images,
+            &format!("{stem}/frame"),
+            cx.images,
+        );
+    }
+    if !camera_images.wrist.is_empty() {
+        body.push_str("<h2 id=\"wrist-images\">Wrist camera</h2>\n");
+        let prefix = format!("{stem}/wrist_frame");
+        image_strip(
+            &mut body,
+            &mut assets,
+            episode,
+            &camera_images.wrist,
+            &prefix,
+            cx.images,
+        );
     }
     body.push_str("<h2 id=\"signals\">Joint states and gripper</h2>\n");
     let events = gripper_events(episode);

@@ -16,7 +16,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::dataset::{failed_attempt_file, read_episode_stored_images, DatasetError, Episode};
+use crate::dataset::{
+    failed_attempt_file, read_episode_stored_camera_images, read_episode_stored_images,
+    DatasetError, Episode,
+};
 
 pub mod charts;
 pub mod episode_page;
@@ -136,7 +139,7 @@ pub fn write_report(
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| entry.file.replace('/', "_"));
-        let (episode, images) = read_episode_stored_images(&dir.join(&entry.file))?;
+        let (episode, images) = read_episode_stored_camera_images(&dir.join(&entry.file))?;
         let outcome = data.outcome_of(&entry.file);
         let mut replay_link = None;
         let mut no_replay = None;

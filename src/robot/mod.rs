@@ -63,6 +63,33 @@ pub const FINGERS_OPEN_M: f64 = 0.04;
 /// The gripper's largest opening (distance between the fingers), m.
 pub const GRIPPER_MAX_WIDTH_M: f64 = 0.08;
 
+/// The wrist camera's optical centre in the TCP frame ([`TCP_FRAME`]), m: on the side of the hand (+x,
+/// across the fingers' travel along y), level with the fingers' base, 5 cm behind the TCP.
+pub const WRIST_CAMERA_POSITION_M: [f64; 3] = [0.05, 0.0, -0.05];
+/// The point in the TCP frame the wrist camera's optical axis passes through, m: 10 cm past the TCP along
+/// the approach axis (+z), so the view runs past the fingers (in the image's lower corners) to what they
+/// grasp.
+pub const WRIST_CAMERA_TARGET_M: [f64; 3] = [0.0, 0.0, 0.1];
+/// The wrist camera's field of view across its square image, rad (about 80 degrees, a wide-angle wrist
+/// camera's).
+pub const WRIST_CAMERA_FOV_RAD: f64 = 1.4;
+
+/// The wrist camera's optical frame (+x right, +y down, +z forward) in the TCP frame: at
+/// [`WRIST_CAMERA_POSITION_M`], looking at [`WRIST_CAMERA_TARGET_M`], the image's up towards the TCP's +x
+/// (the fingers at the bottom of the image, spread left and right).
+pub fn tcp_from_wrist_camera() -> nalgebra::Isometry3<f64> {
+    use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+    let eye = Vector3::from(WRIST_CAMERA_POSITION_M);
+    let z = (Vector3::from(WRIST_CAMERA_TARGET_M) - eye).normalize();
+    let x = z.cross(&Vector3::x()).normalize();
+    let y = z.cross(&x);
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    nalgebra::Isometry3::from_parts(
+        Translation3::from(eye),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
 /// The Panda's ready configuration, rad.
 pub const HOME: [f64; ARM_DOF] = [
     0.0,
@@ -85,5 +112,22 @@ mod tests {
             assert!(POSITION_MIN_RAD[i] < HOME[i] && HOME[i] < POSITION_MAX_RAD[i]);
         }
         assert_eq!(JOINT_NAMES[ARM_DOF - 1], "panda_joint7");
+    }
+
+    #[test]
+    fn the_wrist_camera_looks_along_the_approach_axis_past_the_fingers() {
+        let tcp_from_camera = tcp_from_wrist_camera();
+        let target = nalgebra::Point3::from(WRIST_CAMERA_TARGET_M);
+        // The target lies on the optical axis, in front of the camera.
+        let in_camera = tcp_from_camera.inverse_transform_point(&target);
+        assert!(in_camera.x.abs() < 1e-12 && in_camera.y.abs() < 1e-12 && in_camera.z > 0.1);
+        // The optical axis points mostly along the approach axis; the TCP (between the fingers) is in
+        // the lower half of the image (+y down) and inside an 80-degree view.
+        let axis = tcp_from_camera.rotation * nalgebra::Vector3::z();
+        assert!(axis.z > 0.7);
+        let tcp = tcp_from_camera.inverse_transform_point(&nalgebra::Point3::origin());
+        assert!(tcp.y > 0.0 && tcp.z > 0.0);
+        assert!((tcp.y / tcp.z).atan() < WRIST_CAMERA_FOV_RAD / 2.0);
+        assert!(tcp.x.abs() < 1e-12);
     }
 }

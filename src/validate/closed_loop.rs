@@ -78,6 +78,9 @@ pub struct ClosedLoopRequest {
     pub record_images: bool,
     /// The camera of the observation and the recording (`None`: the scene file's camera).
     pub camera: Option<Camera>,
+    /// The camera on the hand (`None`: none): with `images` its image is in the observation too
+    /// (`observation/wrist_image`), and the frames record it.
+    pub wrist_camera: Option<crate::dataset::WristCamera>,
     /// The task instruction, the observation's `prompt`.
     pub prompt: String,
     /// The objects whose poses make the observation's `observation/environment_state` (world frame,

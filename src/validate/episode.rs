@@ -3,7 +3,9 @@
 //! command (1 while the force grasp is on, see
 //! [`RolloutFrame::grasping`](super::rollout::RolloutFrame::grasping)).
 
-use crate::dataset::{actions_from_poses, CameraCalibration, Episode, ExecutionLabels, Frame};
+use crate::dataset::{
+    actions_from_poses, CameraCalibration, Episode, ExecutionLabels, Frame, WristCamera,
+};
 
 use crate::scene::SceneIndex;
 
@@ -17,6 +19,8 @@ pub struct EpisodeContext {
     pub knowledge: serde_json::Value,
     pub bindings: serde_json::Value,
     pub camera: CameraCalibration,
+    /// The wrist camera, when the rollout rendered it (its frames' `wrist_image`).
+    pub wrist_camera: Option<WristCamera>,
 }
 
 /// The episode of a rollout. Object poses are those of the entities that are not fixed in the scene
@@ -62,6 +66,7 @@ pub fn episode_from_rollout(
                 .collect(),
             action,
             image: f.image.clone(),
+            wrist_image: f.wrist_image.clone(),
         });
     }
     Episode {
@@ -71,6 +76,7 @@ pub fn episode_from_rollout(
         bindings: context.bindings,
         rate_hz: rollout.rate_hz,
         camera: context.camera,
+        wrist_camera: context.wrist_camera,
         frames,
     }
 }

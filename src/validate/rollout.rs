@@ -176,6 +176,8 @@ pub struct SimulationRequest {
     pub render: bool,
     /// The camera to render from (`None`: the scene file's camera at its own size).
     pub camera: Option<Camera>,
+    /// The camera on the hand to render from as well, each frame at its TCP pose (`None`: none).
+    pub wrist_camera: Option<crate::dataset::WristCamera>,
     pub options: SimulationOptions,
 }
 
@@ -193,6 +195,7 @@ impl SimulationRequest {
             rate_hz: 10.0,
             render: false,
             camera: None,
+            wrist_camera: None,
             options: SimulationOptions::default(),
         }
     }
@@ -290,6 +293,8 @@ pub struct RolloutFrame {
     /// Contacts since the previous frame.
     pub contacts: Vec<Contact>,
     pub image: Option<RgbImage>,
+    /// The wrist camera's image, when the request has a wrist camera and renders.
+    pub wrist_image: Option<RgbImage>,
 }
 
 impl RolloutFrame {

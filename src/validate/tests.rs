@@ -84,6 +84,7 @@ fn rollout_touching(index: &SceneIndex, slip: f64, touch: Option<usize>) -> Roll
             joint_positions: layout.joint_positions.clone(),
             contacts,
             image: None,
+            wrist_image: None,
         });
     }
     Rollout {

@@ -13,9 +13,16 @@
 //! | `/actions` | `knowdemo.Action` | one per frame |
 //! | `/camera/image` | `foxglove.CompressedImage` | one per frame with an image (JPEG by default, or PNG: [`ImageFormat`]; base64) |
 //! | `/camera/calibration` | `foxglove.CameraCalibration` | one per image |
+//! | `/wrist/image` | `foxglove.CompressedImage` | with a wrist camera: one per frame with a wrist image (frame id `wrist`) |
+//! | `/wrist/calibration` | `foxglove.CameraCalibration` | with a wrist camera: one per wrist image |
+//!
+//! With a wrist camera ([`WristCamera`](crate::dataset::WristCamera)), `/tf` also holds `world -> wrist`
+//! per frame (the camera's pose at that frame's TCP pose), after `world -> panda_hand_tcp`.
 //!
 //! Metadata records: `task` (`instruction`), `labels` (`json`, `mode`), `knowledge` (`json`), `bindings`
-//! (`json`) and `episode` (`format`, `rate_hz`, `camera` JSON, `frames`, `duration_s`, `mode`).
+//! (`json`) and `episode` (`format`, `rate_hz`, `camera` JSON, `frames`, `duration_s`, `mode`, and with a
+//! wrist camera `wrist_camera` JSON: frame id, intrinsics, `tcp_from_camera`). `format` is [`FORMAT`]
+//! without a wrist camera, [`FORMAT_WRIST`] with one; readers take both.
 //! Message log times are the frame times in nanoseconds since the episode start.
 //!
 //! Atomicity: the writer writes `.<name>.partial` in the target directory, fsyncs it, renames it to the final
@@ -33,11 +40,18 @@ mod reader;
 mod writer;
 
 pub use image_codec::{ImageFormat, JPEG_QUALITY};
-pub use reader::{read_episode, read_episode_stored_images, read_summary, StoredImage};
+pub use reader::{
+    read_episode, read_episode_stored_camera_images, read_episode_stored_images, read_summary,
+    StoredCameraImages, StoredImage,
+};
 pub use writer::{write_episode, write_episode_as, EpisodeWriter};
 
-/// Value of the `episode.format` metadata key written by this version.
+/// Value of the `episode.format` metadata key of an episode with the fixed camera only (the first
+/// format, which earlier versions wrote and read).
 pub const FORMAT: &str = "knowdemo.episode/1";
+/// Value of the `episode.format` metadata key of an episode that also records the wrist camera: a reader
+/// of [`FORMAT`] alone would take the wrist camera's `/tf` frames for an object's, so it refuses these.
+pub const FORMAT_WRIST: &str = "knowdemo.episode/2";
 
 /// What a finished episode file holds, without its frames (read from the metadata and the summary).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

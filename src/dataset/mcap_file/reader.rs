@@ -10,8 +10,10 @@ use nalgebra::{Isometry3, Vector3};
 use serde_json::Value;
 
 use super::foxglove::{self, MessageContext};
-use super::{io_err, mcap_err, EpisodeSummary, FORMAT};
-use crate::dataset::episode::{Action, CameraCalibration, Episode, Frame, TCP_FRAME_ID};
+use super::{io_err, mcap_err, EpisodeSummary, FORMAT, FORMAT_WRIST};
+use crate::dataset::episode::{
+    Action, CameraCalibration, Episode, Frame, WristCamera, TCP_FRAME_ID,
+};
 use crate::dataset::{schema, DatasetError, ExecutionLabels};
 
 fn read_summary_section(
@@ -167,12 +169,12 @@ fn read_summary_and_metadata(
     let summary = read_summary_section(path, &mut file, size)?;
     let records = read_metadata_records(path, &mut file, size, &summary)?;
     let format = meta(path, &records, "episode", "format")?;
-    if format != FORMAT {
+    if format != FORMAT && format != FORMAT_WRIST {
         return Err(DatasetError::BadMetadata {
             path: path.to_path_buf(),
             name: "episode".into(),
             key: "format".into(),
-            reason: format!("`{format}`, expected `{FORMAT}`"),
+            reason: format!("`{format}`, expected `{FORMAT}` or `{FORMAT_WRIST}`"),
         });
     }
     let labels: ExecutionLabels = meta_json(path, &records, "labels", "json")?;
@@ -219,13 +221,32 @@ pub struct StoredImage {
     pub data: Vec<u8>,
 }
 
-/// Reads an episode like [`read_episode`] but leaves its images encoded: every frame's `image` is `None`
-/// and the images come back as stored, in frame order (decoding them all is most of a full read's time).
+/// Reads an episode like [`read_episode`] but leaves its images encoded: every frame's `image` and
+/// `wrist_image` is `None` and the fixed camera's images come back as stored, in frame order (decoding
+/// them all is most of a full read's time).
 ///
 /// Errors: as [`read_episode`].
 pub fn read_episode_stored_images(
     path: &Path,
 ) -> Result<(Episode, Vec<StoredImage>), DatasetError> {
+    read_frames(path, false).map(|(episode, images)| (episode, images.front))
+}
+
+/// The encoded images of an episode per camera, each in frame order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct StoredCameraImages {
+    /// The fixed camera's (`/camera/image`).
+    pub front: Vec<StoredImage>,
+    /// The wrist camera's (`/wrist/image`; empty without a wrist camera).
+    pub wrist: Vec<StoredImage>,
+}
+
+/// [`read_episode_stored_images`] with every camera's images.
+///
+/// Errors: as [`read_episode`].
+pub fn read_episode_stored_camera_images(
+    path: &Path,
+) -> Result<(Episode, StoredCameraImages), DatasetError> {
     read_frames(path, false)
 }
 
@@ -271,9 +292,17 @@ impl<'p> Messages<'p> {
 fn read_frames(
     path: &Path,
     decode_images: bool,
-) -> Result<(Episode, Vec<StoredImage>), DatasetError> {
+) -> Result<(Episode, StoredCameraImages), DatasetError> {
     let (summary, records) = read_summary_and_metadata(path)?;
     let camera: CameraCalibration = meta_json(path, &records, "episode", "camera")?;
+    // A wrist camera is in the files of the second format only, and always there.
+    let wrist_camera: Option<WristCamera> =
+        if meta(path, &records, "episode", "format")? == FORMAT_WRIST {
+            Some(meta_json(path, &records, "episode", "wrist_camera")?)
+        } else {
+            None
+        };
+    let wrist_frame = wrist_camera.as_ref().map(|w| w.frame_id.as_str());
     let knowledge: Value = meta_json(path, &records, "knowledge", "json")?;
     let bindings: Value = meta_json(path, &records, "bindings", "json")?;
 
@@ -293,8 +322,10 @@ fn read_frames(
             gripper_close: false,
         },
         image: None,
+        wrist_image: None,
     };
     let mut stored = Vec::new();
+    let mut stored_wrist = Vec::new();
     let mut stream = Messages::open(path, summary.size_bytes)?;
     while let Some(message) = stream.next()? {
         let topic = message.channel.topic.as_str();
@@ -314,8 +345,8 @@ fn read_frames(
             }
             schema::TOPIC_TF => {
                 let (child, pose) = foxglove::decode_transform(&cx, &value)?;
-                if child == TCP_FRAME_ID || child == camera.frame_id {
-                    // The TCP comes from /tcp_pose; the camera from the metadata.
+                if child == TCP_FRAME_ID || child == camera.frame_id || Some(child) == wrist_frame {
+                    // The TCP comes from /tcp_pose; the cameras from the metadata.
                 } else {
                     frame.world_from_objects.insert(child.to_owned(), pose);
                 }
@@ -331,6 +362,13 @@ fn read_frames(
                 let (format, data) = foxglove::stored_image(&cx, &value)?;
                 stored.push((t, format, data));
             }
+            schema::TOPIC_WRIST_IMAGE if wrist_camera.is_some() && decode_images => {
+                frame.wrist_image = Some(foxglove::decode_image(&cx, &value)?)
+            }
+            schema::TOPIC_WRIST_IMAGE if wrist_camera.is_some() => {
+                let (format, data) = foxglove::stored_image(&cx, &value)?;
+                stored_wrist.push((t, format, data));
+            }
             _ => {}
         }
     }
@@ -342,6 +380,7 @@ fn read_frames(
         bindings,
         rate_hz: summary.rate_hz,
         camera,
+        wrist_camera,
         frames: frames.into_values().collect(),
     };
     if episode.frames.len() as u64 != summary.frames {
@@ -354,16 +393,22 @@ fn read_frames(
             ),
         });
     }
-    let stored = stored
-        .into_iter()
-        .filter_map(|(t, format, data)| {
-            let frame = times.binary_search(&t).ok()?;
-            Some(StoredImage {
-                frame,
-                format,
-                data,
+    let in_frames = |images: Vec<(u64, String, Vec<u8>)>| -> Vec<StoredImage> {
+        images
+            .into_iter()
+            .filter_map(|(t, format, data)| {
+                let frame = times.binary_search(&t).ok()?;
+                Some(StoredImage {
+                    frame,
+                    format,
+                    data,
+                })
             })
-        })
-        .collect();
+            .collect()
+    };
+    let stored = StoredCameraImages {
+        front: in_frames(stored),
+        wrist: in_frames(stored_wrist),
+    };
     Ok((episode, stored))
 }

@@ -11,7 +11,7 @@ use serde_json::Value;
 use super::foxglove::{self, time_ns};
 use super::image_codec::ImageFormat;
 use super::reader::read_summary;
-use super::{io_err, mcap_err, partial_path, EpisodeSummary, FORMAT};
+use super::{io_err, mcap_err, partial_path, EpisodeSummary, FORMAT, FORMAT_WRIST};
 use crate::dataset::episode::{frame_issues, Episode, EpisodeHeader, Frame, Issue, TCP_FRAME_ID};
 use crate::dataset::{schema, DatasetError};
 
@@ -25,6 +25,8 @@ struct Channels {
     actions: u16,
     image: u16,
     calibration: u16,
+    /// `/wrist/image` and `/wrist/calibration`, in an episode with a wrist camera.
+    wrist: Option<(u16, u16)>,
 }
 
 /// Streams one episode into an MCAP file that appears atomically under its final name on
@@ -81,6 +83,7 @@ impl EpisodeWriter {
                 actions: 0,
                 image: 0,
                 calibration: 0,
+                wrist: None,
             },
             header,
             previous: None,
@@ -119,7 +122,14 @@ impl EpisodeWriter {
             actions: channel(schema::TOPIC_ACTIONS, schema::ACTION)?,
             image: channel(schema::TOPIC_IMAGE, schema::COMPRESSED_IMAGE)?,
             calibration: channel(schema::TOPIC_CALIBRATION, schema::CAMERA_CALIBRATION)?,
+            wrist: None,
         };
+        if this.header.wrist_camera.is_some() {
+            this.channels.wrist = Some((
+                channel(schema::TOPIC_WRIST_IMAGE, schema::COMPRESSED_IMAGE)?,
+                channel(schema::TOPIC_WRIST_CALIBRATION, schema::CAMERA_CALIBRATION)?,
+            ));
+        }
         let h = &this.header;
         let mode = h.labels.mode().id();
         let records = [
@@ -221,6 +231,7 @@ impl EpisodeWriter {
         // Keep only what the next frame's checks need (time and entity ids), not the image.
         self.previous = Some(Frame {
             image: None,
+            wrist_image: None,
             ..frame.clone()
         });
         Ok(())
@@ -242,6 +253,11 @@ impl EpisodeWriter {
         }
         let tcp = foxglove::encode_transform(t, TCP_FRAME_ID, &frame.world_from_tcp);
         self.send(c.tf, t, &tcp)?;
+        if let Some(wrist) = &self.header.wrist_camera {
+            let pose = wrist.world_from_camera(&frame.world_from_tcp);
+            let message = foxglove::encode_transform(t, &wrist.frame_id, &pose);
+            self.send(c.tf, t, &message)?;
+        }
         for (id, pose) in &frame.world_from_objects {
             self.send(c.tf, t, &foxglove::encode_transform(t, id, pose))?;
         }
@@ -258,6 +274,19 @@ impl EpisodeWriter {
             let calibration = foxglove::encode_calibration(t, camera);
             self.send(c.image, t, &message)?;
             self.send(c.calibration, t, &calibration)?;
+        }
+        if let (Some(image), Some(wrist), Some((image_channel, calibration_channel))) =
+            (&frame.wrist_image, &self.header.wrist_camera, c.wrist)
+        {
+            let message = foxglove::encode_image(t, &wrist.frame_id, image, self.image_format)
+                .map_err(|reason| DatasetError::Malformed {
+                    path: self.final_path.clone(),
+                    reason: format!("wrist image of the frame at {} s: {reason}", frame.time_s),
+                })?;
+            let calibration =
+                foxglove::encode_calibration(t, &wrist.calibration_at(&frame.world_from_tcp));
+            self.send(image_channel, t, &message)?;
+            self.send(calibration_channel, t, &calibration)?;
         }
         Ok(())
     }
@@ -301,6 +330,10 @@ impl EpisodeWriter {
         let path = self.partial_path.clone();
         let camera = to_json_string(&self.header.camera, &path, "camera")?;
         let mode = self.header.labels.mode().id();
+        let wrist = match &self.header.wrist_camera {
+            Some(wrist) => Some(to_json_string(wrist, &path, "wrist camera")?),
+            None => None,
+        };
         let Some(mut writer) = self.writer.take() else {
             return Err(DatasetError::WriterFailed {
                 path: self.final_path.clone(),
@@ -309,7 +342,15 @@ impl EpisodeWriter {
         let metadata = mcap::records::Metadata {
             name: "episode".into(),
             metadata: [
-                ("format", FORMAT.to_owned()),
+                (
+                    "format",
+                    if wrist.is_some() {
+                        FORMAT_WRIST
+                    } else {
+                        FORMAT
+                    }
+                    .to_owned(),
+                ),
                 ("rate_hz", self.header.rate_hz.to_string()),
                 ("camera", camera),
                 ("frames", self.frames.to_string()),
@@ -317,6 +358,7 @@ impl EpisodeWriter {
                 ("mode", mode),
             ]
             .into_iter()
+            .chain(wrist.map(|w| ("wrist_camera", w)))
             .map(|(k, v)| (k.to_owned(), v))
             .collect(),
         };
