@@ -488,3 +488,152 @@ fn stored_images_are_the_encoded_frames_of_read_episode() {
         "everything else reads as read_episode reads it"
     );
 }
+
+/// The `episode` metadata record of an episode file.
+fn episode_metadata(path: &Path) -> BTreeMap<String, String> {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    summary
+        .metadata_indexes
+        .iter()
+        .map(|index| mcap::read::metadata(&bytes, index).unwrap())
+        .find(|m| m.name == "episode")
+        .unwrap()
+        .metadata
+}
+
+#[test]
+fn an_episode_of_the_fixed_camera_keeps_the_first_format() {
+    // Without a wrist camera the file is the first format's, topic for topic (the bytes of a
+    // `generate --cameras front` episode are those of the writer before the wrist camera): readers of
+    // one-camera datasets read it, and this reader reads one-camera datasets.
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let episode = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 8, 6);
+    assert!(episode.wrist_camera.is_none());
+    write_episode(&path, &episode).unwrap();
+    let metadata = episode_metadata(&path);
+    assert_eq!(metadata["format"], "knowdemo.episode/1");
+    assert!(!metadata.contains_key("wrist_camera"));
+    let summary = read_summary(&path).unwrap();
+    assert!(summary
+        .message_counts
+        .keys()
+        .all(|t| !t.starts_with("/wrist")));
+    let back = read_episode(&path).unwrap();
+    assert!(back.wrist_camera.is_none());
+    assert!(back.frames.iter().all(|f| f.wrist_image.is_none()));
+    assert_eq!(
+        knowdemo::dataset::cameras::recorded(&summary),
+        vec!["front"]
+    );
+    // A dataset record (JSON) of before the wrist camera, without its fields, still deserialises.
+    let mut value = serde_json::to_value(&back).unwrap();
+    assert!(value.get("wrist_camera").is_none());
+    assert!(value["frames"][0].get("wrist_image").is_none());
+    value.as_object_mut().unwrap().remove("wrist_camera");
+    let again: knowdemo::dataset::Episode = serde_json::from_value(value).unwrap();
+    assert_eq!(again, back);
+}
+
+#[test]
+fn the_wrist_camera_round_trips_with_its_own_topics() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let episode = knowdemo::dataset::sample::with_wrist_camera(drawer_storage_episode(
+        FRAMES,
+        Closure::HandleGrasp,
+        8,
+        6,
+    ));
+    let wrist = episode.wrist_camera.clone().unwrap();
+    assert_eq!((wrist.intrinsics.width, wrist.intrinsics.height), (8, 8));
+    write_episode_as(&path, &episode, ImageFormat::Png).unwrap();
+    let metadata = episode_metadata(&path);
+    assert_eq!(metadata["format"], "knowdemo.episode/2");
+    let stored: knowdemo::dataset::WristCamera =
+        serde_json::from_str(&metadata["wrist_camera"]).unwrap();
+    assert_eq!(stored, wrist);
+    let summary = read_summary(&path).unwrap();
+    let n = FRAMES as u64;
+    for topic in [
+        schema::TOPIC_IMAGE,
+        schema::TOPIC_WRIST_IMAGE,
+        schema::TOPIC_WRIST_CALIBRATION,
+    ] {
+        assert_eq!(summary.message_counts.get(topic), Some(&n), "{topic}");
+    }
+    assert_eq!(
+        summary
+            .schemas
+            .get(schema::TOPIC_WRIST_IMAGE)
+            .map(String::as_str),
+        Some(schema::COMPRESSED_IMAGE)
+    );
+    // /tf: the TCP, the wrist camera and two objects per frame, the fixed camera once.
+    assert_eq!(
+        summary.message_counts.get(schema::TOPIC_TF),
+        Some(&(4 * n + 1))
+    );
+    assert_eq!(
+        knowdemo::dataset::cameras::recorded(&summary),
+        vec!["front", "wrist"]
+    );
+    let back = read_episode(&path).unwrap();
+    assert_eq!(back.wrist_camera, episode.wrist_camera);
+    for (a, b) in back.frames.iter().zip(&episode.frames) {
+        assert_eq!(a.wrist_image, b.wrist_image);
+        assert_eq!(a.image, b.image);
+        assert_eq!(
+            a.world_from_objects.keys().collect::<Vec<_>>(),
+            b.world_from_objects.keys().collect::<Vec<_>>()
+        );
+    }
+    let (_, images) = knowdemo::dataset::read_episode_stored_camera_images(&path).unwrap();
+    assert_eq!(images.front.len(), FRAMES);
+    assert_eq!(images.wrist.len(), FRAMES);
+    assert_ne!(images.front[0].data, images.wrist[0].data);
+    // The front-only reader is unchanged: the fixed camera's images.
+    let (_, front) = read_episode_stored_images(&path).unwrap();
+    assert_eq!(front, images.front);
+}
+
+#[test]
+fn wrist_camera_mistakes_are_named_and_nothing_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("ep.mcap");
+    let base = drawer_storage_episode(FRAMES, Closure::HandleGrasp, 8, 6);
+    // a wrist image in an episode without a wrist camera
+    let mut stray = knowdemo::dataset::sample::with_wrist_camera(base.clone());
+    stray.wrist_camera = None;
+    // a wrist camera named like the fixed camera, and an image of the wrong size
+    let mut named = knowdemo::dataset::sample::with_wrist_camera(base);
+    named.wrist_camera.as_mut().unwrap().frame_id = named.camera.frame_id.clone();
+    named.frames[2].wrist_image.as_mut().unwrap().width = 5;
+    for (episode, needles) in [
+        (
+            stray,
+            vec!["frames[0].wrist_image: a wrist image in an episode without a wrist camera"],
+        ),
+        (
+            named,
+            vec![
+                "wrist_camera.frame_id",
+                "frames[2].wrist_image: 5x8 does not match the camera's 8x8",
+            ],
+        ),
+    ] {
+        let Err(DatasetError::InvalidEpisode { issues, .. }) = write_episode(&path, &episode)
+        else {
+            panic!("accepted");
+        };
+        let text: Vec<String> = issues.iter().map(ToString::to_string).collect();
+        for needle in needles {
+            assert!(
+                text.iter().any(|t| t.contains(needle)),
+                "{needle}: {text:?}"
+            );
+        }
+        assert!(dir_names(tmp.path()).is_empty());
+    }
+}

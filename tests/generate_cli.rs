@@ -234,6 +234,9 @@ fn bad_input_is_refused_with_exit_2_before_any_work() {
         (vec!["--speed", "2"], "--speed"),
         (vec!["--time-step", "0.5"], "--time-step"),
         (vec!["--image-size", "4"], "--image-size"),
+        (vec!["--cameras", "front,side"], "unknown camera `side`"),
+        (vec!["--cameras", "wrist"], "lacks `front`"),
+        (vec!["--cameras", "front,front"], "listed twice"),
     ] {
         let run = knowdemo()
             .args(["generate", TASK, "--out"])
@@ -261,4 +264,145 @@ fn bad_input_is_refused_with_exit_2_before_any_work() {
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("knowledge.json"));
     assert!(!out.path().join("y").exists());
+}
+
+/// The wrist camera's pose in each `/tf` message of frame id `wrist`, by log time.
+fn wrist_transforms(bytes: &[u8]) -> Vec<(u64, nalgebra::Isometry3<f64>)> {
+    let mut out = Vec::new();
+    for message in mcap::MessageStream::new(bytes).unwrap() {
+        let message = message.unwrap();
+        if message.channel.topic != "/tf" {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        if v["child_frame_id"] != "wrist" {
+            continue;
+        }
+        assert_eq!(v["parent_frame_id"], "world");
+        let t = &v["translation"];
+        let r = &v["rotation"];
+        let f = |x: &serde_json::Value| x.as_f64().unwrap();
+        let pose = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(f(&t["x"]), f(&t["y"]), f(&t["z"])),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                f(&r["w"]),
+                f(&r["x"]),
+                f(&r["y"]),
+                f(&r["z"]),
+            )),
+        );
+        out.push((message.log_time, pose));
+    }
+    out
+}
+
+#[test]
+fn the_wrist_camera_is_recorded_beside_the_fixed_one_and_follows_the_tcp() {
+    let out = tempfile::tempdir().unwrap();
+    let run = knowdemo()
+        .args([
+            "generate",
+            TASK,
+            "--budget",
+            "1",
+            "--seed",
+            "3",
+            "--cameras",
+            "front,wrist",
+        ])
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let files = episode_files(out.path());
+    assert_eq!(files.len(), 1, "seed 3's first attempt verifies");
+    let path = &files[0];
+    let episode_summary = read_summary(path).unwrap();
+    let episode = read_episode(path).unwrap();
+    let n = episode.frames.len() as u64;
+    for topic in [
+        "/camera/image",
+        "/camera/calibration",
+        "/wrist/image",
+        "/wrist/calibration",
+    ] {
+        assert_eq!(
+            episode_summary.message_counts.get(topic),
+            Some(&n),
+            "{topic}"
+        );
+    }
+    let wrist = episode.wrist_camera.clone().expect("a wrist camera");
+    assert_eq!(wrist, knowdemo::dataset::WristCamera::panda(224));
+    assert_eq!(wrist.frame_id, "wrist");
+    // Both cameras' images on every frame, 224x224; the wrist camera sees another view than the fixed
+    // one, and its view changes as the hand moves.
+    let mut wrist_changes = 0;
+    let mut previous: Option<&knowdemo::dataset::RgbImage> = None;
+    for frame in &episode.frames {
+        let front = frame.image.as_ref().expect("a front image");
+        let image = frame.wrist_image.as_ref().expect("a wrist image");
+        assert_eq!((image.width, image.height), (224, 224));
+        assert_ne!(image.data, front.data);
+        if previous.is_some_and(|p| p.data != image.data) {
+            wrist_changes += 1;
+        }
+        previous = Some(image);
+        // The wrist frame is not taken for an object.
+        assert!(!frame.world_from_objects.contains_key("wrist"));
+    }
+    assert!(
+        wrist_changes > episode.frames.len() / 2,
+        "{wrist_changes} changes"
+    );
+    // One `world -> wrist` transform per frame: world_from_tcp * tcp_from_camera of that frame.
+    let transforms = wrist_transforms(&std::fs::read(path).unwrap());
+    assert_eq!(transforms.len(), episode.frames.len());
+    let t0 = transforms[0].1.translation.vector;
+    let mut moved_m: f64 = 0.0;
+    for ((t_ns, pose), frame) in transforms.iter().zip(&episode.frames) {
+        assert!((*t_ns as f64 * 1e-9 - frame.time_s).abs() < 1e-9);
+        let expected = frame.world_from_tcp * wrist.tcp_from_camera;
+        let error_m = (pose.translation.vector - expected.translation.vector).norm();
+        assert!(error_m < 1e-6, "{error_m} m at {} s", frame.time_s);
+        assert!(pose.rotation.angle_to(&expected.rotation) < 1e-6);
+        // The camera stays 7.1 cm from the TCP (its mount) wherever the hand goes.
+        let to_tcp = (pose.translation.vector - frame.world_from_tcp.translation.vector).norm();
+        assert!((to_tcp - 0.05 * 2f64.sqrt()).abs() < 1e-6, "{to_tcp}");
+        moved_m = moved_m.max((pose.translation.vector - t0).norm());
+    }
+    assert!(moved_m > 0.1, "the wrist camera moved only {moved_m} m");
+    // The fixed camera's calibration is the episode's camera; the wrist camera's at frame k is its pose
+    // at that frame's TCP pose.
+    let bytes = std::fs::read(path).unwrap();
+    let mut calibrations = 0;
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        if message.channel.topic == "/wrist/calibration" {
+            let v: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+            assert_eq!(v["frame_id"], "wrist");
+            assert_eq!(v["width"], 224);
+            let fx = v["K"][0].as_f64().unwrap();
+            assert!((fx - wrist.intrinsics.fx).abs() < 1e-9);
+            calibrations += 1;
+        }
+    }
+    assert_eq!(calibrations, episode.frames.len());
+    // `dataset ls` names both cameras.
+    let ls = knowdemo()
+        .args(["dataset", "ls"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(ls.status.success());
+    let ls = String::from_utf8_lossy(&ls.stdout);
+    assert!(
+        ls.lines().nth(1).is_some_and(|l| l.contains("front,wrist")),
+        "{ls}"
+    );
 }

@@ -3,7 +3,8 @@ loader tests compare exports against (main venv; the train venv has no ``mcap``)
 
 ``python mcap_episode.py DATASET_DIR OUT.npz`` writes, per episode file in name order (``e<i>/...``):
 ``state`` [T, 8] (7 joint positions + gripper width, from ``/joint_states``), ``images`` [T, H, W, 3] uint8
-(from ``/camera/image``, when recorded) and ``task`` (the ``task`` metadata's instruction).
+(from ``/camera/image``, when recorded), ``wrist_images`` [T, H, W, 3] uint8 (from ``/wrist/image``, when
+recorded) and ``task`` (the ``task`` metadata's instruction).
 """
 
 import base64
@@ -29,16 +30,17 @@ def episode_arrays(path) -> dict:
     with open(path, "rb") as f:
         reader = make_reader(f)
         task = {m.name: dict(m.metadata) for m in reader.iter_metadata()}["task"]["instruction"]
-        states, images = [], []
-        for schema, channel, message in reader.iter_messages(topics=["/joint_states", "/camera/image"]):
+        states, images = [], {"/camera/image": [], "/wrist/image": []}
+        for schema, channel, message in reader.iter_messages(topics=["/joint_states", *images]):
             body = json.loads(message.data)
             if channel.topic == "/joint_states":
                 states.append([j["position"] for j in body["joints"]])
             else:
-                images.append(decode_image(schema.name, body))
+                images[channel.topic].append(decode_image(schema.name, body))
     out = {"task": task, "state": np.array(states)}
-    if images:
-        out["images"] = np.stack(images)
+    for key, topic in (("images", "/camera/image"), ("wrist_images", "/wrist/image")):
+        if images[topic]:
+            out[key] = np.stack(images[topic])
     return out
 
 

@@ -194,3 +194,43 @@ def test_an_unreachable_server_ends_the_session_at_x0():
     end, streams = run(request(policy))
     assert end["end"]["kind"] == "policy:unreachable", end["end"]
     assert len(streams["time_s"]) == 1 and end["steps"] == 0
+
+
+#: a wrist camera as Rust sends it (`wrist_camera_json`): 5 cm behind the TCP on its +x side, looking
+#: along the approach axis
+WRIST = {"name": "wrist", "width": 24, "height": 24, "fx": 14.0, "fy": 14.0, "cx": 12.0, "cy": 12.0,
+         "tcp_from_camera": [0, 1, 0, 0.05, -1, 0, 0, 0, 0, 0, 1, -0.05, 0, 0, 0, 1]}
+
+
+def test_the_wrist_camera_is_in_the_observation_and_the_recording_at_the_tcp_pose():
+    from pydrake.math import RigidTransform
+
+    cam = dict(SCENE["camera"], width=32, height=24, fx=30.0, fy=30.0, cx=16.0, cy=12.0)
+    with Server(hold_chunk) as server:
+        reply, streams = run(request(server.policy(), images=True, camera=cam, wrist_camera=WRIST, max_steps=4))
+    obs = server.seen[0]
+    assert sorted(obs) == ["observation/environment_state", "observation/image", "observation/state",
+                           "observation/wrist_image", "prompt"]
+    wrist = obs["observation/wrist_image"]
+    assert wrist.dtype == np.uint8 and wrist.shape == (24, 24, 3) and wrist.std() > 0
+    assert (reply["wrist_image_width"], reply["wrist_image_height"]) == (24, 24)
+    assert len(streams["wrist_images"]) == len(streams["images"]) == len(streams["time_s"])
+    # the camera's pose: the TCP's times the mount, and no background photo behind a moving view
+    X_WT = RigidTransform(np.asarray(streams["world_from_tcp"][0]).reshape(4, 4))
+    at = closed_loop.sim_mod.wrist_camera_at(WRIST, X_WT)
+    assert "background" not in at
+    expected = X_WT.GetAsMatrix4() @ np.asarray(WRIST["tcp_from_camera"], float).reshape(4, 4)
+    assert np.allclose(np.asarray(at["world_from_camera"]).reshape(4, 4), expected)
+    # the first recorded wrist frame is the observation's view (the same state, the same camera)
+    import base64
+
+    first = np.frombuffer(base64.b64decode(streams["wrist_images"][0]), np.uint8).reshape(24, 24, 3)
+    assert np.array_equal(first, wrist)
+
+
+def test_without_a_wrist_camera_nothing_of_it_is_observed_or_recorded():
+    cam = dict(SCENE["camera"], width=16, height=12, fx=15.0, fy=15.0, cx=8.0, cy=6.0)
+    with Server(hold_chunk) as server:
+        reply, streams = run(request(server.policy(), images=True, camera=cam, max_steps=4))
+    assert "observation/wrist_image" not in server.seen[0]
+    assert streams["wrist_images"] == [] and reply["wrist_image_width"] == 0
