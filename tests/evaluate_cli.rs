@@ -345,6 +345,59 @@ fn an_openpi_server_gets_the_documented_observation_and_drives_the_episodes() {
 }
 
 #[test]
+fn with_the_wrist_camera_the_server_also_gets_the_wrist_image_and_the_episode_records_it() {
+    let f = fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &replay_streams(f), "replay");
+    let out = dir.path().join("eval");
+    let run = knowdemo()
+        .args(["evaluate", TASK, "--policy", &server.uri(), "--seed", SEED])
+        .args([
+            "--episodes",
+            "1",
+            "--image-size",
+            "32",
+            "--cameras",
+            "front,wrist",
+        ])
+        .args(["--max-steps", "300", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&run);
+    let seen = server.observations();
+    assert!(!seen.is_empty());
+    for obs in &seen {
+        assert_eq!(
+            obs["keys"],
+            serde_json::json!([
+                "observation/environment_state",
+                "observation/image",
+                "observation/state",
+                "observation/wrist_image",
+                "prompt"
+            ]),
+        );
+        assert_eq!(
+            obs["shapes"]["observation/wrist_image"],
+            serde_json::json!([32, 32, 3])
+        );
+        assert_eq!(obs["dtypes"]["observation/wrist_image"], "uint8");
+    }
+    let files = knowdemo::dataset::list_episodes(&out).unwrap();
+    assert_eq!(files.len(), 1);
+    let episode = read_episode(&out.join(&files[0].file)).unwrap();
+    assert_eq!(
+        episode.wrist_camera,
+        Some(knowdemo::dataset::WristCamera::panda(32))
+    );
+    assert!(episode
+        .frames
+        .iter()
+        .all(|f| f.wrist_image.as_ref().is_some_and(|i| i.width == 32) && f.image.is_some()));
+}
+
+#[test]
 fn failing_policies_fail_their_episode_with_the_reason_and_the_run_goes_on() {
     let f = fixture();
     let dir = tempfile::tempdir().unwrap();
@@ -406,4 +459,20 @@ fn bad_input_is_refused_with_exit_status_2() {
         .output()
         .unwrap();
     assert_eq!(run.status.code(), Some(2), "a non-empty --out");
+    let run = knowdemo()
+        .args([
+            "evaluate",
+            TASK,
+            "--policy",
+            &replay,
+            "--cameras",
+            "front,side",
+            "--out",
+        ])
+        .arg(dir.path().join("y"))
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2), "an unknown camera");
+    assert!(String::from_utf8_lossy(&run.stderr).contains("unknown camera `side`"));
+    assert!(!dir.path().join("y").exists());
 }

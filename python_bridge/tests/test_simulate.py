@@ -71,6 +71,42 @@ def test_images_cross_as_base64_rgb8_of_the_camera_size():
     assert img.std() > 0  # not a blank image
 
 
+def test_the_wrist_camera_renders_each_frame_from_that_frames_tcp_pose():
+    # A camera on the hand looking along the approach axis; the arm moves joint 1, so the TCP and the view
+    # move. Each wrist image must be the render of the camera dict at that frame's TCP pose.
+    wrist = {"name": "wrist", "width": 24, "height": 24, "fx": 14.0, "fy": 14.0, "cx": 12.0, "cy": 12.0,
+             "tcp_from_camera": [0, 1, 0, 0.05, -1, 0, 0, 0, 0, 0, 1, -0.05, 0, 0, 0, 1]}
+    cam = dict(SCENE["camera"], width=16, height=12, fx=15.0, fy=15.0, cx=8.0, cy=6.0)
+    traj = hold(0.3)
+    traj["q"] = [[HOME[0] + 2.0 * t, *HOME[1:]] for t in traj["time_s"]]
+    request = simulate_request(SCENE, trajectory=traj, settle_s=0.0, render=True, camera=cam, wrist_camera=wrist)
+    out = simulate.simulate(request)
+    assert out["status"] == "ok", out["reason"]
+    assert (out["wrist_image_width"], out["wrist_image_height"]) == (24, 24)
+    assert len(out["wrist_images"]) == len(out["images"]) == len(out["time_s"])
+    images = [np.frombuffer(base64.b64decode(i), np.uint8).reshape(24, 24, 3) for i in out["wrist_images"]]
+    assert not np.array_equal(images[0], images[-1]), "the view moves with the hand"
+
+    # the same plant at the last frame's arm and fingers (nothing else moved), rendered from the camera
+    # dict at the recorded TCP pose
+    sim = simulate._Sim(request)
+    try:
+        simulate.set_x0(sim, request, out["q"][-1], float(sum(out["fingers_m"][-1])))
+        X_WT = sim.tcp.CalcPoseInWorld(sim.built.plant_context)
+        assert np.allclose(X_WT.GetAsMatrix4().reshape(-1), out["world_from_tcp"][-1], atol=1e-6)
+        camera = simulate.wrist_camera_at(wrist, X_WT)
+        assert "background" not in camera
+        # the optical centre is the mount's offset in the TCP frame, the optical axis the TCP's z axis
+        X_WC = np.asarray(camera["world_from_camera"]).reshape(4, 4)
+        R_WT, p_WT = X_WT.rotation().matrix(), X_WT.translation()
+        assert np.allclose(X_WC[:3, 3], p_WT + R_WT @ [0.05, 0.0, -0.05], atol=1e-9)
+        assert np.allclose(X_WC[:3, 2], R_WT[:, 2], atol=1e-9)
+        again = scene.render_rgb(sim.built, camera, sim.clip_m)
+    finally:
+        scene.release(sim.built)
+    assert np.abs(again.astype(int) - images[-1].astype(int)).mean() < 2.0
+
+
 def test_shut_fingers_close_fully_their_pads_filtered_against_each_other():
     out = simulate.simulate(simulate_request(SCENE, trajectory=hold(0.4, close_from=0.0), settle_s=0.2))
     assert out["status"] == "ok", out["reason"]
@@ -147,10 +183,10 @@ def test_every_control_steps_contacts_are_aggregated_per_frame_as_the_plain_loop
         assert lean(sim, results, acc) == deepest
         return deepest
 
-    def record_frame(sim, out, t, acc, camera):
+    def record_frame(sim, out, t, acc, camera, wrist=None):
         frames.append(sorted(current.items()))
         current.clear()
-        record(sim, out, t, acc, camera)
+        record(sim, out, t, acc, camera, wrist)
 
     monkeypatch.setattr(simulate, "_contacts", both)
     monkeypatch.setattr(simulate, "_record", record_frame)

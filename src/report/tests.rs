@@ -6,7 +6,7 @@ use std::path::Path;
 
 use super::*;
 use crate::dataset::journal::{write_journal, write_run, JournalLine, RunFile, RunIdentity};
-use crate::dataset::sample::{drawer_storage_episode, Closure};
+use crate::dataset::sample::{drawer_storage_episode, with_wrist_camera, Closure};
 use crate::dataset::DatasetWriter;
 use crate::generate::{AttemptOutcome, AttemptRecord, GenerateSummary};
 
@@ -53,14 +53,18 @@ fn run_file(attempts: (u64, u64)) -> RunFile {
     }
 }
 
-/// A finished run of attempts 0..3 in `dir`: 0 and 2 verified (with 4x4 images), 1 failed.
+/// A finished run of attempts 0..3 in `dir`: 0 and 2 verified (with 4x4 images; 2 with the wrist camera's
+/// too), 1 failed.
 fn finished_run(dir: &Path) {
     let mut writer = DatasetWriter::open(dir).unwrap();
     writer
         .add_attempt(0, &drawer_storage_episode(20, Closure::HandleGrasp, 4, 4))
         .unwrap();
     writer
-        .add_attempt(2, &drawer_storage_episode(10, Closure::PanelPush, 4, 4))
+        .add_attempt(
+            2,
+            &with_wrist_camera(drawer_storage_episode(10, Closure::PanelPush, 4, 4)),
+        )
         .unwrap();
     write_run(dir, &run_file((0, 3))).unwrap();
     let mut summary = GenerateSummary {
@@ -151,8 +155,28 @@ fn a_finished_run_gets_every_page() {
     );
     let replay = read(&out.join("episode_000000/replay.html"));
     assert!(replay.contains("meshcat-pane") && replay.contains("id=\"replay-time\""));
+    assert!(!page.contains("id=\"wrist-images\""));
     let refused = read(&out.join("episode_000002.html"));
     assert!(refused.contains("The replay could not be made: no scene"));
+    // The episode with the wrist camera shows its strip too, beside the fixed camera's.
+    assert!(refused.contains("<h2 id=\"wrist-images\">Wrist camera</h2>"));
+    let names: Vec<String> = std::fs::read_dir(out.join("episode_000002"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    let count = |prefix: &str| names.iter().filter(|n| n.starts_with(prefix)).count();
+    assert_eq!(
+        (count("frame_"), count("wrist_frame_")),
+        (3, 3),
+        "{names:?}"
+    );
+    for name in names.iter().filter(|n| n.starts_with("wrist_frame_")) {
+        assert!(
+            refused.contains(&format!("src=\"episode_000002/{name}\"")),
+            "{name}"
+        );
+    }
 }
 
 #[test]
