@@ -1,7 +1,7 @@
 //! Demonstration records: MCAP episodes and dataset exports.
 //!
-//! - [`episode`]: the [`Episode`] record (task instruction, [`ExecutionLabels`], knowledge, bindings, camera,
-//!   per-frame streams) and its checks.
+//! - [`episode`]: the [`Episode`] record (task instruction, [`ExecutionLabels`], knowledge, bindings, the
+//!   fixed camera and optionally the [`WristCamera`], per-frame streams) and its checks.
 //! - [`mcap_file`]: one episode as an MCAP file with Foxglove's JSON schemas, written atomically
 //!   ([`EpisodeWriter`], [`write_episode`]) and read back ([`read_summary`], [`read_episode`]).
 //! - [`index`]: a dataset directory (`DIR/episodes/*.mcap` + `DIR/index.jsonl`): adding episodes, listing
@@ -9,6 +9,7 @@
 //! - [`journal`]: a generation run's identity (`DIR/run.json`) and its journal of finished attempts
 //!   (`DIR/journal.jsonl`), which resume and merge read.
 //! - [`schema`]: the channels' JSON schemas and topic names.
+//! - [`cameras`]: the cameras an episode records by name (`front`, `wrist`), `--cameras` lists.
 
 use std::path::PathBuf;
 

@@ -1,7 +1,8 @@
 //! The LeRobot export: per frame `observation.state` (7 joints + gripper width, with names),
 //! `observation.environment_state` (the poses of the objects the episodes record, [`environment_objects`];
 //! zeros for an object absent from an episode's layout),
-//! `action` ([`ActionKind`]), `observation.images.front` when the episodes have images, the task string (the
+//! `action` ([`ActionKind`]), `observation.images.front` when the episodes have images (and
+//! `observation.images.wrist` when they have the wrist camera's), the task string (the
 //! knowledge's instruction) and the labels `subtask_index` (into the dataset's subtask ids, in order of
 //! first appearance), `mode_index` (into the dataset's execution mode ids, sorted) and `verified`.
 

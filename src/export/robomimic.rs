@@ -6,7 +6,8 @@
 //!   with robosuite's signs), `obs/robot0_eef_pos` `[3]`, `obs/robot0_eef_quat` `[4]` (x, y, z, w),
 //!   `obs/object` `[7 n]` (per task object, sorted by id: position and x, y, z, w quaternion; the task
 //!   objects are the labels' target entities with a recorded pose, the same in every demo),
-//!   `obs/front_image` `[H, W, 3]` uint8 when the episodes have images;
+//!   `obs/front_image` `[H, W, 3]` uint8 when the episodes have images, `obs/wrist_image` when they have
+//!   the wrist camera's (`env_kwargs` then list `cameras` and the wrist image's size);
 //! - `actions` `[7]`: the TCP pose increment to the next frame (translation, rotation vector) and the
 //!   gripper command as robosuite's -1 (open) / 1 (close);
 //! - `states` `[8 + 7 n]`: joint positions, gripper width, then `obs/object`;

@@ -1,7 +1,7 @@
-//! The Franka Panda's constants: the arm's joints and their limits, the TCP frame, the gripper and the
-//! home configuration. The lowest layer (it imports nothing from the crate): Rust reads them from here,
-//! and the backend sends the ones the Python bridge needs with its requests, so the bridge keeps no
-//! copies of its own.
+//! The Franka Panda's constants: the arm's joints and their limits, the TCP frame, the gripper, the wrist
+//! camera's mount on the hand and the home configuration. The lowest layer (it imports nothing from the
+//! crate): Rust reads them from here, and the backend sends the ones the Python bridge needs with its
+//! requests, so the bridge keeps no copies of its own.
 //!
 //! Limits are from Franka's datasheet ("Robot and interface specifications", the limits libfranka checks)
 //! and agree with the Panda URDF's position and velocity limits. Units: radians, rad/s, rad/s², rad/s³,
