@@ -237,6 +237,10 @@ fn bad_input_is_refused_with_exit_2_before_any_work() {
         (vec!["--cameras", "front,side"], "unknown camera `side`"),
         (vec!["--cameras", "wrist"], "lacks `front`"),
         (vec!["--cameras", "front,front"], "listed twice"),
+        (
+            vec!["--cameras", "front,wrist", "--no-images"],
+            "cannot go with --no-images",
+        ),
     ] {
         let run = knowdemo()
             .args(["generate", TASK, "--out"])

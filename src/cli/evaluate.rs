@@ -110,6 +110,7 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
             return Err(input(format!("{flag} must be in (0, {max}], got {v}")));
         }
     }
+    super::generate::check_cameras(args.cameras, args.no_images)?;
     super::generate::check_step_and_image(args.time_step, args.image_size)?;
     super::check_out_dir("--out", &args.out)?;
     let nonempty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());

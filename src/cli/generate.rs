@@ -171,7 +171,22 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
     if args.jobs == Some(0) {
         return Err(input("--jobs must be at least 1".into()));
     }
+    check_cameras(args.cameras, args.no_images)?;
     check_step_and_image(args.time_step, args.image_size)
+}
+
+/// `--cameras` with the wrist camera needs images: refused with `--no-images` (generate's and evaluate's).
+pub(super) fn check_cameras(
+    cameras: crate::dataset::CameraSet,
+    no_images: bool,
+) -> anyhow::Result<()> {
+    if cameras.wrist && no_images {
+        return Err(input(format!(
+            "--cameras {} records images: it cannot go with --no-images",
+            cameras.as_flag()
+        )));
+    }
+    Ok(())
 }
 
 /// `--time-step` in [0.0001, 0.01] s and `--image-size` in [16, 1024] pixels (generate's and evaluate's).
