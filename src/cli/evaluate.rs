@@ -76,6 +76,10 @@ pub struct Args {
     /// size) instead of the scene camera's `background`.
     #[arg(long, value_name = "IMAGE")]
     pub background: Option<PathBuf>,
+    /// The cameras of the observation and the recording, as the policy's dataset recorded them
+    /// (`generate --cameras`): `front`, or `front,wrist` for `observation/wrist_image` too.
+    #[arg(long, default_value = "front", value_parser = crate::dataset::parse_cameras)]
+    pub cameras: crate::dataset::CameraSet,
     /// Drake's contact model in simulation.
     #[arg(long, value_enum, default_value_t = ContactModel::Point)]
     pub contact_model: ContactModel,
@@ -110,6 +114,7 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
             return Err(input(format!("{flag} must be in (0, {max}], got {v}")));
         }
     }
+    super::generate::check_cameras(args.cameras, args.no_images)?;
     super::generate::check_step_and_image(args.time_step, args.image_size)?;
     super::check_out_dir("--out", &args.out)?;
     let nonempty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
@@ -343,6 +348,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         rate_hz: args.rate,
         max_steps: args.max_steps,
         image_size: (!args.no_images).then_some(args.image_size),
+        cameras: args.cameras,
         open_timeout_s: args.open_timeout,
         reply_timeout_s: args.reply_timeout,
         sim: SimulationOptions {

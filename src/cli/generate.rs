@@ -73,6 +73,10 @@ pub struct Args {
     /// of the scene camera's `background`.
     #[arg(long, value_name = "IMAGE")]
     pub background: Option<PathBuf>,
+    /// The cameras recorded, comma-separated: `front` (the task's fixed external camera) and `wrist`
+    /// (on the Panda's hand, moving with it; same image size); `front` is always among them.
+    #[arg(long, default_value = "front", value_parser = crate::dataset::parse_cameras)]
+    pub cameras: crate::dataset::CameraSet,
     /// How images are stored in the MCAP (Foxglove `CompressedImage`): jpeg (quality 90, 4:4:4) or png
     /// (lossless, several times larger).
     #[arg(long, value_enum, default_value = "jpeg")]
@@ -137,6 +141,10 @@ fn identity_settings(args: &Args) -> std::collections::BTreeMap<String, String> 
             args.image_size.to_string()
         },
     );
+    // Only a run with the wrist camera enters the identity: runs of the fixed camera keep theirs.
+    if args.cameras.wrist {
+        put("--cameras", args.cameras.as_flag().into());
+    }
     put("--rate", args.rate.to_string());
     put("--speed", args.speed.speed.to_string());
     put("--transit-speed", args.speed.transit_speed.to_string());
@@ -168,6 +176,7 @@ fn check_args(args: &Args) -> anyhow::Result<()> {
     if args.jobs == Some(0) {
         return Err(input("--jobs must be at least 1".into()));
     }
+    check_cameras(args.cameras, args.no_images)?;
     check_step_and_image(args.time_step, args.image_size)
 }
 
@@ -199,6 +208,20 @@ fn background_digest(index: &crate::scene::SceneIndex) -> anyhow::Result<Option<
             .map(|x| format!("{x:02x}"))
             .collect(),
     ))
+}
+
+/// `--cameras` with the wrist camera needs images: refused with `--no-images` (generate's and evaluate's).
+pub(super) fn check_cameras(
+    cameras: crate::dataset::CameraSet,
+    no_images: bool,
+) -> anyhow::Result<()> {
+    if cameras.wrist && no_images {
+        return Err(input(format!(
+            "--cameras {} records images: it cannot go with --no-images",
+            cameras.as_flag()
+        )));
+    }
+    Ok(())
 }
 
 /// `--time-step` in [0.0001, 0.01] s and `--image-size` in [16, 1024] pixels (generate's and evaluate's).
@@ -378,6 +401,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         rate_hz: args.rate,
         image_size: (!args.no_images).then_some(args.image_size),
+        cameras: args.cameras,
         seed: args.seed,
         record_failed: args.record_failed,
         ..GenerateSettings::default()

@@ -1,7 +1,7 @@
 //! Demonstration records: MCAP episodes and dataset exports.
 //!
-//! - [`episode`]: the [`Episode`] record (task instruction, [`ExecutionLabels`], knowledge, bindings, camera,
-//!   per-frame streams) and its checks.
+//! - [`episode`]: the [`Episode`] record (task instruction, [`ExecutionLabels`], knowledge, bindings, the
+//!   fixed camera and optionally the [`WristCamera`], per-frame streams) and its checks.
 //! - [`mcap_file`]: one episode as an MCAP file with Foxglove's JSON schemas, written atomically
 //!   ([`EpisodeWriter`], [`write_episode`]) and read back ([`read_summary`], [`read_episode`]).
 //! - [`index`]: a dataset directory (`DIR/episodes/*.mcap` + `DIR/index.jsonl`): adding episodes, listing
@@ -9,9 +9,11 @@
 //! - [`journal`]: a generation run's identity (`DIR/run.json`) and its journal of finished attempts
 //!   (`DIR/journal.jsonl`), which resume and merge read.
 //! - [`schema`]: the channels' JSON schemas and topic names.
+//! - [`cameras`]: the cameras an episode records by name (`front`, `wrist`), `--cameras` lists.
 
 use std::path::PathBuf;
 
+pub mod cameras;
 pub mod episode;
 pub mod index;
 pub mod journal;
@@ -20,17 +22,19 @@ pub mod merge;
 pub mod sample;
 pub mod schema;
 
+pub use cameras::{parse_cameras, CameraSet};
 pub use episode::{
     actions_from_poses, Action, CameraCalibration, Episode, EpisodeHeader, ExecutionLabels,
-    ExecutionMode, Frame, Intrinsics, Issue, RgbImage, SubtaskLabel,
+    ExecutionMode, Frame, Intrinsics, Issue, RgbImage, SubtaskLabel, WristCamera, WRIST_FRAME_ID,
 };
 pub use index::{
     attempt_file, failed_attempt_file, list_episodes, mode_counts, select_by_mode, DatasetWriter,
     EpisodeEntry,
 };
 pub use mcap_file::{
-    read_episode, read_episode_stored_images, read_summary, write_episode, write_episode_as,
-    EpisodeSummary, EpisodeWriter, ImageFormat, StoredImage,
+    read_episode, read_episode_stored_camera_images, read_episode_stored_images, read_summary,
+    write_episode, write_episode_as, EpisodeSummary, EpisodeWriter, ImageFormat,
+    StoredCameraImages, StoredImage,
 };
 
 fn list_issues(issues: &[Issue]) -> String {

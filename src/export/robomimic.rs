@@ -6,7 +6,8 @@
 //!   with robosuite's signs), `obs/robot0_eef_pos` `[3]`, `obs/robot0_eef_quat` `[4]` (x, y, z, w),
 //!   `obs/object` `[7 n]` (per task object, sorted by id: position and x, y, z, w quaternion; the task
 //!   objects are the labels' target entities with a recorded pose, the same in every demo),
-//!   `obs/front_image` `[H, W, 3]` uint8 when the episodes have images;
+//!   `obs/front_image` `[H, W, 3]` uint8 when the episodes have images, `obs/wrist_image` when they have
+//!   the wrist camera's (`env_kwargs` then list `cameras` and the wrist image's size);
 //! - `actions` `[7]`: the TCP pose increment to the next frame (translation, rotation vector) and the
 //!   gripper command as robosuite's -1 (open) / 1 (close);
 //! - `states` `[8 + 7 n]`: joint positions, gripper width, then `obs/object`;
@@ -22,7 +23,7 @@ use std::path::Path;
 use serde_json::json;
 
 use super::arrays;
-use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA};
+use super::{Buffer, Column, ExportError, ExportSummary, FIXED_CAMERA, WRIST_CAMERA};
 use crate::backend::Backend;
 use crate::dataset::Episode;
 
@@ -45,7 +46,8 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
         .unwrap_or("knowdemo")
         .to_owned();
     let k = head.camera.intrinsics;
-    let dataset = json!({
+    let cameras = super::cameras_of(&first);
+    let mut dataset = json!({
         "env_args": {
             "env_name": task,
             "type": ENV_TYPE,
@@ -61,6 +63,13 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
         "env_interface_name": format!("Knowdemo_{task}"),
         "env_interface_type": ENV_INTERFACE_TYPE,
     });
+    // With the wrist camera the env kwargs list the cameras and the wrist image's size too.
+    if let (Some(wrist), true) = (&head.wrist_camera, cameras.contains(&WRIST_CAMERA)) {
+        let kwargs = &mut dataset["env_args"]["env_kwargs"];
+        kwargs["cameras"] = json!(cameras);
+        kwargs["wrist_image_width"] = json!(wrist.intrinsics.width);
+        kwargs["wrist_image_height"] = json!(wrist.intrinsics.height);
+    }
     // The task's objects: every target entity of the labels that the first episode records a pose of.
     let first_objects = head
         .frames
@@ -91,11 +100,21 @@ pub fn export(backend: &Backend, dir: &Path, out: &Path) -> Result<ExportSummary
                 reason: format!("no pose of the task object `{missing}`"),
             });
         }
-        let images = super::take_images(path, &mut episode)?;
+        let mut images = Vec::new();
+        for camera in [FIXED_CAMERA, WRIST_CAMERA] {
+            let taken = super::take_images(path, &mut episode, camera)?;
+            if taken.is_some() != cameras.contains(&camera) {
+                return Err(ExportError::Episode {
+                    path: path.to_path_buf(),
+                    reason: format!("images of the {camera} camera on some episodes only"),
+                });
+            }
+            images.extend(taken.map(|image| (camera, image)));
+        }
         let mut columns = demo_columns(&episode, &objects, &ends);
-        if let Some((shape, data)) = images {
+        for (camera, (shape, data)) in images {
             columns.push(Column::new(
-                format!("obs/{FIXED_CAMERA}_image"),
+                format!("obs/{camera}_image"),
                 shape,
                 Buffer::U8(data),
             ));
