@@ -15,16 +15,6 @@ use knowdemo::dataset::ImageFormat;
 /// The JPEG bytes a composited frame may take (per camera, 224x224, by default).
 const TARGET_JPEG_BYTES: usize = 25_000;
 
-fn psnr(a: &[u8], b: &[u8]) -> f64 {
-    let mse = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
-        .sum::<f64>()
-        / a.len().max(1) as f64;
-    10.0 * (255.0f64.powi(2) / mse).log10()
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let Some(dir) = std::env::args().nth(1).map(PathBuf::from) else {
         eprintln!("usage: bench_composited_frames DATASET_DIR");
@@ -48,8 +38,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let bytes = image_codec::encode(&rgb, ImageFormat::Jpeg)?;
             largest = largest.max(bytes.len());
             jpeg += bytes.len() as u64;
-            worst_psnr =
-                worst_psnr.min(psnr(&rgb.data, &image_codec::decode(&bytes, "jpeg")?.data));
+            worst_psnr = worst_psnr.min(image_codec::psnr(
+                &rgb.data,
+                &image_codec::decode(&bytes, "jpeg")?.data,
+            ));
             frames += 1;
             if !stored.contains(&image.format) {
                 stored.push(image.format);

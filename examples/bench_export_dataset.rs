@@ -51,17 +51,6 @@ fn frame(seed: u32, k: u32, side: u32, cx: f64, cy: f64) -> RgbImage {
     }
 }
 
-/// Peak signal-to-noise ratio of two 8-bit images, dB.
-fn psnr(a: &[u8], b: &[u8]) -> f64 {
-    let mse = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
-        .sum::<f64>()
-        / a.len().max(1) as f64;
-    10.0 * (255.0f64.powi(2) / mse).log10()
-}
-
 fn episode(e: u32, frames: usize, side: u32) -> Episode {
     let mut episode = drawer_storage_episode(frames, Closure::PanelPush, side, side);
     let t = frames as f64;
@@ -108,7 +97,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     let bytes = image_codec::encode(image, ImageFormat::Jpeg)?;
                     jpeg += bytes.len() as u64;
                     let back = image_codec::decode(&bytes, "jpeg")?;
-                    worst_psnr = worst_psnr.min(psnr(&image.data, &back.data));
+                    worst_psnr = worst_psnr.min(image_codec::psnr(&image.data, &back.data));
                     images += 1;
                 }
             }

@@ -126,6 +126,17 @@ fn rgb(width: usize, height: usize, data: Vec<u8>) -> Result<RgbImage, String> {
     })
 }
 
+/// Peak signal-to-noise ratio of two 8-bit images of the same size, dB (infinite when equal).
+pub fn psnr(a: &[u8], b: &[u8]) -> f64 {
+    let mse = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
+        .sum::<f64>()
+        / a.len().max(1) as f64;
+    10.0 * (255.0f64.powi(2) / mse).log10()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
