@@ -122,7 +122,8 @@ def retrack(task: str) -> list[dict]:
     copy = TASKS_OUT / task
     shutil.rmtree(copy, ignore_errors=True)
     (copy / "motion").mkdir(parents=True)
-    for f in ("knowledge.json", "scene.json"):
+    background = json.loads((source / "scene.json").read_text()).get("camera", {}).get("background")
+    for f in ("knowledge.json", "scene.json") + ((background,) if background else ()):
         shutil.copy(source / f, copy / f)
     rows = []
     for made_file in sorted((source / "motion").glob("*.json")):

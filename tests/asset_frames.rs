@@ -86,6 +86,10 @@ fn scene_with(task: &str, entity: &str, dir: &Path, asset_file: &Path) -> SceneI
         };
         e["asset"] = asset.to_string_lossy().into_owned().into();
     }
+    if let Some(b) = scene["camera"]["background"].as_str() {
+        let b = std::fs::canonicalize(task.join(b)).unwrap();
+        scene["camera"]["background"] = b.to_string_lossy().into_owned().into();
+    }
     std::fs::create_dir_all(dir).unwrap();
     let file = dir.join("scene.json");
     std::fs::write(&file, serde_json::to_string(&scene).unwrap()).unwrap();

@@ -48,6 +48,9 @@ fn copy_task(name: &str, dir: &Path, strip: bool) {
         }
     };
     abs(&mut scene["robot"]["urdf"]);
+    if scene["camera"]["background"].is_string() {
+        abs(&mut scene["camera"]["background"]);
+    }
     for e in scene["entities"].as_array_mut().unwrap() {
         abs(&mut e["asset"]);
     }

@@ -35,6 +35,9 @@ fn turned_copy(task: &str, deg: f64, dir: &Path) {
         *v = Value::String(p.to_str().unwrap().to_string());
     };
     absolute(&mut scene["robot"]["urdf"]);
+    if scene["camera"]["background"].is_string() {
+        absolute(&mut scene["camera"]["background"]);
+    }
     for e in scene["entities"].as_array_mut().unwrap() {
         absolute(&mut e["asset"]);
         turn(&mut e["pose"]["xyz"]);
