@@ -569,10 +569,7 @@ pub fn generate<B: TaskBackend>(
     let camera = settings
         .image_size
         .map(|size| square_camera(&task.index.camera, size));
-    let wrist_camera = settings
-        .image_size
-        .filter(|_| settings.cameras.wrist)
-        .map(WristCamera::panda);
+    let wrist_camera = settings.cameras.wrist_camera(settings.image_size);
     let mut recorder = Recorder {
         task,
         settings,

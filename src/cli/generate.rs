@@ -194,22 +194,6 @@ pub(super) fn apply_background(
     }
 }
 
-/// The SHA-256 of the camera's background photo (the run identity's `background`: its pixels decide the
-/// episodes' images), `None` without one.
-fn background_digest(index: &crate::scene::SceneIndex) -> anyhow::Result<Option<String>> {
-    use sha2::{Digest, Sha256};
-    let Some(b) = &index.camera.background else {
-        return Ok(None);
-    };
-    let bytes = std::fs::read(&b.path).map_err(|e| input(format!("{}: {e}", b.path.display())))?;
-    Ok(Some(
-        Sha256::digest(&bytes)
-            .iter()
-            .map(|x| format!("{x:02x}"))
-            .collect(),
-    ))
-}
-
 /// `--cameras` with the wrist camera needs images: refused with `--no-images` (generate's and evaluate's).
 pub(super) fn check_cameras(
     cameras: crate::dataset::CameraSet,
@@ -358,9 +342,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     )?;
     apply_background(&mut task.index, args.background.as_deref())?;
     let mut settings = identity_settings(&args);
-    // Only a run whose camera has a background enters it: runs without one keep their identity.
-    if let (false, Some(digest)) = (args.no_images, background_digest(&task.index)?) {
-        settings.insert("background".into(), digest);
+    // Only a run whose camera has a background enters it (its pixels decide the episodes' images): runs
+    // without one keep their identity.
+    if let (false, Some(b)) = (args.no_images, &task.index.camera.background) {
+        settings.insert("background".into(), b.sha256.clone());
     }
     let identity = RunIdentity {
         task: task.knowledge.task.clone(),

@@ -28,6 +28,14 @@ impl CameraSet {
         }
     }
 
+    /// The wrist camera a run with images of side `image_size` records (`None`: no images, or no
+    /// `wrist` in the set).
+    pub fn wrist_camera(&self, image_size: Option<u32>) -> Option<crate::dataset::WristCamera> {
+        image_size
+            .filter(|_| self.wrist)
+            .map(crate::dataset::WristCamera::panda)
+    }
+
     /// The camera names of the set, in [`NAMES`] order.
     pub fn names(&self) -> Vec<&'static str> {
         NAMES

@@ -262,14 +262,6 @@ fn closed_loop(
     })
 }
 
-/// The wrist camera of the observation and the recording: with images and `wrist` among the cameras.
-fn wrist_camera_of(settings: &EvaluateSettings) -> Option<crate::dataset::WristCamera> {
-    settings
-        .image_size
-        .filter(|_| settings.cameras.wrist)
-        .map(crate::dataset::WristCamera::panda)
-}
-
 /// Evaluates the policy on one episode from `request`'s x0 and records it.
 #[allow(clippy::too_many_arguments)]
 fn run_episode(
@@ -335,7 +327,7 @@ fn run_episode(
     let camera = settings
         .image_size
         .map(|size| square_camera(&task.index.camera, size));
-    let wrist_camera = wrist_camera_of(settings);
+    let wrist_camera = settings.cameras.wrist_camera(settings.image_size);
     let loop_request = ClosedLoopRequest {
         scene: request.scene.clone(),
         layout: request.layout.clone(),

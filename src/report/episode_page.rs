@@ -83,12 +83,13 @@ fn image_strip(
     prefix: &str,
     count: usize,
 ) {
+    let shown = sample_indices(images.len(), count);
     body.push_str(&format!(
         "<p>{} of the episode's {} images, evenly spaced.</p>\n<div class=\"strip\">",
-        sample_indices(images.len(), count).len(),
+        shown.len(),
         images.len()
     ));
-    for k in sample_indices(images.len(), count) {
+    for k in shown {
         let Some(image) = images.get(k) else { continue };
         let path = format!("{prefix}_{:06}.{}", image.frame, extension(&image.format));
         let time = episode.frames.get(image.frame).map_or(0.0, |f| f.time_s);

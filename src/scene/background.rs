@@ -21,6 +21,9 @@ pub struct Background {
     pub fy: f64,
     pub cx: f64,
     pub cy: f64,
+    /// The SHA-256 of the file's bytes (lower-case hex): a run's identity names the photo by it.
+    #[serde(skip)]
+    pub sha256: String,
 }
 
 impl Background {
@@ -47,6 +50,13 @@ impl Background {
             ImageIssue::Bad(e) => format!("{}: {e}", path.display()),
         })?;
         let path = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+        let sha256 = {
+            use sha2::{Digest, Sha256};
+            Sha256::digest(&bytes)
+                .iter()
+                .map(|x| format!("{x:02x}"))
+                .collect()
+        };
         Ok(Background {
             path,
             width: camera.width,
@@ -55,6 +65,7 @@ impl Background {
             fy: camera.fy,
             cx: camera.cx,
             cy: camera.cy,
+            sha256,
         })
     }
 }
